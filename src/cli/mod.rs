@@ -1,0 +1,47 @@
+//! The `usf` command line: clap's argument structs as close to the flags as possible,
+//! then a validated plan per subcommand that the rest of the program consumes.
+//!
+//! - [`range`]: value lists such as `0.70:0.99:0.01`.
+//! - [`theory`]: `usf theory`, the paper's predictions as a table, TSV or JSON.
+
+pub mod range;
+pub mod theory;
+
+use clap::{Parser, Subcommand};
+use std::ffi::OsString;
+use std::process::ExitCode;
+
+/// Internal energy fluctuations of a granular gas in steady uniform shear flow.
+#[derive(Debug, Parser)]
+#[command(name = "usf", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// The paper's predictions (and Grad's rheology) for a list of restitution coefficients.
+    Theory(theory::TheoryArgs),
+}
+
+/// Parses the arguments and runs the subcommand. Help and version requests succeed.
+pub fn run<I, T>(args: I) -> anyhow::Result<ExitCode>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(err) => {
+            let code = if err.use_stderr() { 2 } else { 0 };
+            err.print()?;
+            return Ok(ExitCode::from(code));
+        }
+    };
+    let mut out = std::io::stdout().lock();
+    match cli.command {
+        Command::Theory(args) => theory::run(&args.plan()?, &mut out)?,
+    }
+    Ok(ExitCode::SUCCESS)
+}
