@@ -8,4 +8,8 @@
 //! The binary `bin/usf.rs` only maps [`cli::run`] to an exit code.
 
 pub mod cli;
+pub mod langevin;
+pub mod model;
+pub mod rng;
+pub mod stats;
 pub mod theory;

@@ -1,0 +1,76 @@
+//! The one interface every model of a scene implements: advance a trajectory in time and
+//! hand out its internal energy and diagnostics. Models know nothing of processes or IPC.
+
+use serde::{Deserialize, Serialize};
+
+/// Symmetric tensor components (xx, yy, zz, xy, xz, yz); z components are 0 in d = 2.
+pub type Sym3 = [f64; 6];
+
+/// What a model reports besides the energy.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Diagnostics {
+    /// Binary collisions executed (or Langevin steps taken).
+    pub collisions: u64,
+    /// Events processed (collisions, cell crossings, rejected candidates, ...).
+    pub events: u64,
+    /// Pressure tensor over the number density, P_ij/n, at the current time
+    /// (kinetic part; the MD engine adds the collisional transfer averaged since the last call).
+    pub pressure_over_density: Sym3,
+    /// Guards that fired (TC-model elastic collisions, majorant violations, overlaps, ...).
+    pub guards: Vec<(String, u64)>,
+}
+
+/// Why a trajectory had to stop. Such a trajectory is reported, never averaged in.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ModelError {
+    #[error("invalid scene: {0}")]
+    InvalidScene(String),
+    #[error("non-finite state at t = {time}: {what}")]
+    NonFinite { time: f64, what: String },
+    #[error(
+        "inelastic collapse at t = {time}: {collisions} collisions in a time in which fewer than {limit} were expected; enable the TC guard or raise α"
+    )]
+    Collapse {
+        time: f64,
+        collisions: u64,
+        limit: u64,
+    },
+    #[error("cannot go back in time from t = {now} to t = {target}")]
+    Backwards { now: f64, target: f64 },
+    #[error("{0}")]
+    Failed(String),
+}
+
+/// One trajectory of a model. Time is in the model's own unit ([`TimeUnit`]).
+pub trait Model {
+    /// Current time.
+    fn time(&self) -> f64;
+    /// Advances the trajectory to time `t` ≥ [`Model::time`].
+    fn advance_to(&mut self, t: f64) -> Result<(), ModelError>;
+    /// Internal (peculiar) kinetic energy per particle, E/N, at the current time.
+    fn energy_per_particle(&self) -> f64;
+    /// Collision counts, pressure tensor, guards.
+    fn diagnostics(&self) -> Diagnostics;
+    /// The unit of [`Model::time`].
+    fn time_unit(&self) -> TimeUnit {
+        TimeUnit::Physical
+    }
+}
+
+/// How a model counts time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TimeUnit {
+    /// σ (m/T(0))^{1/2}: MD and DSMC.
+    Physical,
+    /// The paper's s = v0 t/λ at the steady temperature: the Langevin model.
+    Reduced,
+}
+
+/// Checks that a target time is reachable from `now`.
+pub fn check_forward(now: f64, target: f64) -> Result<(), ModelError> {
+    if target.is_finite() && target >= now {
+        Ok(())
+    } else {
+        Err(ModelError::Backwards { now, target })
+    }
+}
