@@ -8,6 +8,7 @@
 //! The binary `bin/usf.rs` only maps [`cli::run`] to an exit code.
 
 pub mod cli;
+pub mod dsmc;
 pub mod langevin;
 pub mod model;
 pub mod rng;

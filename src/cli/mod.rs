@@ -1,9 +1,11 @@
 //! The `usf` command line: clap's argument structs as close to the flags as possible,
 //! then a validated plan per subcommand that the rest of the program consumes.
 //!
+//! - [`bench`]: `usf bench`, throughput of each model on fixed scenes.
 //! - [`range`]: value lists such as `0.70:0.99:0.01`.
 //! - [`theory`]: `usf theory`, the paper's predictions as a table, TSV or JSON.
 
+pub mod bench;
 pub mod range;
 pub mod theory;
 
@@ -23,6 +25,8 @@ pub struct Cli {
 pub enum Command {
     /// The paper's predictions (and Grad's rheology) for a list of restitution coefficients.
     Theory(theory::TheoryArgs),
+    /// Throughput of a model on fixed scenes, one JSON line per scene.
+    Bench(bench::BenchArgs),
 }
 
 /// Parses the arguments and runs the subcommand. Help and version requests succeed.
@@ -42,6 +46,7 @@ where
     let mut out = std::io::stdout().lock();
     match cli.command {
         Command::Theory(args) => theory::run(&args.plan()?, &mut out)?,
+        Command::Bench(args) => bench::run(&args, &mut out)?,
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -1,0 +1,120 @@
+//! `usf bench MODEL`: fixed scenes run for a fixed wall time, one JSON line per scene.
+//!
+//! Figures are throughput on one core (collisions or steps per second); compare them as
+//! ratios within one run, since these machines are noisy.
+
+use crate::dsmc::{Dsmc, DsmcParams};
+use crate::langevin::{Langevin, LangevinParams};
+use crate::model::Model;
+use crate::rng::seeded;
+use crate::theory::{Dim, Prediction, steady_temperature};
+use anyhow::Result;
+use clap::{Args, ValueEnum};
+use std::io::Write;
+use std::time::Instant;
+
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Which model to benchmark.
+    #[arg(value_enum)]
+    pub model: BenchModel,
+    /// Wall time per scene, seconds.
+    #[arg(long, default_value_t = 3.0)]
+    pub seconds: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum BenchModel {
+    Langevin,
+    Dsmc,
+}
+
+pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
+    anyhow::ensure!(
+        args.seconds.is_finite() && args.seconds > 0.0,
+        "--seconds must be a positive number, got {}",
+        args.seconds
+    );
+    match args.model {
+        BenchModel::Langevin => bench_langevin(args.seconds, out),
+        BenchModel::Dsmc => bench_dsmc(args.seconds, out),
+    }
+}
+
+fn bench_langevin(seconds: f64, out: &mut impl Write) -> Result<()> {
+    let params = LangevinParams::new(0.9, Dim::Two, 2000)?;
+    let mut m = Langevin::new(params, seeded(1));
+    let start = Instant::now();
+    let mut steps = 0u64;
+    let mut checksum = 0.0;
+    while start.elapsed().as_secs_f64() < seconds {
+        for _ in 0..100_000 {
+            m.step(0.05);
+            checksum += m.epsilon();
+        }
+        steps += 100_000;
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    let line = serde_json::json!({
+        "scene": "paper-2d", "model": "langevin", "dim": 2, "particles": 2000, "alpha": 0.9,
+        "steps": steps, "seconds": elapsed, "steps_per_second": steps as f64 / elapsed,
+        "checksum": checksum,
+    });
+    writeln!(out, "{line}")?;
+    Ok(())
+}
+
+fn bench_dsmc(seconds: f64, out: &mut impl Write) -> Result<()> {
+    let th = Prediction::new(0.9, Dim::Two)?;
+    let a = 6.32e-3;
+    let scenes = [
+        (
+            "paper-2d",
+            Dim::Two,
+            DsmcParams {
+                particles: 2000,
+                density: 0.02,
+                restitution: 0.9,
+                shear_rate: a,
+                anti_drag: 0.0,
+                temperature: steady_temperature(a, 0.02, th.a_s_grad)?,
+            },
+        ),
+        (
+            "dilute-3d",
+            Dim::Three,
+            DsmcParams {
+                particles: 4000,
+                density: 0.01 * 6.0 / std::f64::consts::PI,
+                restitution: 1.0,
+                shear_rate: 0.0,
+                anti_drag: 0.0,
+                temperature: 1.0,
+            },
+        ),
+    ];
+    for (name, dim, p) in scenes {
+        let mut m = Dsmc::new(dim, p, seeded(2))?;
+        // Warm start outside the timing: one collision per particle.
+        let mean_free_time = 1.0 / (p.density * 2.0 * 1.77 * p.temperature.sqrt());
+        m.advance_to(mean_free_time)?;
+        let (c0, e0) = (m.diagnostics().collisions, m.candidates());
+        let start = Instant::now();
+        let mut t = m.time();
+        while start.elapsed().as_secs_f64() < seconds {
+            t += 10.0 * mean_free_time;
+            m.advance_to(t)?;
+        }
+        let elapsed = start.elapsed().as_secs_f64();
+        let collisions = m.diagnostics().collisions - c0;
+        let candidates = m.candidates() - e0;
+        let line = serde_json::json!({
+            "scene": name, "model": "dsmc", "dim": dim.get(), "particles": p.particles,
+            "collisions": collisions, "events": candidates, "seconds": elapsed,
+            "collisions_per_second": collisions as f64 / elapsed,
+            "events_per_collision": candidates as f64 / collisions as f64,
+        });
+        writeln!(out, "{line}")?;
+    }
+    Ok(())
+}

@@ -1,0 +1,527 @@
+//! Direct simulation Monte Carlo of the homogeneous Boltzmann equation of inelastic hard
+//! disks or spheres, in the Lagrangian frame of the uniform shear flow.
+//!
+//! - Streaming: dV/dt = −a V_y x̂ + b V, exact between collisions: all particles follow the
+//!   same linear map, so velocities are stored at a common reference time and mapped lazily
+//!   (O(1) per collision). a is the shear rate; b ≥ 0 an optional anti-drag that keeps the
+//!   homogeneous cooling state steady in scaled variables (b = ζ/2).
+//! - Collisions: each pair collides at rate β_d σ^{d−1} |g| / V (β₂ = 2, β₃ = π), V = N/n, as
+//!   in a real gas of N particles: one simulated particle per real one, so the 1/N energy
+//!   fluctuations are those of the gas. Candidates arrive as a Poisson process with a majorant
+//!   rate, bounded over a short window; accepted with probability |g|/G: no time-step error.
+//! - The scattering direction σ̂ has density ∝ (ĝ·σ̂) on the forward hemisphere.
+//! - Initial state: Maxwellian, zero total momentum, scaled to the exact temperature.
+
+use crate::model::{Diagnostics, Model, ModelError, check_forward};
+use crate::theory::Dim;
+use rand::{Rng, RngExt};
+use rand_distr::{Distribution, Exp1, StandardNormal};
+use rand_pcg::Pcg64;
+use std::f64::consts::PI;
+
+/// A homogeneous scene for DSMC.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DsmcParams {
+    pub particles: usize,
+    /// Number density n (σ^{-d}).
+    pub density: f64,
+    pub restitution: f64,
+    /// Shear rate a ((T(0)/m)^{1/2}/σ).
+    pub shear_rate: f64,
+    /// Anti-drag rate b of dV/dt = b V (0 for the physical gas).
+    pub anti_drag: f64,
+    /// Initial temperature (Maxwellian, zero total momentum).
+    pub temperature: f64,
+}
+
+impl DsmcParams {
+    pub fn validate(&self) -> Result<(), ModelError> {
+        let bad = |m: String| Err(ModelError::InvalidScene(m));
+        if self.particles < 2 {
+            return bad(format!(
+                "DSMC needs at least 2 particles, got {}",
+                self.particles
+            ));
+        }
+        crate::theory::check_restitution(self.restitution)
+            .map_err(|e| ModelError::InvalidScene(e.to_string()))?;
+        for (what, v, positive) in [
+            ("density", self.density, true),
+            ("temperature", self.temperature, true),
+            ("shear rate", self.shear_rate, false),
+            ("anti-drag", self.anti_drag, false),
+        ] {
+            if !v.is_finite() || v < 0.0 || (positive && v == 0.0) {
+                return bad(format!(
+                    "{what} must be a finite number {} 0, got {v}",
+                    if positive { ">" } else { "≥" }
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One DSMC trajectory in dimension `D`.
+#[derive(Clone, Debug)]
+pub struct DsmcState<const D: usize> {
+    p: DsmcParams,
+    rng: Pcg64,
+    /// Velocities at the reference time `t_ref`.
+    v: Vec<[f64; D]>,
+    t: f64,
+    t_ref: f64,
+    window_end: f64,
+    /// Σ V_x², Σ V_x V_y, Σ V_y², Σ V_z² at the reference time.
+    sums: [f64; 4],
+    /// Largest |V| at the reference time, including velocities inserted since.
+    vmax: f64,
+    /// Majorant of |g| over the window.
+    gmax: f64,
+    /// β_d σ^{d−1}/V: pair collision rate per unit relative speed.
+    pair_rate: f64,
+    next_candidate: f64,
+    collisions: u64,
+    candidates: u64,
+    violations: u64,
+}
+
+impl<const D: usize> DsmcState<D> {
+    pub fn new(p: DsmcParams, mut rng: Pcg64) -> Result<Self, ModelError> {
+        assert!(D == 2 || D == 3, "DSMC is defined for d = 2 and 3");
+        p.validate()?;
+        let n = p.particles;
+        let sd = p.temperature.sqrt();
+        let mut v: Vec<[f64; D]> = (0..n)
+            .map(|_| {
+                std::array::from_fn(|_| sd * Distribution::<f64>::sample(&StandardNormal, &mut rng))
+            })
+            .collect();
+        let mut mean = [0.0; D];
+        for vi in &v {
+            for k in 0..D {
+                mean[k] += vi[k] / n as f64;
+            }
+        }
+        for vi in &mut v {
+            for k in 0..D {
+                vi[k] -= mean[k];
+            }
+        }
+        // Scale to the exact initial temperature: a finite sample's own temperature scatters
+        // by (2/(dN))^{1/2}, which would bias every comparison with the theory at t = 0.
+        let kinetic: f64 = v.iter().map(norm2).sum::<f64>() / (D * n) as f64;
+        let scale = (p.temperature / kinetic).sqrt();
+        v.iter_mut()
+            .for_each(|vi| vi.iter_mut().for_each(|c| *c *= scale));
+        let beta = if D == 2 { 2.0 } else { PI };
+        let volume = n as f64 / p.density;
+        let mut s = DsmcState {
+            p,
+            rng,
+            v,
+            t: 0.0,
+            t_ref: 0.0,
+            window_end: 0.0,
+            sums: [0.0; 4],
+            vmax: 0.0,
+            gmax: 0.0,
+            pair_rate: beta / volume,
+            next_candidate: 0.0,
+            collisions: 0,
+            candidates: 0,
+            violations: 0,
+        };
+        s.rebase();
+        Ok(s)
+    }
+
+    /// Maps all velocities to the current time, recomputes sums and the majorant, and opens
+    /// a new window; drift of the running sums is reset here.
+    fn rebase(&mut self) {
+        let tau = self.t - self.t_ref;
+        let (a, g) = (self.p.shear_rate, (self.p.anti_drag * tau).exp());
+        let mut mean = [0.0; D];
+        for vi in &mut self.v {
+            vi[0] = g * (vi[0] - a * tau * vi[1]);
+            for c in vi.iter_mut().skip(1) {
+                *c *= g;
+            }
+            (0..D).for_each(|k| mean[k] += vi[k]);
+        }
+        // Collisions conserve momentum, so the total is zero but for round-off; the anti-drag
+        // would amplify that round-off as e^{bt} until the gas moves as a block. Project it out.
+        let n = self.v.len() as f64;
+        mean.iter_mut().for_each(|m| *m /= n);
+        let mut sums = [0.0; 4];
+        let mut vmax2: f64 = 0.0;
+        for vi in &mut self.v {
+            (0..D).for_each(|k| vi[k] -= mean[k]);
+            add_sums(&mut sums, vi, 1.0);
+            vmax2 = vmax2.max(norm2(vi));
+        }
+        self.sums = sums;
+        self.t_ref = self.t;
+        self.vmax = vmax2.sqrt();
+        // Window: short enough that streaming grows speeds by at most 5%, and about one
+        // mean free time long so that a rebase (O(N)) costs about as much as N/2 collisions.
+        let temperature = (sums[0] + sums[2] + sums[3]) / (D as f64 * self.v.len() as f64);
+        let free_time =
+            1.0 / (self.pair_rate * self.v.len() as f64 * 1.77 * temperature.sqrt()).max(1e-300);
+        let growth = self.p.shear_rate.max(self.p.anti_drag);
+        let length = if growth > 0.0 {
+            free_time.min(0.05 / growth)
+        } else {
+            free_time
+        };
+        self.window_end = self.t + length;
+        self.update_majorant();
+        self.draw_candidate();
+    }
+
+    fn update_majorant(&mut self) {
+        let length = self.window_end - self.t_ref;
+        let growth = (self.p.anti_drag * length).exp() * (1.0 + self.p.shear_rate * length);
+        self.gmax = 2.0 * self.vmax * growth;
+    }
+
+    fn draw_candidate(&mut self) {
+        let n = self.v.len() as f64;
+        let rate = self.pair_rate * n * (n - 1.0) / 2.0 * self.gmax;
+        let wait: f64 = Exp1.sample(&mut self.rng);
+        self.next_candidate = self.t + wait / rate;
+    }
+
+    /// Velocity of particle i at the current time.
+    #[inline]
+    fn velocity(&self, i: usize) -> [f64; D] {
+        let tau = self.t - self.t_ref;
+        let g = if self.p.anti_drag == 0.0 {
+            1.0
+        } else {
+            (self.p.anti_drag * tau).exp()
+        };
+        let mut v = self.v[i];
+        v[0] -= self.p.shear_rate * tau * v[1];
+        v.iter_mut().for_each(|c| *c *= g);
+        v
+    }
+
+    /// Stores a current-time velocity back at the reference time.
+    #[inline]
+    fn store(&mut self, i: usize, v: [f64; D]) {
+        let tau = self.t - self.t_ref;
+        let ginv = if self.p.anti_drag == 0.0 {
+            1.0
+        } else {
+            (-self.p.anti_drag * tau).exp()
+        };
+        let mut r = v.map(|c| c * ginv);
+        r[0] += self.p.shear_rate * tau * r[1];
+        add_sums(&mut self.sums, &self.v[i], -1.0);
+        add_sums(&mut self.sums, &r, 1.0);
+        self.v[i] = r;
+        let speed = norm2(&r).sqrt();
+        if speed > self.vmax {
+            self.vmax = speed;
+            self.update_majorant();
+        }
+    }
+
+    fn candidate(&mut self) {
+        self.candidates += 1;
+        let n = self.v.len();
+        let i = self.rng.random_range(0..n);
+        let mut j = self.rng.random_range(0..n - 1);
+        if j >= i {
+            j += 1;
+        }
+        let (v1, v2) = (self.velocity(i), self.velocity(j));
+        let g: [f64; D] = std::array::from_fn(|k| v1[k] - v2[k]);
+        let speed = norm2(&g).sqrt();
+        if speed > self.gmax {
+            self.violations += 1;
+        }
+        if self.rng.random::<f64>() * self.gmax >= speed {
+            return;
+        }
+        let sigma = scattering_direction(&g, speed, &mut self.rng);
+        let gn: f64 = (0..D).map(|k| g[k] * sigma[k]).sum();
+        let kick = 0.5 * (1.0 + self.p.restitution) * gn;
+        let v1n: [f64; D] = std::array::from_fn(|k| v1[k] - kick * sigma[k]);
+        let v2n: [f64; D] = std::array::from_fn(|k| v2[k] + kick * sigma[k]);
+        self.store(i, v1n);
+        self.store(j, v2n);
+        self.collisions += 1;
+    }
+
+    /// Kinetic pressure tensor over density at the current time.
+    fn pressure(&self) -> [f64; 6] {
+        let tau = self.t - self.t_ref;
+        let a = self.p.shear_rate;
+        let g2 = (2.0 * self.p.anti_drag * tau).exp();
+        let n = self.v.len() as f64;
+        let [sxx, sxy, syy, szz] = self.sums;
+        [
+            g2 * (sxx - 2.0 * a * tau * sxy + a * a * tau * tau * syy) / n,
+            g2 * syy / n,
+            g2 * szz / n,
+            g2 * (sxy - a * tau * syy) / n,
+            0.0,
+            0.0,
+        ]
+    }
+
+    /// Collisions per particle so far.
+    pub fn collisions_per_particle(&self) -> f64 {
+        2.0 * self.collisions as f64 / self.v.len() as f64
+    }
+
+    pub fn candidates(&self) -> u64 {
+        self.candidates
+    }
+}
+
+#[inline]
+fn norm2<const D: usize>(v: &[f64; D]) -> f64 {
+    v.iter().map(|c| c * c).sum()
+}
+
+#[inline]
+fn add_sums<const D: usize>(s: &mut [f64; 4], v: &[f64; D], sign: f64) {
+    s[0] += sign * v[0] * v[0];
+    s[1] += sign * v[0] * v[1];
+    s[2] += sign * v[1] * v[1];
+    if D == 3 {
+        s[3] += sign * v[2] * v[2];
+    }
+}
+
+/// σ̂ on the hemisphere around ĝ with density ∝ ĝ·σ̂.
+fn scattering_direction<const D: usize>(g: &[f64; D], speed: f64, rng: &mut impl Rng) -> [f64; D] {
+    let gh: [f64; D] = std::array::from_fn(|k| g[k] / speed);
+    if D == 2 {
+        // sin θ uniform on (−1, 1).
+        let s: f64 = 2.0 * rng.random::<f64>() - 1.0;
+        let c = (1.0 - s * s).sqrt();
+        std::array::from_fn(|k| {
+            if k == 0 {
+                c * gh[0] - s * gh[1]
+            } else {
+                s * gh[0] + c * gh[1]
+            }
+        })
+    } else {
+        // cos²θ uniform on (0, 1), φ uniform; e1, e2 span the plane normal to ĝ.
+        let c = rng.random::<f64>().sqrt();
+        let s = (1.0 - c * c).sqrt();
+        let phi = 2.0 * PI * rng.random::<f64>();
+        let (sp, cp) = phi.sin_cos();
+        let helper = if gh[0].abs() < 0.9 {
+            [1.0, 0.0, 0.0]
+        } else {
+            [0.0, 1.0, 0.0]
+        };
+        let e1 = normalize(cross(&[gh[0], gh[1], gh[2]], &helper));
+        let e2 = cross(&[gh[0], gh[1], gh[2]], &e1);
+        std::array::from_fn(|k| c * gh[k] + s * (cp * e1[k] + sp * e2[k]))
+    }
+}
+
+fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+fn normalize(v: [f64; 3]) -> [f64; 3] {
+    let n = norm2(&v).sqrt();
+    v.map(|c| c / n)
+}
+
+impl<const D: usize> Model for DsmcState<D> {
+    fn time(&self) -> f64 {
+        self.t
+    }
+
+    fn advance_to(&mut self, target: f64) -> Result<(), ModelError> {
+        check_forward(self.t, target)?;
+        loop {
+            let next = self.next_candidate.min(self.window_end);
+            if next > target {
+                self.t = target;
+                break;
+            }
+            self.t = next;
+            if next == self.window_end {
+                self.rebase();
+            } else {
+                self.candidate();
+                self.draw_candidate();
+            }
+        }
+        let e = self.energy_per_particle();
+        if !e.is_finite() {
+            return Err(ModelError::NonFinite {
+                time: self.t,
+                what: "energy".into(),
+            });
+        }
+        if self.violations > 0 {
+            return Err(ModelError::Failed(format!(
+                "{} candidate pairs exceeded the majorant: the collision rate was biased",
+                self.violations
+            )));
+        }
+        Ok(())
+    }
+
+    fn energy_per_particle(&self) -> f64 {
+        let p = self.pressure();
+        0.5 * (p[0] + p[1] + p[2])
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        Diagnostics {
+            collisions: self.collisions,
+            events: self.candidates,
+            pressure_over_density: self.pressure(),
+            guards: vec![("majorant_violations".into(), self.violations)],
+        }
+    }
+}
+
+/// A DSMC trajectory of either dimension.
+#[derive(Clone, Debug)]
+pub enum Dsmc {
+    Two(DsmcState<2>),
+    Three(DsmcState<3>),
+}
+
+impl Dsmc {
+    pub fn new(dim: Dim, p: DsmcParams, rng: Pcg64) -> Result<Dsmc, ModelError> {
+        Ok(match dim {
+            Dim::Two => Dsmc::Two(DsmcState::new(p, rng)?),
+            Dim::Three => Dsmc::Three(DsmcState::new(p, rng)?),
+        })
+    }
+
+    pub fn candidates(&self) -> u64 {
+        match self {
+            Dsmc::Two(s) => s.candidates(),
+            Dsmc::Three(s) => s.candidates(),
+        }
+    }
+}
+
+macro_rules! dispatch {
+    ($self:ident, $s:ident => $e:expr) => {
+        match $self {
+            Dsmc::Two($s) => $e,
+            Dsmc::Three($s) => $e,
+        }
+    };
+}
+
+impl Model for Dsmc {
+    fn time(&self) -> f64 {
+        dispatch!(self, s => s.time())
+    }
+    fn advance_to(&mut self, t: f64) -> Result<(), ModelError> {
+        dispatch!(self, s => s.advance_to(t))
+    }
+    fn energy_per_particle(&self) -> f64 {
+        dispatch!(self, s => s.energy_per_particle())
+    }
+    fn diagnostics(&self) -> Diagnostics {
+        dispatch!(self, s => s.diagnostics())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::seeded;
+
+    fn params(alpha: f64, a: f64) -> DsmcParams {
+        DsmcParams {
+            particles: 500,
+            density: 0.02,
+            restitution: alpha,
+            shear_rate: a,
+            anti_drag: 0.0,
+            temperature: 1.0,
+        }
+    }
+
+    #[test]
+    fn elastic_conserves_energy_and_momentum_at_the_boltzmann_collision_rate() {
+        for d in [Dim::Two, Dim::Three] {
+            let mut m = Dsmc::new(d, params(1.0, 0.0), seeded(1)).unwrap();
+            let e0 = m.energy_per_particle();
+            let t = 2000.0;
+            m.advance_to(t).unwrap();
+            let (collisions, drift) = (
+                m.diagnostics().collisions as f64,
+                (m.energy_per_particle() - e0).abs() / e0,
+            );
+            // ⟨|g|⟩ = √2 ⟨|v|⟩ for a Maxwellian; each of N particles meets N−1 others in V.
+            let mean_g = match d {
+                Dim::Two => 2f64.sqrt() * (PI / 2.0).sqrt(),
+                Dim::Three => 2f64.sqrt() * (8.0 / PI).sqrt(),
+            };
+            let beta = if d == Dim::Two { 2.0 } else { PI };
+            let expected = 0.5 * 500.0 * (499.0 * 0.02 / 500.0) * beta * mean_g * t;
+            let sigma = expected.sqrt();
+            println!(
+                "d={d}: {collisions} collisions (Boltzmann {expected:.0} ± {sigma:.0}), energy drift {drift:.1e}"
+            );
+            assert!((collisions - expected).abs() < 3.0 * sigma);
+            assert!(drift < 1e-12);
+            if let Dsmc::Three(s) = &m {
+                let mom: Vec<f64> = (0..3)
+                    .map(|k| (0..500).map(|i| s.velocity(i)[k]).sum::<f64>())
+                    .collect();
+                assert!(mom.iter().all(|p| p.abs() < 1e-10), "{mom:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn running_sums_match_recomputation() {
+        let mut m = DsmcState::<2>::new(params(0.8, 0.01), seeded(2)).unwrap();
+        m.advance_to(37.3).unwrap();
+        let direct: f64 = (0..500).map(|i| norm2(&m.velocity(i))).sum::<f64>() / 1000.0;
+        assert!((direct - m.energy_per_particle()).abs() < 1e-12 * direct);
+    }
+
+    #[test]
+    fn scattering_is_forward_and_unit() {
+        let mut rng = seeded(5);
+        let g = [0.3, -1.2, 0.5];
+        let speed = norm2(&g).sqrt();
+        let mut mean_cos = 0.0;
+        for _ in 0..20000 {
+            let s = scattering_direction(&g, speed, &mut rng);
+            assert!((norm2(&s) - 1.0).abs() < 1e-12);
+            let c = (0..3).map(|k| s[k] * g[k]).sum::<f64>() / speed;
+            assert!(c >= 0.0);
+            mean_cos += c / 20000.0;
+        }
+        // density ∝ cos θ on the hemisphere: ⟨cos θ⟩ = 2/3 in d = 3.
+        assert!((mean_cos - 2.0 / 3.0).abs() < 0.01, "{mean_cos}");
+    }
+
+    #[test]
+    fn rejects_bad_scenes() {
+        let mut p = params(0.9, 0.0);
+        p.particles = 1;
+        assert!(DsmcState::<2>::new(p, seeded(0)).is_err());
+        let mut p = params(0.9, 0.0);
+        p.density = f64::NAN;
+        assert!(DsmcState::<2>::new(p, seeded(0)).is_err());
+        assert!(DsmcState::<2>::new(params(1.5, 0.0), seeded(0)).is_err());
+    }
+}
