@@ -10,6 +10,7 @@
 pub mod cli;
 pub mod dsmc;
 pub mod langevin;
+pub mod md;
 pub mod model;
 pub mod rng;
 pub mod stats;

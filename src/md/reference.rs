@@ -1,0 +1,548 @@
+//! The exact reference engine: every pair, every nearby Lees–Edwards image, O(N) per event.
+//!
+//! Predictions are exact within a horizon τ_h in which no pair can move by more than L/2
+//! relative to each other (τ_h (2 v_max + aL) = L/2); the nearest image ±1 in every
+//! direction then contains every possible collision partner. A global rescan re-predicts
+//! everything at the horizon, or at once when a collision produces a speed above v_max.
+
+use crate::model::{Diagnostics, Model, ModelError, check_forward};
+use rand::RngExt;
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64;
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+/// A scene for molecular dynamics.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MdParams {
+    pub particles: usize,
+    /// Number density n (σ^{-d}).
+    pub density: f64,
+    pub restitution: f64,
+    /// Shear rate a ((T(0)/m)^{1/2}/σ); 0 gives plain periodic boundaries.
+    pub shear_rate: f64,
+    /// Initial temperature (Maxwellian peculiar velocities, zero momentum, exact T).
+    pub temperature: f64,
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Kind {
+    /// Collision of i with the image (ky, mx, mz) of j.
+    Pair { j: u32, sj: u64, image: [i8; 3] },
+    /// Re-predict everything (horizon reached).
+    Rescan,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Event {
+    time: f64,
+    id: u64,
+    i: u32,
+    si: u64,
+    kind: Kind,
+}
+
+impl PartialEq for Event {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == Ordering::Equal
+    }
+}
+impl Eq for Event {}
+impl PartialOrd for Event {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Event {
+    /// Reversed, so that the max-heap pops the earliest event; ties by id keep it deterministic.
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.time.total_cmp(&self.time).then(o.id.cmp(&self.id))
+    }
+}
+
+/// One MD trajectory in dimension `D`.
+#[derive(Clone, Debug)]
+pub struct ReferenceMd<const D: usize> {
+    p: MdParams,
+    l: f64,
+    t: f64,
+    pos: Vec<[f64; D]>,
+    vel: Vec<[f64; D]>,
+    clock: Vec<f64>,
+    stamp: Vec<u64>,
+    scheduled: Vec<u64>,
+    heap: BinaryHeap<Event>,
+    next_id: u64,
+    /// Σ C², Σ C v_y, Σ v_y², Σ v_z² (see the module doc of `md`).
+    sums: [f64; 4],
+    vmax_bound: f64,
+    horizon_end: f64,
+    collisions: u64,
+    events: u64,
+    /// Energy dissipated in collisions, (1−α²)/4 (g·σ̂)² each.
+    dissipated: f64,
+}
+
+impl<const D: usize> ReferenceMd<D> {
+    pub fn new(p: MdParams, mut rng: Pcg64) -> Result<Self, ModelError> {
+        assert!(D == 2 || D == 3, "MD is defined for d = 2 and 3");
+        validate(&p)?;
+        let n = p.particles;
+        let l = (n as f64 / p.density).powf(1.0 / D as f64);
+        if l < 3.0 {
+            return Err(ModelError::InvalidScene(format!(
+                "box side {l:.2}σ is too small: use more particles"
+            )));
+        }
+        // Random sequential insertion; refuse densities it cannot reach quickly.
+        let mut pos: Vec<[f64; D]> = Vec::with_capacity(n);
+        let mut attempts = 0u64;
+        while pos.len() < n {
+            attempts += 1;
+            if attempts > 1000 * n as u64 {
+                return Err(ModelError::InvalidScene(format!(
+                    "could not place {n} non-overlapping particles at density {} by random insertion",
+                    p.density
+                )));
+            }
+            let r: [f64; D] = std::array::from_fn(|_| l * rng.random::<f64>());
+            if pos.iter().all(|q| min_image_distance2(&r, q, l) >= 1.0) {
+                pos.push(r);
+            }
+        }
+        let mut vel: Vec<[f64; D]> = (0..n)
+            .map(|_| {
+                std::array::from_fn(|_| Distribution::<f64>::sample(&StandardNormal, &mut rng))
+            })
+            .collect();
+        let mut mean = [0.0; D];
+        vel.iter()
+            .for_each(|v| (0..D).for_each(|k| mean[k] += v[k] / n as f64));
+        vel.iter_mut()
+            .for_each(|v| (0..D).for_each(|k| v[k] -= mean[k]));
+        let kinetic: f64 = vel.iter().map(norm2).sum::<f64>() / (D * n) as f64;
+        let scale = (p.temperature / kinetic).sqrt();
+        for (v, r) in vel.iter_mut().zip(&pos) {
+            v.iter_mut().for_each(|c| *c *= scale);
+            v[0] += p.shear_rate * r[1]; // the lab frame carries the shear profile
+        }
+        let mut md = ReferenceMd {
+            p,
+            l,
+            t: 0.0,
+            pos,
+            vel,
+            clock: vec![0.0; n],
+            stamp: vec![0; n],
+            scheduled: vec![u64::MAX; n],
+            heap: BinaryHeap::new(),
+            next_id: 0,
+            sums: [0.0; 4],
+            vmax_bound: 0.0,
+            horizon_end: 0.0,
+            collisions: 0,
+            events: 0,
+            dissipated: 0.0,
+        };
+        md.recompute_sums();
+        md.rescan();
+        Ok(md)
+    }
+
+    pub fn box_side(&self) -> f64 {
+        self.l
+    }
+
+    /// Image offset Δ(t) = aLt mod L.
+    fn offset(&self, t: f64) -> f64 {
+        (self.p.shear_rate * self.l * t).rem_euclid(self.l)
+    }
+
+    fn c_of(&self, i: usize) -> f64 {
+        let (v, r) = (&self.vel[i], &self.pos[i]);
+        v[0] - self.p.shear_rate * r[1] + self.p.shear_rate * v[1] * self.clock[i]
+    }
+
+    fn add_sums(&mut self, i: usize, sign: f64) {
+        let c = self.c_of(i);
+        let v = self.vel[i];
+        self.sums[0] += sign * c * c;
+        self.sums[1] += sign * c * v[1];
+        self.sums[2] += sign * v[1] * v[1];
+        if D == 3 {
+            self.sums[3] += sign * v[2] * v[2];
+        }
+    }
+
+    fn recompute_sums(&mut self) {
+        self.sums = [0.0; 4];
+        for i in 0..self.pos.len() {
+            self.add_sums(i, 1.0);
+        }
+    }
+
+    /// Moves particle i along its free flight to time t and wraps it into the box.
+    fn bring(&mut self, i: usize, t: f64) {
+        let dt = t - self.clock[i];
+        let (l, a) = (self.l, self.p.shear_rate);
+        let off = self.offset(t);
+        let (r, v) = (&mut self.pos[i], &mut self.vel[i]);
+        for k in 0..D {
+            r[k] += v[k] * dt;
+        }
+        if r[1] >= l {
+            r[1] -= l;
+            r[0] -= off;
+            v[0] -= a * l;
+        } else if r[1] < 0.0 {
+            r[1] += l;
+            r[0] += off;
+            v[0] += a * l;
+        }
+        r.iter_mut().for_each(|c| *c = c.rem_euclid(l));
+        self.clock[i] = t;
+    }
+
+    /// Relative position and velocity of i and the image `image` of j, both at time t.
+    fn relative(&self, i: usize, j: usize, t: f64, image: [i8; 3]) -> ([f64; D], [f64; D]) {
+        let (l, a) = (self.l, self.p.shear_rate);
+        let ky = image[0] as f64;
+        let off = self.offset(t);
+        let (ri, rj) = (&self.pos[i], &self.pos[j]);
+        let (vi, vj) = (&self.vel[i], &self.vel[j]);
+        let (di, dj) = (t - self.clock[i], t - self.clock[j]);
+        let mut r = [0.0; D];
+        let mut g = [0.0; D];
+        for k in 0..D {
+            r[k] = (ri[k] + vi[k] * di) - (rj[k] + vj[k] * dj);
+            g[k] = vi[k] - vj[k];
+        }
+        r[1] -= ky * l;
+        r[0] -= ky * off;
+        g[0] -= ky * a * l;
+        r[0] -= l * (r[0] / l).round() + image[1] as f64 * l;
+        if D == 3 {
+            r[2] -= l * (r[2] / l).round() + image[2] as f64 * l;
+        }
+        (r, g)
+    }
+
+    /// Earliest collision of i with any image of j after time t, as (time, image).
+    fn predict_pair(&self, i: usize, j: usize, t: f64) -> Option<(f64, [i8; 3])> {
+        let mut best: Option<(f64, [i8; 3])> = None;
+        let zs: &[i8] = if D == 3 { &[-1, 0, 1] } else { &[0] };
+        for ky in -1..=1i8 {
+            for mx in -1..=1i8 {
+                for &mz in zs {
+                    let image = [ky, mx, mz];
+                    let (r, g) = self.relative(i, j, t, image);
+                    if let Some(tau) = contact_time(&r, &g) {
+                        let when = t + tau;
+                        if best.is_none_or(|(b, _)| when < b) {
+                            best = Some((when, image));
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    fn push(&mut self, time: f64, i: usize, kind: Kind) -> u64 {
+        let id = self.next_id;
+        self.next_id += 1;
+        self.heap.push(Event {
+            time,
+            id,
+            i: i as u32,
+            si: self.stamp[i],
+            kind,
+        });
+        id
+    }
+
+    /// Schedules the earliest collision of i within the horizon.
+    fn predict(&mut self, i: usize) {
+        let t = self.t;
+        let mut best: Option<(f64, usize, [i8; 3])> = None;
+        for j in 0..self.pos.len() {
+            if j == i {
+                continue;
+            }
+            if let Some((when, image)) = self.predict_pair(i, j, t)
+                && when < self.horizon_end
+                && best.is_none_or(|(b, _, _)| when < b)
+            {
+                best = Some((when, j, image));
+            }
+        }
+        self.scheduled[i] = match best {
+            Some((when, j, image)) => {
+                let sj = self.stamp[j];
+                self.push(
+                    when,
+                    i,
+                    Kind::Pair {
+                        j: j as u32,
+                        sj,
+                        image,
+                    },
+                )
+            }
+            None => u64::MAX,
+        };
+    }
+
+    /// Invalidates every event and re-predicts all particles with a fresh horizon.
+    fn rescan(&mut self) {
+        self.heap.clear();
+        for i in 0..self.pos.len() {
+            let t = self.t;
+            self.bring(i, t);
+            self.stamp[i] += 1;
+        }
+        let vmax = self
+            .vel
+            .iter()
+            .zip(&self.pos)
+            .map(|(v, r)| peculiar_speed(v, r, self.p.shear_rate))
+            .fold(0.0, f64::max);
+        self.vmax_bound = 1.5 * vmax;
+        let horizon = 0.5 * self.l / (2.0 * self.vmax_bound + self.p.shear_rate * self.l);
+        self.horizon_end = self.t + horizon;
+        self.push(self.horizon_end, 0, Kind::Rescan);
+        for i in 0..self.pos.len() {
+            self.predict(i);
+        }
+    }
+
+    fn collide(&mut self, i: usize, j: usize, image: [i8; 3]) {
+        let t = self.t;
+        self.add_sums(i, -1.0);
+        self.add_sums(j, -1.0);
+        let (r, g) = self.relative(i, j, t, image);
+        let dist = norm2(&r).sqrt();
+        let n: [f64; D] = std::array::from_fn(|k| r[k] / dist);
+        let gn: f64 = (0..D).map(|k| g[k] * n[k]).sum();
+        let alpha = self.p.restitution;
+        let kick = 0.5 * (1.0 + alpha) * gn;
+        self.bring(i, t);
+        self.bring(j, t);
+        for (k, nk) in n.iter().enumerate() {
+            self.vel[i][k] -= kick * nk;
+            self.vel[j][k] += kick * nk;
+        }
+        self.dissipated += 0.25 * (1.0 - alpha * alpha) * gn * gn;
+        self.add_sums(i, 1.0);
+        self.add_sums(j, 1.0);
+        self.stamp[i] += 1;
+        self.stamp[j] += 1;
+        self.collisions += 1;
+        let a = self.p.shear_rate;
+        let fast = [i, j]
+            .iter()
+            .any(|&k| peculiar_speed(&self.vel[k], &self.pos[k], a) > self.vmax_bound);
+        if fast {
+            self.rescan();
+        } else {
+            self.predict(i);
+            self.predict(j);
+        }
+    }
+
+    /// Processes the next event if it happens no later than `target`.
+    fn step(&mut self, target: f64) -> bool {
+        let Some(&ev) = self.heap.peek() else {
+            return false;
+        };
+        if ev.time > target {
+            return false;
+        }
+        self.heap.pop();
+        self.events += 1;
+        let i = ev.i as usize;
+        match ev.kind {
+            Kind::Rescan => {
+                self.t = ev.time;
+                self.rescan();
+            }
+            Kind::Pair { j, sj, image } => {
+                let j = j as usize;
+                let (valid_i, valid_j) = (self.stamp[i] == ev.si, self.stamp[j] == sj);
+                if valid_i && valid_j {
+                    self.t = ev.time;
+                    self.collide(i, j, image);
+                } else if valid_i && self.scheduled[i] == ev.id {
+                    // i's partner changed course: i needs a new prediction.
+                    self.predict(i);
+                }
+            }
+        }
+        true
+    }
+
+    /// Smallest pair distance over σ at the current time (1 or more: no overlaps).
+    pub fn min_distance(&self) -> f64 {
+        let mut best = f64::INFINITY;
+        let n = self.pos.len();
+        for i in 0..n {
+            for j in i + 1..n {
+                for ky in -1..=1 {
+                    for mx in -1..=1 {
+                        let zs: &[i8] = if D == 3 { &[-1, 0, 1] } else { &[0] };
+                        for &mz in zs {
+                            let (r, _) = self.relative(i, j, self.t, [ky, mx, mz]);
+                            best = best.min(norm2(&r));
+                        }
+                    }
+                }
+            }
+        }
+        best.sqrt()
+    }
+
+    /// E/N recomputed from every particle (O(N)): the oracle of the O(1) sums.
+    pub fn energy_direct(&self) -> f64 {
+        let a = self.p.shear_rate;
+        let mut e = 0.0;
+        for i in 0..self.pos.len() {
+            let dt = self.t - self.clock[i];
+            let y = self.pos[i][1] + self.vel[i][1] * dt;
+            let v = self.vel[i];
+            let vx = v[0] - a * y;
+            e += 0.5 * (vx * vx + (1..D).map(|k| v[k] * v[k]).sum::<f64>());
+        }
+        e / self.pos.len() as f64
+    }
+
+    /// Total peculiar momentum per particle (zero but for round-off).
+    pub fn peculiar_momentum(&self) -> [f64; D] {
+        let a = self.p.shear_rate;
+        let mut m = [0.0; D];
+        for i in 0..self.pos.len() {
+            let y = self.pos[i][1] + self.vel[i][1] * (self.t - self.clock[i]);
+            // y may have left [0, L): the peculiar velocity is the same for either image.
+            m[0] += self.vel[i][0] - a * y;
+            (1..D).for_each(|k| m[k] += self.vel[i][k]);
+        }
+        m.map(|c| c / self.pos.len() as f64)
+    }
+
+    pub fn dissipated(&self) -> f64 {
+        self.dissipated
+    }
+}
+
+fn validate(p: &MdParams) -> Result<(), ModelError> {
+    let bad = |m: String| Err(ModelError::InvalidScene(m));
+    if p.particles < 2 {
+        return bad(format!(
+            "MD needs at least 2 particles, got {}",
+            p.particles
+        ));
+    }
+    crate::theory::check_restitution(p.restitution)
+        .map_err(|e| ModelError::InvalidScene(e.to_string()))?;
+    if !(p.density.is_finite() && p.density > 0.0) {
+        return bad(format!(
+            "density must be positive and finite, got {}",
+            p.density
+        ));
+    }
+    if !(p.temperature.is_finite() && p.temperature > 0.0) {
+        return bad(format!(
+            "temperature must be positive and finite, got {}",
+            p.temperature
+        ));
+    }
+    if !(p.shear_rate.is_finite() && p.shear_rate >= 0.0) {
+        return bad(format!(
+            "shear rate must be finite and ≥ 0, got {}",
+            p.shear_rate
+        ));
+    }
+    Ok(())
+}
+
+/// Time until |r + g τ| = 1 for an approaching pair, if they meet.
+#[inline]
+fn contact_time<const D: usize>(r: &[f64; D], g: &[f64; D]) -> Option<f64> {
+    let b: f64 = (0..D).map(|k| r[k] * g[k]).sum();
+    if b >= 0.0 {
+        return None;
+    }
+    let g2 = norm2(g);
+    let c = norm2(r) - 1.0;
+    let disc = b * b - g2 * c;
+    if disc <= 0.0 {
+        return None;
+    }
+    // Stable root; an overlap from round-off (c < 0) collides at once.
+    Some((c / (-b + disc.sqrt())).max(0.0))
+}
+
+fn peculiar_speed<const D: usize>(v: &[f64; D], r: &[f64; D], a: f64) -> f64 {
+    let mut u = *v;
+    u[0] -= a * r[1];
+    norm2(&u).sqrt()
+}
+
+#[inline]
+fn norm2<const D: usize>(v: &[f64; D]) -> f64 {
+    v.iter().map(|c| c * c).sum()
+}
+
+fn min_image_distance2<const D: usize>(a: &[f64; D], b: &[f64; D], l: f64) -> f64 {
+    (0..D)
+        .map(|k| {
+            let d = a[k] - b[k];
+            let d = d - l * (d / l).round();
+            d * d
+        })
+        .sum()
+}
+
+impl<const D: usize> Model for ReferenceMd<D> {
+    fn time(&self) -> f64 {
+        self.t
+    }
+
+    fn advance_to(&mut self, target: f64) -> Result<(), ModelError> {
+        check_forward(self.t, target)?;
+        while self.step(target) {}
+        self.t = target;
+        let e = self.energy_per_particle();
+        if !e.is_finite() {
+            return Err(ModelError::NonFinite {
+                time: self.t,
+                what: "energy".into(),
+            });
+        }
+        Ok(())
+    }
+
+    fn energy_per_particle(&self) -> f64 {
+        let (a, t) = (self.p.shear_rate, self.t);
+        let [cc, cv, vv, zz] = self.sums;
+        0.5 * (cc - 2.0 * a * t * cv + a * a * t * t * vv + vv + zz) / self.pos.len() as f64
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        let (a, t) = (self.p.shear_rate, self.t);
+        let [cc, cv, vv, zz] = self.sums;
+        let n = self.pos.len() as f64;
+        Diagnostics {
+            collisions: self.collisions,
+            events: self.events,
+            pressure_over_density: [
+                (cc - 2.0 * a * t * cv + a * a * t * t * vv) / n,
+                vv / n,
+                zz / n,
+                (cv - a * t * vv) / n,
+                0.0,
+                0.0,
+            ],
+            guards: Vec::new(),
+        }
+    }
+}
