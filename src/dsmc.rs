@@ -13,10 +13,10 @@
 //! - Initial state: Maxwellian, zero total momentum, scaled to the exact temperature.
 
 use crate::model::{Diagnostics, Model, ModelError, check_forward};
+use crate::rng::TrajectoryRng;
 use crate::theory::Dim;
 use rand::{Rng, RngExt};
 use rand_distr::{Distribution, Exp1, StandardNormal};
-use rand_pcg::Pcg64;
 use std::f64::consts::PI;
 
 /// A homogeneous scene for DSMC.
@@ -66,7 +66,7 @@ impl DsmcParams {
 #[derive(Clone, Debug)]
 pub struct DsmcState<const D: usize> {
     p: DsmcParams,
-    rng: Pcg64,
+    rng: TrajectoryRng,
     /// Velocities at the reference time `t_ref`.
     v: Vec<[f64; D]>,
     t: f64,
@@ -74,8 +74,10 @@ pub struct DsmcState<const D: usize> {
     window_end: f64,
     /// Σ V_x², Σ V_x V_y, Σ V_y², Σ V_z² at the reference time.
     sums: [f64; 4],
-    /// Largest |V| at the reference time, including velocities inserted since.
+    /// The two largest |V| at the reference time, including velocities inserted since
+    /// (a superset of the current speeds: still a bound).
     vmax: f64,
+    vsecond: f64,
     /// Majorant of |g| over the window.
     gmax: f64,
     /// β_d σ^{d−1}/V: pair collision rate per unit relative speed.
@@ -87,7 +89,7 @@ pub struct DsmcState<const D: usize> {
 }
 
 impl<const D: usize> DsmcState<D> {
-    pub fn new(p: DsmcParams, mut rng: Pcg64) -> Result<Self, ModelError> {
+    pub fn new(p: DsmcParams, mut rng: TrajectoryRng) -> Result<Self, ModelError> {
         assert!(D == 2 || D == 3, "DSMC is defined for d = 2 and 3");
         p.validate()?;
         let n = p.particles;
@@ -125,6 +127,7 @@ impl<const D: usize> DsmcState<D> {
             window_end: 0.0,
             sums: [0.0; 4],
             vmax: 0.0,
+            vsecond: 0.0,
             gmax: 0.0,
             pair_rate: beta / volume,
             next_candidate: 0.0,
@@ -154,16 +157,23 @@ impl<const D: usize> DsmcState<D> {
         let n = self.v.len() as f64;
         mean.iter_mut().for_each(|m| *m /= n);
         let mut sums = [0.0; 4];
-        let mut vmax2: f64 = 0.0;
+        let (mut first, mut second) = (0.0f64, 0.0f64);
         for vi in &mut self.v {
             (0..D).for_each(|k| vi[k] -= mean[k]);
             add_sums(&mut sums, vi, 1.0);
-            vmax2 = vmax2.max(norm2(vi));
+            let s2 = norm2(vi);
+            if s2 > first {
+                second = first;
+                first = s2;
+            } else if s2 > second {
+                second = s2;
+            }
         }
         self.sums = sums;
         self.t_ref = self.t;
-        self.vmax = vmax2.sqrt();
-        // Window: short enough that streaming grows speeds by at most 5%, and about one
+        self.vmax = first.sqrt();
+        self.vsecond = second.sqrt();
+        // Window: short enough that streaming grows speeds by at most 10%, and about one
         // mean free time long so that a rebase (O(N)) costs about as much as N/2 collisions.
         let temperature = (sums[0] + sums[2] + sums[3]) / (D as f64 * self.v.len() as f64);
         let free_time =
@@ -182,7 +192,8 @@ impl<const D: usize> DsmcState<D> {
     fn update_majorant(&mut self) {
         let length = self.window_end - self.t_ref;
         let growth = (self.p.anti_drag * length).exp() * (1.0 + self.p.shear_rate * length);
-        self.gmax = 2.0 * self.vmax * growth;
+        // |g_ij| ≤ |V_i| + |V_j| ≤ the sum of the two largest speeds.
+        self.gmax = (self.vmax + self.vsecond) * growth;
     }
 
     fn draw_candidate(&mut self) {
@@ -222,8 +233,13 @@ impl<const D: usize> DsmcState<D> {
         add_sums(&mut self.sums, &r, 1.0);
         self.v[i] = r;
         let speed = norm2(&r).sqrt();
-        if speed > self.vmax {
-            self.vmax = speed;
+        if speed > self.vsecond {
+            if speed > self.vmax {
+                self.vsecond = self.vmax;
+                self.vmax = speed;
+            } else {
+                self.vsecond = speed;
+            }
             self.update_majorant();
         }
     }
@@ -401,7 +417,7 @@ pub enum Dsmc {
 }
 
 impl Dsmc {
-    pub fn new(dim: Dim, p: DsmcParams, rng: Pcg64) -> Result<Dsmc, ModelError> {
+    pub fn new(dim: Dim, p: DsmcParams, rng: TrajectoryRng) -> Result<Dsmc, ModelError> {
         Ok(match dim {
             Dim::Two => Dsmc::Two(DsmcState::new(p, rng)?),
             Dim::Three => Dsmc::Three(DsmcState::new(p, rng)?),

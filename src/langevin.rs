@@ -11,10 +11,10 @@
 //! that rounds the top of C*(s)).
 
 use crate::model::{Diagnostics, Model, ModelError, TimeUnit, check_forward};
+use crate::rng::TrajectoryRng;
 use crate::theory::{Dim, Prediction};
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
-use rand_pcg::Pcg64;
 
 /// Coefficients of the Langevin equation for one (α, d, N).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -117,7 +117,7 @@ struct Transition {
 #[derive(Clone, Debug)]
 pub struct Langevin {
     params: LangevinParams,
-    rng: Pcg64,
+    rng: TrajectoryRng,
     s: f64,
     eps: f64,
     noise: f64,
@@ -127,7 +127,7 @@ pub struct Langevin {
 
 impl Langevin {
     /// Starts from a draw of the stationary distribution, so no warm-up is needed.
-    pub fn new(params: LangevinParams, mut rng: Pcg64) -> Langevin {
+    pub fn new(params: LangevinParams, mut rng: TrajectoryRng) -> Langevin {
         let [l11, l21, l22] = cholesky(params.stationary());
         let (z1, z2) = (normal(&mut rng), normal(&mut rng));
         Langevin {

@@ -2,10 +2,17 @@
 //!
 //! A trajectory's generator never depends on which worker or shard runs it, so results are
 //! identical whatever the number of workers. The three numbers are mixed by SplitMix64
-//! into the 128-bit state and stream of a PCG64 generator.
+//! into the 128-bit state of a PCG64 generator.
+//!
+//! The generator is PCG's 128-bit MCG variant (`Pcg64Mcg`): streams come from distinct
+//! hashed states, so the LCG's stream parameter is not needed, and the plain multiply is
+//! cheaper in the DSMC hot loop, which draws four numbers per candidate.
 
 use rand::SeedableRng;
-use rand_pcg::Pcg64;
+use rand_pcg::Pcg64Mcg;
+
+/// The generator every trajectory draws from.
+pub type TrajectoryRng = Pcg64Mcg;
 
 /// Identity of a trajectory's random stream.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -32,20 +39,18 @@ impl StreamId {
     }
 
     /// The generator of this trajectory.
-    pub fn rng(&self) -> Pcg64 {
+    pub fn rng(&self) -> TrajectoryRng {
         let a = splitmix64(self.master);
         let b = splitmix64(a ^ (self.scene as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93));
         let c = splitmix64(b ^ self.trajectory);
         let d = splitmix64(c ^ 0x5851_F42D_4C95_7F2D);
-        let state = ((a as u128) << 64) | c as u128;
-        let stream = ((b as u128) << 64) | d as u128;
-        Pcg64::new(state, stream)
+        TrajectoryRng::new(((c as u128) << 64) | d as u128)
     }
 }
 
 /// A generator for tests and benchmarks that need no scene identity.
-pub fn seeded(seed: u64) -> Pcg64 {
-    Pcg64::seed_from_u64(seed)
+pub fn seeded(seed: u64) -> TrajectoryRng {
+    TrajectoryRng::seed_from_u64(seed)
 }
 
 #[cfg(test)]

@@ -352,30 +352,35 @@ pub fn fit_decay(ens: &Ensemble, rule: WindowRule) -> Result<DecayFit, StatsErro
         )));
     }
     let s: Vec<f64> = (start..=end).map(|k| k as f64 * ens.interval).collect();
-    // σ(ln C*) = σ(C*)/C*.
-    let weights: Vec<f64> = (start..=end)
-        .map(|k| c[k].value / c[k].error.max(1e-300))
+    let solve_with =
+        |weights: &[f64], corr: &dyn Fn(usize) -> f64| -> Result<(f64, f64, f64), StatsError> {
+            let a = Mat::from_fn(points, 2, |i, j| {
+                weights[i] * if j == 0 { 1.0 } else { -s[i] }
+            });
+            let b = Mat::from_fn(points, 1, |i, _| {
+                let v = corr(start + i);
+                weights[i] * if v > 0.0 { v.ln() } else { f64::NAN }
+            });
+            let x = a.qr().solve_lstsq(&b);
+            let (c0, gamma) = (x[(0, 0)], x[(1, 0)]);
+            if !(gamma.is_finite() && c0.is_finite()) {
+                return Err(StatsError::Fit(
+                    "non-finite solution (a non-positive C* in the window)".into(),
+                ));
+            }
+            let chi2 = (0..points)
+                .map(|i| (b[(i, 0)] - weights[i] * (c0 - gamma * s[i])).powi(2))
+                .sum::<f64>();
+            Ok((gamma, c0, chi2))
+        };
+    // σ(ln C*) = σ(C*)/C*. Weights built from the measured C* favour points that fluctuate
+    // upwards and flatten the fit; so a first unweighted pass gives a smooth C*, and the
+    // weights use it instead.
+    let (gamma0, c00, _) = solve_with(&vec![1.0; points], &|k| c[k].value)?;
+    let weights: Vec<f64> = (0..points)
+        .map(|i| (c00 - gamma0 * s[i]).exp() / c[start + i].error.max(1e-300))
         .collect();
-    let solve = |corr: &dyn Fn(usize) -> f64| -> Result<(f64, f64), StatsError> {
-        let a = Mat::from_fn(points, 2, |i, j| {
-            weights[i] * if j == 0 { 1.0 } else { -s[i] }
-        });
-        let b = Mat::from_fn(points, 1, |i, _| {
-            let v = corr(start + i);
-            weights[i] * if v > 0.0 { v.ln() } else { f64::NAN }
-        });
-        let x = a.qr().solve_lstsq(&b);
-        let (c0, gamma) = (x[(0, 0)], x[(1, 0)]);
-        if !(gamma.is_finite() && c0.is_finite()) {
-            return Err(StatsError::Fit(
-                "non-finite solution (a non-positive C* in the window)".into(),
-            ));
-        }
-        let chi2 = (0..points)
-            .map(|i| (b[(i, 0)] - weights[i] * (c0 - gamma * s[i])).powi(2))
-            .sum::<f64>();
-        Ok((gamma, chi2))
-    };
+    let solve = |corr: &dyn Fn(usize) -> f64| solve_with(&weights, corr).map(|(g, _, x)| (g, x));
     let (gamma, chi2) = solve(&|k| c[k].value)?;
     let m = ens.jackknife_correlation.len() as f64;
     let mut rates = Vec::with_capacity(ens.jackknife_correlation.len());

@@ -6,9 +6,9 @@
 //! everything at the horizon, or at once when a collision produces a speed above v_max.
 
 use crate::model::{Diagnostics, Model, ModelError, check_forward};
+use crate::rng::TrajectoryRng;
 use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
-use rand_pcg::Pcg64;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
@@ -84,7 +84,7 @@ pub struct ReferenceMd<const D: usize> {
 }
 
 impl<const D: usize> ReferenceMd<D> {
-    pub fn new(p: MdParams, mut rng: Pcg64) -> Result<Self, ModelError> {
+    pub fn new(p: MdParams, mut rng: TrajectoryRng) -> Result<Self, ModelError> {
         assert!(D == 2 || D == 3, "MD is defined for d = 2 and 3");
         validate(&p)?;
         let n = p.particles;
