@@ -12,7 +12,7 @@
 //! - The scattering direction σ̂ has density ∝ (ĝ·σ̂) on the forward hemisphere.
 //! - Initial state: Maxwellian, zero total momentum, scaled to the exact temperature.
 
-use crate::model::{Diagnostics, Model, ModelError, check_forward};
+use crate::model::{Diagnostics, Model, ModelError, check_forward, check_scene};
 use crate::rng::TrajectoryRng;
 use crate::theory::Dim;
 use rand::{Rng, RngExt};
@@ -36,29 +36,17 @@ pub struct DsmcParams {
 
 impl DsmcParams {
     pub fn validate(&self) -> Result<(), ModelError> {
-        let bad = |m: String| Err(ModelError::InvalidScene(m));
-        if self.particles < 2 {
-            return bad(format!(
-                "DSMC needs at least 2 particles, got {}",
-                self.particles
-            ));
-        }
-        crate::theory::check_restitution(self.restitution)
-            .map_err(|e| ModelError::InvalidScene(e.to_string()))?;
-        for (what, v, positive) in [
-            ("density", self.density, true),
-            ("temperature", self.temperature, true),
-            ("shear rate", self.shear_rate, false),
-            ("anti-drag", self.anti_drag, false),
-        ] {
-            if !v.is_finite() || v < 0.0 || (positive && v == 0.0) {
-                return bad(format!(
-                    "{what} must be a finite number {} 0, got {v}",
-                    if positive { ">" } else { "≥" }
-                ));
-            }
-        }
-        Ok(())
+        check_scene(
+            "DSMC",
+            self.particles,
+            self.restitution,
+            &[
+                ("density", self.density, true),
+                ("temperature", self.temperature, true),
+                ("shear rate", self.shear_rate, false),
+                ("anti-drag", self.anti_drag, false),
+            ],
+        )
     }
 }
 

@@ -74,3 +74,29 @@ pub fn check_forward(now: f64, target: f64) -> Result<(), ModelError> {
         Err(ModelError::Backwards { now, target })
     }
 }
+
+/// Checks the parameters every particle model shares: at least two particles, α ∈ (0, 1],
+/// and each named number finite and > 0 (`positive`) or ≥ 0.
+pub fn check_scene(
+    model: &str,
+    particles: usize,
+    restitution: f64,
+    numbers: &[(&str, f64, bool)],
+) -> Result<(), ModelError> {
+    if particles < 2 {
+        return Err(ModelError::InvalidScene(format!(
+            "{model} needs at least 2 particles, got {particles}"
+        )));
+    }
+    crate::theory::check_restitution(restitution)
+        .map_err(|e| ModelError::InvalidScene(e.to_string()))?;
+    for &(what, v, positive) in numbers {
+        if !v.is_finite() || v < 0.0 || (positive && v == 0.0) {
+            let bound = if positive { ">" } else { "≥" };
+            return Err(ModelError::InvalidScene(format!(
+                "{what} must be a finite number {bound} 0, got {v}"
+            )));
+        }
+    }
+    Ok(())
+}

@@ -5,7 +5,7 @@
 //! direction then contains every possible collision partner. A global rescan re-predicts
 //! everything at the horizon, or at once when a collision produces a speed above v_max.
 
-use crate::model::{Diagnostics, Model, ModelError, check_forward};
+use crate::model::{Diagnostics, Model, ModelError, check_forward, check_scene};
 use crate::rng::TrajectoryRng;
 use rand::RngExt;
 use rand_distr::{Distribution, StandardNormal};
@@ -230,18 +230,12 @@ impl<const D: usize> ReferenceMd<D> {
     /// Earliest collision of i with any image of j after time t, as (time, image).
     fn predict_pair(&self, i: usize, j: usize, t: f64) -> Option<(f64, [i8; 3])> {
         let mut best: Option<(f64, [i8; 3])> = None;
-        let zs: &[i8] = if D == 3 { &[-1, 0, 1] } else { &[0] };
-        for ky in -1..=1i8 {
-            for mx in -1..=1i8 {
-                for &mz in zs {
-                    let image = [ky, mx, mz];
-                    let (r, g) = self.relative(i, j, t, image);
-                    if let Some(tau) = contact_time(&r, &g) {
-                        let when = t + tau;
-                        if best.is_none_or(|(b, _)| when < b) {
-                            best = Some((when, image));
-                        }
-                    }
+        for image in images::<D>() {
+            let (r, g) = self.relative(i, j, t, image);
+            if let Some(tau) = contact_time(&r, &g) {
+                let when = t + tau;
+                if best.is_none_or(|(b, _)| when < b) {
+                    best = Some((when, image));
                 }
             }
         }
@@ -387,14 +381,9 @@ impl<const D: usize> ReferenceMd<D> {
         let n = self.pos.len();
         for i in 0..n {
             for j in i + 1..n {
-                for ky in -1..=1 {
-                    for mx in -1..=1 {
-                        let zs: &[i8] = if D == 3 { &[-1, 0, 1] } else { &[0] };
-                        for &mz in zs {
-                            let (r, _) = self.relative(i, j, self.t, [ky, mx, mz]);
-                            best = best.min(norm2(&r));
-                        }
-                    }
+                for image in images::<D>() {
+                    let (r, _) = self.relative(i, j, self.t, image);
+                    best = best.min(norm2(&r));
                 }
             }
         }
@@ -434,34 +423,24 @@ impl<const D: usize> ReferenceMd<D> {
 }
 
 fn validate(p: &MdParams) -> Result<(), ModelError> {
-    let bad = |m: String| Err(ModelError::InvalidScene(m));
-    if p.particles < 2 {
-        return bad(format!(
-            "MD needs at least 2 particles, got {}",
-            p.particles
-        ));
-    }
-    crate::theory::check_restitution(p.restitution)
-        .map_err(|e| ModelError::InvalidScene(e.to_string()))?;
-    if !(p.density.is_finite() && p.density > 0.0) {
-        return bad(format!(
-            "density must be positive and finite, got {}",
-            p.density
-        ));
-    }
-    if !(p.temperature.is_finite() && p.temperature > 0.0) {
-        return bad(format!(
-            "temperature must be positive and finite, got {}",
-            p.temperature
-        ));
-    }
-    if !(p.shear_rate.is_finite() && p.shear_rate >= 0.0) {
-        return bad(format!(
-            "shear rate must be finite and ≥ 0, got {}",
-            p.shear_rate
-        ));
-    }
-    Ok(())
+    check_scene(
+        "MD",
+        p.particles,
+        p.restitution,
+        &[
+            ("density", p.density, true),
+            ("temperature", p.temperature, true),
+            ("shear rate", p.shear_rate, false),
+        ],
+    )
+}
+
+/// The images (ky, mx, mz) of a partner that can hold its nearest copy: ±1 box in y (with the
+/// Lees–Edwards offset), ±1 around the minimum image in x and, in d = 3, in z.
+fn images<const D: usize>() -> impl Iterator<Item = [i8; 3]> {
+    let zs: &'static [i8] = if D == 3 { &[-1, 0, 1] } else { &[0] };
+    (-1..=1i8)
+        .flat_map(move |ky| (-1..=1i8).flat_map(move |mx| zs.iter().map(move |&mz| [ky, mx, mz])))
 }
 
 /// Time until |r + g τ| = 1 for an approaching pair, if they meet.

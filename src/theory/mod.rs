@@ -285,7 +285,7 @@ pub struct Prediction {
     pub p_xx: f64,
     #[serde(rename = "P_yy")]
     pub p_yy: f64,
-    /// P_zz/p; equals P_yy/p in d = 3, absent (NaN-free: equal to P_yy) never used in d = 2.
+    /// P_zz/p (= P_yy/p in Grad's closure); only in d = 3.
     #[serde(rename = "P_zz", skip_serializing_if = "Option::is_none")]
     pub p_zz: Option<f64>,
     #[serde(rename = "P_xy")]
