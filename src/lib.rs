@@ -3,15 +3,28 @@
 //! Data flows one way, and the modules follow it, low to high; nothing depends upward:
 //!
 //! - [`theory`]: the paper's predictions (Brey, García de Soria, Maynar), pure functions of (α, d).
+//! - [`config`] → [`scene`]: a TOML run configuration expanded into resolved scenes.
+//! - [`model`]: the trait of [`md`], [`dsmc`] and [`langevin`], seeded by [`rng`].
+//! - [`trajectory`]: one trajectory from seed to energy samples.
+//! - [`stats`]: mergeable per-trajectory statistics, jackknife errors, decay fits.
+//! - [`results`]: partials, summary.json and CSVs.
+//! - [`ipc`]: the iceoryx2 transport (knows nothing of physics); [`runner`]: coordinator,
+//!   workers and aggregator on top of it (knows nothing of any one model).
 //! - [`cli`]: the `usf` command line: clap arguments, validated plans, output formatting.
 //!
 //! The binary `bin/usf.rs` only maps [`cli::run`] to an exit code.
 
 pub mod cli;
+pub mod config;
 pub mod dsmc;
+pub mod ipc;
 pub mod langevin;
 pub mod md;
 pub mod model;
+pub mod results;
 pub mod rng;
+pub mod runner;
+pub mod scene;
 pub mod stats;
 pub mod theory;
+pub mod trajectory;

@@ -2,11 +2,15 @@
 //! then a validated plan per subcommand that the rest of the program consumes.
 //!
 //! - [`bench`]: `usf bench`, throughput of each model on fixed scenes.
+//! - [`run`]: `usf run`, the ensemble runner, and the hidden `usf worker`.
+//! - [`monitor`]: `usf monitor`, live view of running runs.
 //! - [`range`]: value lists such as `0.70:0.99:0.01`.
 //! - [`theory`]: `usf theory`, the paper's predictions as a table, TSV or JSON.
 
 pub mod bench;
+pub mod monitor;
 pub mod range;
+pub mod run;
 pub mod theory;
 
 use clap::{Parser, Subcommand};
@@ -27,6 +31,13 @@ pub enum Command {
     Theory(theory::TheoryArgs),
     /// Throughput of a model on fixed scenes, one JSON line per scene.
     Bench(bench::BenchArgs),
+    /// Run an ensemble: workers, live aggregation, results in OUT/NAME/.
+    Run(run::RunArgs),
+    /// Attach to running ensembles and show their progress.
+    Monitor(monitor::MonitorArgs),
+    /// A worker process of `usf run` (started by the coordinator).
+    #[command(hide = true)]
+    Worker(run::WorkerArgs),
 }
 
 /// Parses the arguments and runs the subcommand. Help and version requests succeed.
@@ -47,6 +58,9 @@ where
     match cli.command {
         Command::Theory(args) => theory::run(&args.plan()?, &mut out)?,
         Command::Bench(args) => bench::run(&args, &mut out)?,
+        Command::Run(args) => run::run(&args)?,
+        Command::Monitor(args) => monitor::run(&args, &mut out)?,
+        Command::Worker(args) => run::worker(&args)?,
     }
     Ok(ExitCode::SUCCESS)
 }

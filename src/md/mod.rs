@@ -13,3 +13,48 @@
 //! (constant in free flight), Σ V_x² = Σ C² − 2at Σ C v_y + a²t² Σ v_y².
 
 pub mod reference;
+
+use crate::model::{Diagnostics, Model, ModelError};
+use crate::rng::TrajectoryRng;
+use crate::theory::Dim;
+pub use reference::{MdParams, ReferenceMd};
+
+/// An MD trajectory of either dimension.
+#[derive(Clone, Debug)]
+pub enum Md {
+    Two(ReferenceMd<2>),
+    Three(ReferenceMd<3>),
+}
+
+impl Md {
+    pub fn new(dim: Dim, p: MdParams, rng: TrajectoryRng) -> Result<Md, ModelError> {
+        Ok(match dim {
+            Dim::Two => Md::Two(ReferenceMd::new(p, rng)?),
+            Dim::Three => Md::Three(ReferenceMd::new(p, rng)?),
+        })
+    }
+}
+
+macro_rules! dispatch {
+    ($self:ident, $s:ident => $e:expr) => {
+        match $self {
+            Md::Two($s) => $e,
+            Md::Three($s) => $e,
+        }
+    };
+}
+
+impl Model for Md {
+    fn time(&self) -> f64 {
+        dispatch!(self, s => s.time())
+    }
+    fn advance_to(&mut self, t: f64) -> Result<(), ModelError> {
+        dispatch!(self, s => s.advance_to(t))
+    }
+    fn energy_per_particle(&self) -> f64 {
+        dispatch!(self, s => s.energy_per_particle())
+    }
+    fn diagnostics(&self) -> Diagnostics {
+        dispatch!(self, s => s.diagnostics())
+    }
+}

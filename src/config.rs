@@ -1,0 +1,324 @@
+//! Run configuration files (TOML): a name, a master seed, scene defaults, and a list of
+//! scenes in which `alpha` may be a list — each value becomes one scene of the sweep.
+//! Unknown keys are rejected; every key and its unit is documented in `configs/`.
+
+use crate::scene::{ModelKind, Scene, collisions_per_unit_s};
+use crate::theory::{self, Dim, Prediction};
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// A whole run as written in its file.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    pub name: String,
+    pub seed: u64,
+    #[serde(default)]
+    pub defaults: SceneSpec,
+    #[serde(default, rename = "scene")]
+    pub scenes: Vec<SceneSpec>,
+}
+
+/// `alpha = 0.9` or `alpha = [0.9, 0.8]`.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(untagged)]
+pub enum OneOrMany {
+    One(f64),
+    Many(Vec<f64>),
+}
+
+/// Keys of a scene; each falls back to `[defaults]`, then to the built-in default.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneSpec {
+    pub model: Option<ModelKind>,
+    pub dim: Option<u32>,
+    pub particles: Option<u64>,
+    pub density: Option<f64>,
+    pub alpha: Option<OneOrMany>,
+    pub shear_rate: Option<f64>,
+    pub steady_temperature: Option<f64>,
+    pub initial_temperature: Option<f64>,
+    pub trajectories: Option<u64>,
+    pub warmup: Option<f64>,
+    pub measure: Option<f64>,
+    pub sample_every: Option<f64>,
+    pub max_lag: Option<f64>,
+}
+
+impl SceneSpec {
+    fn or(&self, d: &SceneSpec) -> SceneSpec {
+        SceneSpec {
+            model: self.model.or(d.model),
+            dim: self.dim.or(d.dim),
+            particles: self.particles.or(d.particles),
+            density: self.density.or(d.density),
+            alpha: self.alpha.clone().or_else(|| d.alpha.clone()),
+            // The two ways of giving the shear belong together: a scene that names one
+            // does not inherit the other.
+            shear_rate: if self.steady_temperature.is_some() {
+                self.shear_rate
+            } else {
+                self.shear_rate.or(d.shear_rate)
+            },
+            steady_temperature: if self.shear_rate.is_some() {
+                self.steady_temperature
+            } else {
+                self.steady_temperature.or(d.steady_temperature)
+            },
+            initial_temperature: self.initial_temperature.or(d.initial_temperature),
+            trajectories: self.trajectories.or(d.trajectories),
+            warmup: self.warmup.or(d.warmup),
+            measure: self.measure.or(d.measure),
+            sample_every: self.sample_every.or(d.sample_every),
+            max_lag: self.max_lag.or(d.max_lag),
+        }
+    }
+}
+
+/// The paper's scene (Fig. 1–3): the built-in defaults.
+pub const PAPER_PARTICLES: u64 = 2000;
+pub const PAPER_DENSITY: f64 = 0.02;
+pub const PAPER_SHEAR_RATE: f64 = 6.32e-3;
+
+impl RunConfig {
+    pub fn from_file(path: &Path) -> Result<RunConfig> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config {}", path.display()))?;
+        RunConfig::from_toml(&text).with_context(|| format!("in config {}", path.display()))
+    }
+
+    pub fn from_toml(text: &str) -> Result<RunConfig> {
+        let c: RunConfig = toml::from_str(text).map_err(|e| anyhow::anyhow!("{e}"))?;
+        if c.name.is_empty()
+            || !c
+                .name
+                .chars()
+                .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
+        {
+            bail!(
+                "name {:?} must be non-empty letters, digits, '-' or '_' (it names the results folder)",
+                c.name
+            );
+        }
+        Ok(c)
+    }
+
+    /// Expands the sweep into scenes, validating every one.
+    pub fn scenes(&self) -> Result<Vec<Scene>> {
+        let specs = if self.scenes.is_empty() {
+            vec![SceneSpec::default()]
+        } else {
+            self.scenes.clone()
+        };
+        let mut out = Vec::new();
+        for (k, spec) in specs.iter().enumerate() {
+            let spec = spec.or(&self.defaults);
+            let alphas = match &spec.alpha {
+                None => vec![0.9],
+                Some(OneOrMany::One(a)) => vec![*a],
+                Some(OneOrMany::Many(v)) if v.is_empty() => {
+                    bail!("scene {}: alpha is an empty list", k + 1)
+                }
+                Some(OneOrMany::Many(v)) => v.clone(),
+            };
+            for alpha in alphas {
+                let index = out.len() as u32;
+                let scene = resolve(&spec, alpha, index)
+                    .with_context(|| format!("scene {} (α = {alpha})", k + 1))?;
+                out.push(scene);
+            }
+        }
+        Ok(out)
+    }
+}
+
+fn positive(what: &str, v: f64) -> Result<f64> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        bail!("{what} must be a finite number > 0, got {v}")
+    }
+}
+
+fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
+    let model = spec.model.unwrap_or(ModelKind::Md);
+    let dim = Dim::new(spec.dim.unwrap_or(2))?;
+    theory::check_restitution(alpha)?;
+    let prediction = Prediction::new(alpha, dim)?;
+    let particles = spec.particles.unwrap_or(PAPER_PARTICLES);
+    if particles < 2 {
+        bail!("particles must be at least 2, got {particles}");
+    }
+    let density = positive("density", spec.density.unwrap_or(PAPER_DENSITY))?;
+    let (shear_rate, reference_temperature) = match (spec.shear_rate, spec.steady_temperature) {
+        (Some(_), Some(_)) => bail!("give shear_rate or steady_temperature, not both"),
+        (_, Some(t)) => {
+            let t = positive("steady_temperature", t)?;
+            if alpha == 1.0 {
+                bail!("an elastic gas has no steady sheared state: steady_temperature needs α < 1");
+            }
+            (
+                crate::scene::Scene::shear_for_temperature(dim, alpha, density, t),
+                t,
+            )
+        }
+        (a, None) => {
+            let a = a.unwrap_or(PAPER_SHEAR_RATE);
+            if !(a.is_finite() && a >= 0.0) {
+                bail!("shear_rate must be a finite number ≥ 0, got {a}");
+            }
+            if a > 0.0 && alpha == 1.0 {
+                bail!("an elastic gas under shear heats up forever: no steady state at α = 1");
+            }
+            if a == 0.0 && alpha < 1.0 && model != ModelKind::Langevin {
+                bail!(
+                    "with shear_rate = 0 an inelastic gas cools forever (no steady state to sample); \
+                     shear it, or use α = 1"
+                );
+            }
+            let t = if a > 0.0 {
+                theory::steady_temperature(a, density, prediction.a_s_grad)?
+            } else {
+                spec.initial_temperature.unwrap_or(1.0)
+            };
+            (a, t)
+        }
+    };
+    let reference_temperature = if model == ModelKind::Langevin {
+        1.0
+    } else {
+        reference_temperature
+    };
+    if model == ModelKind::Langevin && alpha == 1.0 {
+        bail!("the Langevin model needs α < 1 (its relaxation rate ζ̄0 vanishes at α = 1)");
+    }
+    let initial_temperature = positive(
+        "initial_temperature",
+        spec.initial_temperature.unwrap_or(reference_temperature),
+    )?;
+    let trajectories = spec.trajectories.unwrap_or(8);
+    if trajectories < 2 {
+        bail!("trajectories must be at least 2 (error bars come from their spread)");
+    }
+    // Correlation time ~ 1/ζ̄0 in s (at α = 1 the energy of an isolated gas is constant,
+    // and its correlation time is the collision time).
+    let tau = if prediction.zeta0_bar > 0.0 {
+        1.0 / prediction.zeta0_bar
+    } else {
+        1.0
+    };
+    let warmup = spec.warmup.unwrap_or(50.0);
+    if !(warmup.is_finite() && warmup >= 0.0) {
+        bail!("warmup must be a finite number ≥ 0 collisions per particle, got {warmup}");
+    }
+    let sample_every = positive("sample_every", spec.sample_every.unwrap_or(tau / 20.0))?;
+    let max_lag = positive("max_lag", spec.max_lag.unwrap_or(6.0 * tau))?;
+    let nu = collisions_per_unit_s(dim);
+    let measure = positive("measure", spec.measure.unwrap_or(400.0 * tau * nu).max(0.0))?;
+    let measure_s = measure / nu;
+    if measure_s < 2.0 * max_lag {
+        bail!(
+            "measure = {measure} collisions per particle ({measure_s:.3} s) is shorter than twice \
+             max_lag = {max_lag} s: the correlation at long lags would rest on almost nothing"
+        );
+    }
+    let lags = (max_lag / sample_every).ceil() as usize;
+    if lags > 100_000 {
+        bail!("max_lag / sample_every = {lags} lags: raise sample_every or lower max_lag");
+    }
+    Ok(Scene {
+        index,
+        model,
+        dim,
+        particles,
+        density,
+        alpha,
+        shear_rate,
+        initial_temperature,
+        reference_temperature,
+        trajectories,
+        warmup,
+        measure,
+        sample_every,
+        lags,
+    })
+}
+
+/// FNV-1a over the canonical JSON of (seed, scenes): names a run's physics, so partials
+/// of different configurations are never merged.
+pub fn config_hash(seed: u64, scenes: &[Scene]) -> u64 {
+    let text = serde_json::to_string(&(seed, scenes)).expect("scenes serialize");
+    text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sweep_expands_in_order_and_defaults_apply() {
+        let c = RunConfig::from_toml(
+            r#"
+            name = "t"
+            seed = 1
+            [defaults]
+            model = "langevin"
+            trajectories = 4
+            [[scene]]
+            alpha = [0.9, 0.7]
+            [[scene]]
+            model = "dsmc"
+            alpha = 0.8
+            steady_temperature = 1.0
+            "#,
+        )
+        .unwrap();
+        let s = c.scenes().unwrap();
+        assert_eq!(s.len(), 3);
+        assert_eq!((s[0].alpha, s[1].alpha, s[2].alpha), (0.9, 0.7, 0.8));
+        assert_eq!(s[2].index, 2);
+        assert_eq!(s[2].model, ModelKind::Dsmc);
+        assert!((s[2].reference_temperature - 1.0).abs() < 1e-12);
+        assert!(s.iter().all(|s| s.trajectories == 4));
+    }
+
+    #[test]
+    fn bad_configs_are_refused_with_reasons() {
+        for (text, needle) in [
+            ("name = \"t\"\nseed = 1\ncolour = 3", "unknown field"),
+            ("name = \"t\"\nseed = 1\n[[scene]]\nalpha = 1.5", "α"),
+            (
+                "name = \"t\"\nseed = 1\n[[scene]]\nshear_rate = 0.0\nalpha = 0.9",
+                "cools forever",
+            ),
+            ("name = \"a b\"\nseed = 1", "name"),
+            (
+                "name = \"t\"\nseed = 1\n[[scene]]\ntrajectories = 1",
+                "at least 2",
+            ),
+            (
+                "name = \"t\"\nseed = 1\n[[scene]]\nmeasure = 10.0\nmax_lag = 100.0",
+                "shorter than twice",
+            ),
+        ] {
+            let err = RunConfig::from_toml(text)
+                .and_then(|c| c.scenes())
+                .expect_err(text);
+            let msg = format!("{err:#}");
+            assert!(msg.contains(needle), "{text}: {msg}");
+        }
+    }
+
+    #[test]
+    fn hash_changes_with_the_physics() {
+        let c = RunConfig::from_toml("name = \"t\"\nseed = 1").unwrap();
+        let s = c.scenes().unwrap();
+        let h = config_hash(1, &s);
+        assert_eq!(h, config_hash(1, &s));
+        assert_ne!(h, config_hash(2, &s));
+    }
+}

@@ -1,0 +1,370 @@
+//! The transport between the processes of a run, over iceoryx2 shared memory. It moves
+//! fixed-size `#[repr(C)]` records and byte snapshots and knows nothing of what they mean.
+//!
+//! Three kinds of channel, all scoped to one run:
+//! - a *stream* (publish–subscribe, lossless): many senders, one receiver. A full buffer
+//!   makes the sender wait (it sleeps, it never overwrites), and every send wakes the
+//!   receiver through an event service, so nobody spins;
+//! - a *signal* (event): a one-way doorbell, used to acknowledge records;
+//! - a *snapshot* board (publish–subscribe, lossy, history 1): the latest state for any
+//!   number of readers that come and go without slowing the writer.
+//!
+//! Each run gets its own iceoryx2 `Config` (prefix and root path from the run id): runs,
+//! their node lists and their clean-up never meet, not even parallel test processes.
+
+use anyhow::{Context, Result, anyhow, bail};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+use iceoryx2::sample_mut::SampleMut;
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+
+/// How long a sender waits for its receiver to appear before giving up.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(20);
+
+/// Where a run's shared-memory bookkeeping lives.
+pub fn root_path(run: &str) -> String {
+    format!("/tmp/usf-iceoryx2/{run}/")
+}
+
+/// A process's membership in one run.
+pub struct Bus {
+    node: Node<ipc::Service>,
+    run: String,
+}
+
+impl Bus {
+    /// Joins run `run` (letters, digits, `-` and `_` only).
+    pub fn join(run: &str) -> Result<Bus> {
+        if run.is_empty()
+            || !run
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+        {
+            bail!("run id {run:?} must be letters, digits, '-' or '_'");
+        }
+        set_log_level_from_env_or(LogLevel::Error);
+        let mut config = Config::default();
+        config.global.prefix = FileName::new(format!("usf_{run}_").as_bytes())
+            .map_err(|e| anyhow!("run id {run:?} is not a valid file name prefix: {e:?}"))?;
+        config.global.set_root_path(
+            &Path::new(root_path(run).as_bytes())
+                .map_err(|e| anyhow!("bad iceoryx2 root path: {e:?}"))?,
+        );
+        let node = NodeBuilder::new()
+            .config(&config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| anyhow!("cannot create the iceoryx2 node of run {run}: {e:?}"))?;
+        Ok(Bus {
+            node,
+            run: run.to_string(),
+        })
+    }
+
+    fn name(&self, what: &str) -> Result<ServiceName> {
+        let name = format!("usf/{}/{what}", self.run);
+        ServiceName::new(&name).map_err(|e| anyhow!("bad service name {name}: {e:?}"))
+    }
+
+    /// The receiving end of a lossless stream (create it before any sender exists).
+    pub fn stream_receiver<T: Debug + ZeroCopySend + 'static>(
+        &self,
+        what: &str,
+        max_senders: usize,
+        buffer: usize,
+    ) -> Result<StreamReceiver<T>> {
+        // The listener first: a wake-up sent between subscriber and listener creation would
+        // otherwise be lost.
+        let listener = self.signal_listener(&format!("{what}/wake"))?;
+        let service = self
+            .node
+            .service_builder(&self.name(what)?)
+            .publish_subscribe::<T>()
+            .enable_safe_overflow(false)
+            .subscriber_max_buffer_size(buffer)
+            .history_size(0)
+            .max_subscribers(1)
+            .max_publishers(max_senders)
+            .max_nodes(max_senders + 8)
+            .create()
+            .map_err(|e| anyhow!("cannot create stream {what}: {e:?}"))?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(buffer)
+            .create()
+            .map_err(|e| anyhow!("cannot subscribe to stream {what}: {e:?}"))?;
+        Ok(StreamReceiver {
+            listener,
+            subscriber,
+        })
+    }
+
+    /// A sending end of a lossless stream; waits until the receiver is connected.
+    pub fn stream_sender<T: Debug + ZeroCopySend + 'static>(
+        &self,
+        what: &str,
+    ) -> Result<StreamSender<T>> {
+        let service = self
+            .node
+            .service_builder(&self.name(what)?)
+            .publish_subscribe::<T>()
+            .open()
+            .map_err(|e| anyhow!("cannot open stream {what} (is the run alive?): {e:?}"))?;
+        let publisher = service
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|e| anyhow!("cannot publish on stream {what}: {e:?}"))?;
+        let start = Instant::now();
+        // A sample sent before the subscriber's side of the connection exists is dropped
+        // with Ok(0): connect first.
+        while service.dynamic_config().number_of_subscribers() == 0 {
+            if start.elapsed() > CONNECT_TIMEOUT {
+                bail!("stream {what} has no receiver after {CONNECT_TIMEOUT:?}");
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        publisher
+            .update_connections()
+            .map_err(|e| anyhow!("cannot connect to stream {what}: {e:?}"))?;
+        let wake = self.signal_notifier(&format!("{what}/wake"))?;
+        Ok(StreamSender {
+            publisher,
+            wake,
+            what: what.to_string(),
+        })
+    }
+
+    /// The listening end of a signal.
+    pub fn signal_listener(&self, what: &str) -> Result<SignalListener> {
+        let service = self
+            .node
+            .service_builder(&self.name(what)?)
+            .event()
+            .open_or_create()
+            .map_err(|e| anyhow!("cannot create signal {what}: {e:?}"))?;
+        let listener = service
+            .listener_builder()
+            .create()
+            .map_err(|e| anyhow!("cannot listen to signal {what}: {e:?}"))?;
+        Ok(SignalListener { listener })
+    }
+
+    /// The ringing end of a signal.
+    pub fn signal_notifier(&self, what: &str) -> Result<SignalNotifier> {
+        let service = self
+            .node
+            .service_builder(&self.name(what)?)
+            .event()
+            .open_or_create()
+            .map_err(|e| anyhow!("cannot open signal {what}: {e:?}"))?;
+        let notifier = service
+            .notifier_builder()
+            .create()
+            .map_err(|e| anyhow!("cannot notify on signal {what}: {e:?}"))?;
+        Ok(SignalNotifier { notifier })
+    }
+
+    /// The writer of a snapshot board holding up to `max_len` bytes.
+    pub fn snapshot_writer(&self, what: &str, max_len: usize) -> Result<SnapshotWriter> {
+        let service = self
+            .node
+            .service_builder(&self.name(what)?)
+            .publish_subscribe::<[u8]>()
+            .enable_safe_overflow(true)
+            .history_size(1)
+            .subscriber_max_buffer_size(1)
+            .max_publishers(1)
+            .max_subscribers(32)
+            .max_nodes(40)
+            .create()
+            .map_err(|e| anyhow!("cannot create snapshot board {what}: {e:?}"))?;
+        let publisher = service
+            .publisher_builder()
+            .initial_max_slice_len(max_len)
+            .create()
+            .map_err(|e| anyhow!("cannot write snapshot board {what}: {e:?}"))?;
+        Ok(SnapshotWriter { publisher, max_len })
+    }
+
+    /// A reader of a snapshot board.
+    pub fn snapshot_reader(&self, what: &str) -> Result<SnapshotReader> {
+        let service = self
+            .node
+            .service_builder(&self.name(what)?)
+            .publish_subscribe::<[u8]>()
+            .open()
+            .map_err(|e| anyhow!("no snapshot board {what} (has the run ended?): {e:?}"))?;
+        let subscriber = service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| anyhow!("cannot read snapshot board {what}: {e:?}"))?;
+        Ok(SnapshotReader { subscriber })
+    }
+}
+
+/// Receives records from all senders of a stream.
+pub struct StreamReceiver<T: Debug + ZeroCopySend + 'static> {
+    listener: SignalListener,
+    subscriber: Subscriber<ipc::Service, T, ()>,
+}
+
+impl<T: Debug + ZeroCopySend + 'static> StreamReceiver<T> {
+    /// The next record, if one is waiting.
+    pub fn try_receive(&self) -> Result<Option<Sample<ipc::Service, T, ()>>> {
+        self.subscriber
+            .receive()
+            .map_err(|e| anyhow!("stream receive failed: {e:?}"))
+    }
+
+    /// Sleeps until a sender rings or `timeout` passes.
+    pub fn wait(&self, timeout: Duration) -> Result<()> {
+        self.listener.wait(timeout).map(|_| ())
+    }
+}
+
+/// Sends records on a stream: loan a record in shared memory, fill it in place, send it.
+pub struct StreamSender<T: Debug + ZeroCopySend + 'static> {
+    publisher: Publisher<ipc::Service, T, ()>,
+    wake: SignalNotifier,
+    what: String,
+}
+
+impl<T: Debug + ZeroCopySend + 'static> StreamSender<T> {
+    /// A record in shared memory, initialised to `init`.
+    pub fn loan(&self, init: T) -> Result<SampleMut<ipc::Service, T, ()>> {
+        Ok(self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| anyhow!("cannot loan a record on stream {}: {e:?}", self.what))?
+            .write_payload(init))
+    }
+
+    /// Delivers a record (waiting while the receiver's buffer is full) and rings.
+    pub fn send(&self, record: SampleMut<ipc::Service, T, ()>) -> Result<()> {
+        let delivered = record
+            .send()
+            .map_err(|e| anyhow!("send on stream {} failed: {e:?}", self.what))?;
+        if delivered == 0 {
+            bail!("stream {}: the receiver is gone", self.what);
+        }
+        self.wake.ring()
+    }
+}
+
+/// Waits for a signal.
+pub struct SignalListener {
+    listener: Listener<ipc::Service>,
+}
+
+impl SignalListener {
+    /// Sleeps until rung or `timeout`; returns how many times it was rung meanwhile.
+    pub fn wait(&self, timeout: Duration) -> Result<u64> {
+        let mut count = 0;
+        self.listener
+            .timed_wait(|a| count += a.count, timeout)
+            .map_err(|e| anyhow!("waiting for a signal failed: {e:?}"))?;
+        Ok(count)
+    }
+}
+
+/// Rings a signal.
+pub struct SignalNotifier {
+    notifier: Notifier<ipc::Service>,
+}
+
+impl SignalNotifier {
+    /// Rings every listener; it is not an error if nobody listens.
+    pub fn ring(&self) -> Result<()> {
+        self.notifier
+            .notify()
+            .map(|_| ())
+            .map_err(|e| anyhow!("notify failed: {e:?}"))
+    }
+
+    /// Rings and reports how many listeners heard it.
+    pub fn ring_counted(&self) -> Result<usize> {
+        self.notifier
+            .notify()
+            .map_err(|e| anyhow!("notify failed: {e:?}"))
+    }
+}
+
+/// Writes snapshots; readers see the latest.
+pub struct SnapshotWriter {
+    publisher: Publisher<ipc::Service, [u8], ()>,
+    max_len: usize,
+}
+
+impl SnapshotWriter {
+    pub fn write(&self, bytes: &[u8]) -> Result<()> {
+        if bytes.len() > self.max_len {
+            bail!(
+                "snapshot of {} bytes exceeds the board's {} bytes",
+                bytes.len(),
+                self.max_len
+            );
+        }
+        let sample = self
+            .publisher
+            .loan_slice_uninit(bytes.len())
+            .map_err(|e| anyhow!("cannot loan a snapshot: {e:?}"))?
+            .write_from_slice(bytes);
+        sample
+            .send()
+            .map(|_| ())
+            .map_err(|e| anyhow!("snapshot send failed: {e:?}"))
+    }
+}
+
+/// Reads snapshots.
+pub struct SnapshotReader {
+    subscriber: Subscriber<ipc::Service, [u8], ()>,
+}
+
+impl SnapshotReader {
+    /// The newest snapshot that arrives within `timeout`.
+    pub fn latest(&self, timeout: Duration) -> Result<Option<Vec<u8>>> {
+        let start = Instant::now();
+        loop {
+            let mut newest = None;
+            while let Some(s) = self
+                .subscriber
+                .receive()
+                .map_err(|e| anyhow!("snapshot receive failed: {e:?}"))?
+            {
+                newest = Some(s.payload().to_vec());
+            }
+            if newest.is_some() || start.elapsed() >= timeout {
+                return Ok(newest);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+/// Removes what a finished run left in shared memory and on disk (iceoryx2 keeps a small
+/// global management segment per prefix alive after its last node is gone).
+pub fn remove_run(run: &str) -> Result<()> {
+    let prefix = format!("usf_{run}_");
+    if let Ok(dir) = std::fs::read_dir("/dev/shm") {
+        for e in dir.flatten() {
+            if e.file_name().to_string_lossy().starts_with(&prefix) {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+    let root = root_path(run);
+    match std::fs::remove_dir_all(&root) {
+        Ok(()) => Ok(()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(e).with_context(|| format!("cannot remove {root}")),
+    }
+}

@@ -1,0 +1,435 @@
+//! What a run leaves behind, and how it is computed from the per-trajectory records.
+//!
+//! - [`Partial`]: every finished trajectory's sufficient statistics, its histogram and its
+//!   end record, keyed by (scene, trajectory), with the config hash. Versioned postcard.
+//!   Partials of the same configuration merge exactly (disjoint trajectory sets), so a
+//!   Slurm shard, a whole run and a merge of shards all give the same summary.
+//! - [`summarize`]: the summary (summary.json) from a partial, reducing in trajectory order.
+//! - CSV files of C*(s) and of the energy distribution per scene.
+
+use crate::scene::{ModelKind, Scene};
+use crate::stats::{DecayFit, Ensemble, Estimate, SeriesStats, WindowRule, fit_decay};
+use crate::trajectory::TrajectoryEnd;
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+pub const PARTIAL_VERSION: u32 = 1;
+/// Histogram of z = √N (E/E_ref − 1): bins of 0.2 over ±12, wide enough for the few-percent
+/// offset between the predicted and the measured steady energy.
+const BINS: usize = 120;
+const Z_MAX: f64 = 12.0;
+
+/// Counts of the energy per particle, in bins of z = √N (E/E_ref − 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Histogram {
+    pub reference: f64,
+    pub particles: u64,
+    pub counts: Vec<u64>,
+    pub below: u64,
+    pub above: u64,
+}
+
+impl Histogram {
+    pub fn new(reference: f64, particles: u64) -> Histogram {
+        Histogram {
+            reference,
+            particles,
+            counts: vec![0; BINS],
+            below: 0,
+            above: 0,
+        }
+    }
+
+    pub fn push(&mut self, energy: f64) {
+        let z = (self.particles as f64).sqrt() * (energy / self.reference - 1.0);
+        let k = ((z + Z_MAX) / (2.0 * Z_MAX) * BINS as f64).floor();
+        if k < 0.0 {
+            self.below += 1;
+        } else if k >= BINS as f64 {
+            self.above += 1;
+        } else {
+            self.counts[k as usize] += 1;
+        }
+    }
+
+    fn add(&mut self, o: &Histogram) {
+        for (a, b) in self.counts.iter_mut().zip(&o.counts) {
+            *a += b;
+        }
+        self.below += o.below;
+        self.above += o.above;
+    }
+
+    fn total(&self) -> u64 {
+        self.counts.iter().sum::<u64>() + self.below + self.above
+    }
+}
+
+/// A finished trajectory.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryRecord {
+    pub stats: SeriesStats,
+    pub histogram: Histogram,
+    pub end: TrajectoryEnd,
+}
+
+/// A scene's finished and failed trajectories.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SceneRecord {
+    pub done: BTreeMap<u64, TrajectoryRecord>,
+    pub failed: BTreeMap<u64, TrajectoryEnd>,
+}
+
+/// The mergeable result of a run or of a shard of one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Partial {
+    pub version: u32,
+    pub name: String,
+    pub seed: u64,
+    pub config_hash: u64,
+    pub scenes: Vec<Scene>,
+    pub records: Vec<SceneRecord>,
+}
+
+impl Partial {
+    pub fn new(
+        name: &str,
+        seed: u64,
+        config_hash: u64,
+        scenes: Vec<Scene>,
+        records: Vec<SceneRecord>,
+    ) -> Partial {
+        Partial {
+            version: PARTIAL_VERSION,
+            name: name.to_string(),
+            seed,
+            config_hash,
+            scenes,
+            records,
+        }
+    }
+
+    /// Exact union of two partials of the same configuration.
+    pub fn merge(mut self, other: Partial) -> Result<Partial> {
+        if other.version != self.version || other.config_hash != self.config_hash {
+            bail!(
+                "partials of different configurations (hash {:016x} vs {:016x}) cannot be merged",
+                self.config_hash,
+                other.config_hash
+            );
+        }
+        for (j, rec) in other.records.into_iter().enumerate() {
+            let mine = &mut self.records[j];
+            for (k, t) in rec.done {
+                if mine.done.contains_key(&k) || mine.failed.contains_key(&k) {
+                    bail!("trajectory {k} of scene {j} is in both partials");
+                }
+                mine.done.insert(k, t);
+            }
+            for (k, t) in rec.failed {
+                if mine.done.contains_key(&k) || mine.failed.contains_key(&k) {
+                    bail!("trajectory {k} of scene {j} is in both partials");
+                }
+                mine.failed.insert(k, t);
+            }
+        }
+        Ok(self)
+    }
+
+    pub fn write(&self, path: &Path) -> Result<()> {
+        let bytes = postcard::to_stdvec(self)?;
+        std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+    }
+
+    pub fn read(path: &Path) -> Result<Partial> {
+        let bytes =
+            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let p: Partial = postcard::from_bytes(&bytes)
+            .with_context(|| format!("{} is not a usf partial", path.display()))?;
+        if p.version != PARTIAL_VERSION {
+            bail!(
+                "{} has partial format {}, this usf reads {PARTIAL_VERSION}",
+                path.display(),
+                p.version
+            );
+        }
+        Ok(p)
+    }
+}
+
+/// Value and jackknife error of f(column means) over rows (trajectories).
+fn jackknife(rows: &[Vec<f64>], f: impl Fn(&[f64]) -> f64) -> Estimate {
+    let m = rows.len();
+    let cols = rows[0].len();
+    let total: Vec<f64> = (0..cols).map(|c| rows.iter().map(|r| r[c]).sum()).collect();
+    let value = f(&total.iter().map(|t| t / m as f64).collect::<Vec<_>>());
+    let loo: Vec<f64> = rows
+        .iter()
+        .map(|r| {
+            let means: Vec<f64> = (0..cols)
+                .map(|c| (total[c] - r[c]) / (m - 1) as f64)
+                .collect();
+            f(&means)
+        })
+        .collect();
+    let mean = loo.iter().sum::<f64>() / m as f64;
+    let var = (m as f64 - 1.0) / m as f64 * loo.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
+    Estimate {
+        value,
+        error: var.sqrt(),
+    }
+}
+
+/// One scene's computed results: the summary entry and its CSV files.
+pub struct SceneResult {
+    pub summary: Value,
+    pub correlation_csv: Option<String>,
+    pub histogram_csv: Option<String>,
+}
+
+fn est(e: Estimate) -> Value {
+    json!({"value": e.value, "error": e.error})
+}
+
+/// Fewer trajectories than this and the jackknife error bar is itself uncertain by > 25%.
+const FEW_TRAJECTORIES: usize = 8;
+
+pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
+    let th = scene.prediction();
+    let mut flags: Vec<String> = Vec::new();
+    let units: Vec<SeriesStats> = rec.done.values().map(|t| t.stats.clone()).collect();
+    let collisions: u64 = rec.done.values().map(|t| t.end.collisions).sum::<u64>()
+        + rec.failed.values().map(|t| t.collisions).sum::<u64>();
+    if !rec.failed.is_empty() {
+        flags.push(format!(
+            "failed_trajectories: {} of {} stopped early and are not averaged in",
+            rec.failed.len(),
+            rec.failed.len() + rec.done.len()
+        ));
+    }
+    if (rec.done.len() as u64) < scene.trajectories {
+        flags.push(format!(
+            "incomplete: {} of {} trajectories finished",
+            rec.done.len(),
+            scene.trajectories
+        ));
+    }
+    if units.len() < FEW_TRAJECTORIES && units.len() >= 2 {
+        flags.push(format!(
+            "few_trajectories: error bars from the spread of only {} trajectories",
+            units.len()
+        ));
+    }
+    let mut guards: BTreeMap<String, u64> = BTreeMap::new();
+    for t in rec.done.values() {
+        for (name, count) in &t.end.guards {
+            *guards.entry(name.clone()).or_default() += count;
+        }
+    }
+    for (name, count) in &guards {
+        if *count > 0 {
+            flags.push(format!("guard {name}: fired {count} times"));
+        }
+    }
+    let theory = json!({
+        "N_eps2_NS": th.n_eps2_ns,
+        "N_eps2_etaG": th.n_eps2_eta_g,
+        "N_eps2_untruncated": th.n_eps2_untruncated,
+        "N_eps2_etaG_untruncated": th.n_eps2_eta_g_untruncated,
+        "zeta0_bar": th.zeta0_bar,
+        "moment_rate": th.moment_rate,
+        "a_s_Grad": th.a_s_grad,
+        "P_xx": th.p_xx,
+        "P_yy": th.p_yy,
+        "P_xy": th.p_xy,
+    });
+    let failures: Vec<Value> = rec
+        .failed
+        .iter()
+        .map(|(k, e)| json!({"trajectory": k, "error": e.error}))
+        .collect();
+    let mut summary = json!({
+        "index": scene.index,
+        "model": scene.model.name(),
+        "dim": scene.dim.get(),
+        "particles": scene.particles,
+        "density": scene.density,
+        "alpha": scene.alpha,
+        "shear_rate": scene.shear_rate,
+        "trajectories": units.len(),
+        "samples": units.iter().map(|u| u.count).sum::<u64>(),
+        "collisions": collisions,
+        "theory": theory,
+    });
+    let computed = (|| -> Result<(Value, String, String), String> {
+        if units.len() < 2 {
+            return Err("fewer than 2 finished trajectories: no estimates".into());
+        }
+        let probe = Ensemble::new(&units, scene.particles, 1.0).map_err(|e| e.to_string())?;
+        let d = scene.dim.f();
+        let temperature = 2.0 * probe.mean_energy.value / d;
+        let interval_s = match scene.model {
+            ModelKind::Langevin => scene.sample_every,
+            _ => scene.plan().interval * (2.0 * temperature).sqrt() / scene.mean_free_path(),
+        };
+        let e = Ensemble::new(&units, scene.particles, interval_s).map_err(|e| e.to_string())?;
+        let fit = fit_decay(&e, WindowRule::default());
+        let decay = match &fit {
+            Ok(DecayFit {
+                rate,
+                window,
+                points,
+                chi2_per_dof,
+            }) => {
+                if *points < 5 {
+                    flags.push(format!("short_fit_window: only {points} points"));
+                }
+                json!({"value": rate.value, "error": rate.error, "window": window,
+                       "points": points, "chi2_per_dof": chi2_per_dof})
+            }
+            Err(err) => {
+                flags.push(format!("decay_fit_failed: {err}"));
+                Value::Null
+            }
+        };
+        let rows: Vec<Vec<f64>> = rec
+            .done
+            .values()
+            .map(|t| {
+                let p = t.end.pressure_over_density;
+                let mean_e = t.stats.reference + t.stats.power_sums[0] / t.stats.count as f64;
+                vec![mean_e, p[0], p[1], p[2], p[3]]
+            })
+            .collect();
+        let t_est = jackknife(&rows, |m| 2.0 * m[0] / d);
+        let steady = if scene.model == ModelKind::Langevin {
+            json!({"temperature": est(t_est)})
+        } else {
+            let lambda = scene.mean_free_path();
+            let a = scene.shear_rate;
+            let p_of = |m: &[f64]| (m[1] + m[2] + if d == 3.0 { m[3] } else { 0.0 }) / d;
+            json!({
+                "temperature": est(t_est),
+                "a_s": est(jackknife(&rows, |m| a * lambda / (2.0 * (2.0 * m[0] / d)).sqrt())),
+                "P_xx": est(jackknife(&rows, |m| m[1] / p_of(m))),
+                "P_yy": est(jackknife(&rows, |m| m[2] / p_of(m))),
+                "P_xy": est(jackknife(&rows, |m| m[4] / p_of(m))),
+            })
+        };
+        let off = temperature / scene.reference_temperature - 1.0;
+        if off.abs() > 0.1 {
+            flags.push(format!(
+                "temperature_off_prediction: steady T = {temperature:.4} is {:+.1}% from the T_ref = {:.4} that set the sampling grid",
+                100.0 * off,
+                scene.reference_temperature
+            ));
+        }
+        let mut corr = String::from("lag,s,C,error\n");
+        for (k, c) in e.correlation.iter().enumerate() {
+            let _ = writeln!(
+                corr,
+                "{k},{},{},{}",
+                k as f64 * interval_s,
+                c.value,
+                c.error
+            );
+        }
+        let mut hist = Histogram::new(scene.energy_reference(), scene.particles);
+        for t in rec.done.values() {
+            hist.add(&t.histogram);
+        }
+        let mut hcsv = String::from("x_low,x_high,count,pdf\n");
+        let (sqrt_n, total) = ((scene.particles as f64).sqrt(), hist.total() as f64);
+        // x = √N ε with ε relative to the ensemble mean: a linear map of z.
+        let scale = hist.reference / e.mean_energy.value;
+        let x_of = |z: f64| sqrt_n * ((1.0 + z / sqrt_n) * scale - 1.0);
+        for (k, &count) in hist.counts.iter().enumerate() {
+            let z0 = -Z_MAX + 2.0 * Z_MAX * k as f64 / BINS as f64;
+            let z1 = z0 + 2.0 * Z_MAX / BINS as f64;
+            let (x0, x1) = (x_of(z0), x_of(z1));
+            let _ = writeln!(
+                hcsv,
+                "{x0},{x1},{count},{}",
+                count as f64 / (total * (x1 - x0))
+            );
+        }
+        if hist.below + hist.above > 0 {
+            flags.push(format!(
+                "histogram_overflow: {} samples outside the histogram's range",
+                hist.below + hist.above
+            ));
+        }
+        let values = json!({
+            "sample_interval_s": interval_s,
+            "N_eps2": est(e.n_eps2),
+            "decay_rate": decay,
+            "skewness": est(e.skewness),
+            "excess_kurtosis": est(e.excess_kurtosis),
+            "steady": steady,
+        });
+        Ok((values, corr, hcsv))
+    })();
+    let obj = summary.as_object_mut().expect("object");
+    let (corr, hist) = match computed {
+        Ok((values, corr, hist)) => {
+            for (k, v) in values.as_object().expect("object") {
+                obj.insert(k.clone(), v.clone());
+            }
+            (Some(corr), Some(hist))
+        }
+        Err(why) => {
+            flags.push(format!("no_estimates: {why}"));
+            for k in [
+                "N_eps2",
+                "decay_rate",
+                "skewness",
+                "excess_kurtosis",
+                "steady",
+            ] {
+                obj.insert(k.into(), Value::Null);
+            }
+            (None, None)
+        }
+    };
+    obj.insert("flags".into(), json!(flags));
+    obj.insert("failures".into(), json!(failures));
+    SceneResult {
+        summary,
+        correlation_csv: corr,
+        histogram_csv: hist,
+    }
+}
+
+/// Writes summary.json, the CSVs and the partial into `dir`.
+pub fn write(dir: &Path, partial: &Partial) -> Result<Vec<SceneResult>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let results: Vec<SceneResult> = partial
+        .scenes
+        .iter()
+        .zip(&partial.records)
+        .map(|(s, r)| scene_result(s, r))
+        .collect();
+    let summary = json!({
+        "name": partial.name,
+        "seed": partial.seed,
+        "config_hash": format!("{:016x}", partial.config_hash),
+        "format": PARTIAL_VERSION,
+        "scenes": results.iter().map(|r| r.summary.clone()).collect::<Vec<_>>(),
+    });
+    let text = serde_json::to_string_pretty(&summary)? + "\n";
+    std::fs::write(dir.join("summary.json"), text)?;
+    for (s, r) in partial.scenes.iter().zip(&results) {
+        if let Some(c) = &r.correlation_csv {
+            std::fs::write(dir.join(format!("scene-{:02}-correlation.csv", s.index)), c)?;
+        }
+        if let Some(h) = &r.histogram_csv {
+            std::fs::write(dir.join(format!("scene-{:02}-histogram.csv", s.index)), h)?;
+        }
+    }
+    partial.write(&dir.join("partial.postcard"))?;
+    Ok(results)
+}

@@ -1,0 +1,268 @@
+//! The aggregator's state: per-trajectory sufficient statistics built from the blocks as
+//! they arrive, checked for gaps, duplicates, non-finite values and unknown senders. It
+//! sees records, not processes: the coordinator feeds it and asks for snapshots.
+
+use super::protocol::{Block, FORMAT_VERSION, KIND_END, KIND_SAMPLES};
+use crate::results::{Histogram, Partial, SceneRecord, TrajectoryRecord};
+use crate::scene::Scene;
+use crate::stats::{Ensemble, Estimate, SeriesStats};
+use crate::trajectory::TrajectoryEnd;
+use anyhow::{Result, bail};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// A trajectory whose blocks are arriving.
+struct Open {
+    worker: u32,
+    stats: SeriesStats,
+    histogram: Histogram,
+    next_sequence: u64,
+    next_sample: u64,
+    collisions: u64,
+}
+
+/// Everything received so far for one scene.
+struct SceneState {
+    scene: Scene,
+    interval: f64,
+    open: BTreeMap<u64, Open>,
+    record: SceneRecord,
+    /// Samples each trajectory delivers.
+    samples_expected: u64,
+}
+
+/// What the aggregator learned from one record.
+#[derive(Debug, PartialEq)]
+pub enum Accepted {
+    Samples,
+    /// A trajectory ended (successfully or not); acknowledge it to `worker`.
+    End {
+        worker: u32,
+        scene: u32,
+        trajectory: u64,
+        failed: bool,
+    },
+}
+
+/// Transport figures, for timing.json.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Traffic {
+    pub blocks: u64,
+    pub bytes: u64,
+    pub samples: u64,
+    pub publish_seconds: f64,
+}
+
+pub struct Aggregator {
+    scenes: Vec<SceneState>,
+    pub traffic: Traffic,
+}
+
+impl Aggregator {
+    pub fn new(scenes: &[Scene]) -> Aggregator {
+        Aggregator {
+            scenes: scenes
+                .iter()
+                .map(|s| SceneState {
+                    scene: s.clone(),
+                    interval: s.plan().interval,
+                    open: BTreeMap::new(),
+                    record: SceneRecord::default(),
+                    samples_expected: s.plan().samples,
+                })
+                .collect(),
+            traffic: Traffic::default(),
+        }
+    }
+
+    /// Forgets a trajectory in flight (its worker died; it will be rerun from its seed).
+    pub fn discard(&mut self, scene: u32, trajectory: u64) {
+        if let Some(s) = self.scenes.get_mut(scene as usize) {
+            s.open.remove(&trajectory);
+        }
+    }
+
+    /// Checks and absorbs one record from `worker` that the coordinator expected to run
+    /// (scene, trajectory). Any inconsistency is an error: the run cannot be trusted.
+    pub fn accept(&mut self, b: &Block, expected: Option<(u32, u64)>) -> Result<Accepted> {
+        if b.version != FORMAT_VERSION {
+            bail!(
+                "record format {} from worker {}, expected {FORMAT_VERSION}",
+                b.version,
+                b.worker
+            );
+        }
+        if expected != Some((b.scene, b.trajectory)) {
+            bail!(
+                "worker {} sent scene {} trajectory {}, but was running {:?}",
+                b.worker,
+                b.scene,
+                b.trajectory,
+                expected
+            );
+        }
+        let s = self
+            .scenes
+            .get_mut(b.scene as usize)
+            .ok_or_else(|| anyhow::anyhow!("record for unknown scene {}", b.scene))?;
+        if b.trajectory >= s.scene.trajectories {
+            bail!("scene {} has no trajectory {}", s.scene.index, b.trajectory);
+        }
+        if s.record.done.contains_key(&b.trajectory) || s.record.failed.contains_key(&b.trajectory)
+        {
+            bail!(
+                "duplicate records for {} trajectory {}",
+                s.scene.label(),
+                b.trajectory
+            );
+        }
+        let open = s.open.entry(b.trajectory).or_insert_with(|| Open {
+            worker: b.worker,
+            stats: SeriesStats::new(s.scene.energy_reference(), s.scene.lags),
+            histogram: Histogram::new(s.scene.energy_reference(), s.scene.particles),
+            next_sequence: 0,
+            next_sample: 0,
+            collisions: 0,
+        });
+        if open.worker != b.worker || b.sequence != open.next_sequence {
+            bail!(
+                "{} trajectory {}: record {} from worker {} where record {} from worker {} was due (lost or duplicated data)",
+                s.scene.label(),
+                b.trajectory,
+                b.sequence,
+                b.worker,
+                open.next_sequence,
+                open.worker
+            );
+        }
+        open.next_sequence += 1;
+        self.traffic.blocks += 1;
+        self.traffic.bytes += std::mem::size_of::<Block>() as u64;
+        match b.kind {
+            KIND_SAMPLES => {
+                if b.first_sample != open.next_sample || b.interval != s.interval {
+                    bail!(
+                        "{} trajectory {}: block starts at sample {} (expected {}) with interval {} (expected {})",
+                        s.scene.label(),
+                        b.trajectory,
+                        b.first_sample,
+                        open.next_sample,
+                        b.interval,
+                        s.interval
+                    );
+                }
+                for e in b.samples() {
+                    if !e.is_finite() {
+                        bail!(
+                            "{} trajectory {}: non-finite energy sample {e}",
+                            s.scene.label(),
+                            b.trajectory
+                        );
+                    }
+                    open.stats.push(e);
+                    open.histogram.push(e);
+                }
+                open.next_sample += b.len as u64;
+                open.collisions = b.collisions;
+                self.traffic.samples += b.len as u64;
+                Ok(Accepted::Samples)
+            }
+            KIND_END => {
+                let end: TrajectoryEnd = b.end()?;
+                self.traffic.publish_seconds += b.publish_ns as f64 * 1e-9;
+                let mut open = s.open.remove(&b.trajectory).expect("present");
+                if end.scene != b.scene || end.trajectory != b.trajectory {
+                    bail!("end record names another trajectory");
+                }
+                let failed = end.error.is_some();
+                if !failed && end.samples != open.next_sample {
+                    bail!(
+                        "{} trajectory {}: {} samples announced, {} received",
+                        s.scene.label(),
+                        b.trajectory,
+                        end.samples,
+                        open.next_sample
+                    );
+                }
+                if failed {
+                    s.record.failed.insert(b.trajectory, end);
+                } else {
+                    open.stats.finish();
+                    s.record.done.insert(
+                        b.trajectory,
+                        TrajectoryRecord {
+                            stats: open.stats,
+                            histogram: open.histogram,
+                            end,
+                        },
+                    );
+                }
+                Ok(Accepted::End {
+                    worker: b.worker,
+                    scene: b.scene,
+                    trajectory: b.trajectory,
+                    failed,
+                })
+            }
+            other => bail!("unknown record kind {other} from worker {}", b.worker),
+        }
+    }
+
+    /// Per scene: progress and current estimates.
+    pub fn snapshot(&self) -> Vec<SceneProgress> {
+        self.scenes
+            .iter()
+            .map(|s| {
+                let units: Vec<SeriesStats> =
+                    s.record.done.values().map(|t| t.stats.clone()).collect();
+                let n_eps2 = Ensemble::new(&units, s.scene.particles, 1.0)
+                    .ok()
+                    .map(|e| e.n_eps2);
+                let open_samples: u64 = s.open.values().map(|o| o.next_sample).sum();
+                let done_samples: u64 = s.record.done.values().map(|t| t.stats.count).sum();
+                let collisions = s
+                    .record
+                    .done
+                    .values()
+                    .map(|t| t.end.collisions)
+                    .sum::<u64>()
+                    + s.record.failed.values().map(|t| t.collisions).sum::<u64>()
+                    + s.open.values().map(|o| o.collisions).sum::<u64>();
+                SceneProgress {
+                    index: s.scene.index,
+                    label: s.scene.label(),
+                    trajectories: s.scene.trajectories,
+                    done: s.record.done.len() as u64,
+                    failed: s.record.failed.len() as u64,
+                    running: s.open.len() as u64,
+                    samples: done_samples + open_samples,
+                    samples_total: s.samples_expected * s.scene.trajectories,
+                    collisions,
+                    n_eps2,
+                }
+            })
+            .collect()
+    }
+
+    /// The mergeable record of everything finished.
+    pub fn into_partial(self, name: &str, seed: u64, config_hash: u64) -> Partial {
+        let (scenes, records) = self.scenes.into_iter().map(|s| (s.scene, s.record)).unzip();
+        Partial::new(name, seed, config_hash, scenes, records)
+    }
+}
+
+/// One scene's line in a snapshot.
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
+pub struct SceneProgress {
+    pub index: u32,
+    pub label: String,
+    pub trajectories: u64,
+    pub done: u64,
+    pub failed: u64,
+    pub running: u64,
+    pub samples: u64,
+    pub samples_total: u64,
+    pub collisions: u64,
+    #[serde(rename = "N_eps2")]
+    pub n_eps2: Option<Estimate>,
+}

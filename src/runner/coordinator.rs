@@ -1,0 +1,418 @@
+//! The coordinator: validates the config, spawns the workers, schedules jobs one at a time
+//! per worker (so the fastest take more), feeds every record to the aggregator, answers
+//! end records with acknowledgements, reruns the trajectory of a worker that died, shows
+//! progress, publishes snapshots for `usf monitor`, and writes the results.
+
+use super::aggregator::{Accepted, Aggregator, SceneProgress};
+use super::protocol::Block;
+use super::registry::{self, Entry};
+use super::{Job, SAMPLES, SNAPSHOTS, Setup, ack_service};
+use crate::config::{RunConfig, config_hash};
+use crate::ipc::{self, Bus, SignalNotifier};
+use crate::results;
+use crate::trajectory::CpuClock;
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+use std::collections::VecDeque;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// How often a dead worker's trajectory is retried before the run gives up.
+const MAX_ATTEMPTS: u32 = 3;
+/// Records the receiver buffers per connection before senders wait.
+const BUFFER: usize = 64;
+const SNAPSHOT_EVERY: Duration = Duration::from_secs(1);
+
+pub struct RunOptions {
+    pub config: PathBuf,
+    pub workers: Option<usize>,
+    pub out: PathBuf,
+    /// Progress on stderr (default: when stderr is a terminal).
+    pub progress: bool,
+}
+
+/// What `usf monitor` receives every second.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Snapshot {
+    pub run: String,
+    pub name: String,
+    pub elapsed_seconds: f64,
+    pub workers: usize,
+    /// Fraction of all samples delivered.
+    pub progress: f64,
+    pub eta_seconds: Option<f64>,
+    pub scenes: Vec<SceneProgress>,
+}
+
+struct Slot {
+    index: u32,
+    child: Child,
+    stdin: Option<ChildStdin>,
+    job: Option<Job>,
+    ack: Option<SignalNotifier>,
+    alive: bool,
+}
+
+fn spawn(exe: &Path, run: &str, index: u32, setup: &str) -> Result<Slot> {
+    let mut child = Command::new(exe)
+        .args(["worker", "--run", run, "--index", &index.to_string()])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .with_context(|| format!("cannot start worker {}", exe.display()))?;
+    let mut stdin = child.stdin.take().expect("piped");
+    writeln!(stdin, "{setup}").context("cannot hand the setup to a worker")?;
+    Ok(Slot {
+        index,
+        child,
+        stdin: Some(stdin),
+        job: None,
+        ack: None,
+        alive: true,
+    })
+}
+
+/// Gives the slot its next job, or closes its stdin (it exits) when none is left.
+fn assign(slot: &mut Slot, queue: &mut VecDeque<Job>) {
+    match queue.pop_front() {
+        Some(job) => {
+            let line = serde_json::to_string(&job).expect("job serializes");
+            let sent = slot
+                .stdin
+                .as_mut()
+                .map(|s| writeln!(s, "{line}").and_then(|_| s.flush()).is_ok())
+                .unwrap_or(false);
+            // If the pipe is broken the worker is dead; its exit is noticed and the job
+            // requeued from `slot.job`.
+            slot.job = Some(job);
+            let _ = sent;
+        }
+        None => {
+            slot.stdin = None;
+        }
+    }
+}
+
+pub fn run(opts: &RunOptions) -> Result<()> {
+    let cfg = RunConfig::from_file(&opts.config)?;
+    let scenes = cfg.scenes()?;
+    let hash = config_hash(cfg.seed, &scenes);
+    let mut queue: VecDeque<Job> = scenes
+        .iter()
+        .flat_map(|s| {
+            (0..s.trajectories).map(|k| Job {
+                scene: s.index,
+                trajectory: k,
+            })
+        })
+        .collect();
+    let total_jobs = queue.len();
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let workers = match opts.workers {
+        Some(0) => bail!("--workers must be at least 1"),
+        Some(w) => w,
+        None => cores,
+    }
+    .min(total_jobs);
+    let out_dir = opts.out.join(&cfg.name);
+    let clock = CpuClock::start();
+    let wall = Instant::now();
+    let run_id = format!(
+        "{}-{}-{:x}",
+        cfg.name,
+        std::process::id(),
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.subsec_nanos())
+    );
+    let bus = Bus::join(&run_id)?;
+    let receiver = bus.stream_receiver::<Block>(SAMPLES, 4 * workers + 4, BUFFER)?;
+    let board = bus.snapshot_writer(SNAPSHOTS, 1 << 20)?;
+    let _registration = registry::register(&Entry {
+        run: run_id.clone(),
+        name: cfg.name.clone(),
+        pid: std::process::id(),
+        results: out_dir.display().to_string(),
+    })?;
+    let setup = serde_json::to_string(&Setup {
+        seed: cfg.seed,
+        scenes: scenes.clone(),
+    })?;
+    let exe = std::env::current_exe().context("cannot find the usf executable")?;
+    let mut slots = Vec::new();
+    let mut next_index = 0u32;
+    for _ in 0..workers {
+        let mut slot = spawn(&exe, &run_id, next_index, &setup)?;
+        next_index += 1;
+        assign(&mut slot, &mut queue);
+        slots.push(slot);
+    }
+    let mut attempts = std::collections::HashMap::<Job, u32>::new();
+    let mut agg = Aggregator::new(&scenes);
+    let mut finished = 0usize;
+    let mut last_snapshot = Instant::now() - SNAPSHOT_EVERY;
+    let mut progress = Progress::new(opts.progress);
+    let outcome = (|| -> Result<()> {
+        loop {
+            while let Some(sample) = receiver.try_receive()? {
+                let b: &Block = sample.payload();
+                let slot = slots.iter_mut().find(|s| s.index == b.worker && s.alive);
+                let expected = slot
+                    .as_ref()
+                    .and_then(|s| s.job)
+                    .map(|j| (j.scene, j.trajectory));
+                if let Accepted::End { .. } = agg.accept(b, expected)? {
+                    let slot = slot.expect("accepted records have a live sender");
+                    acknowledge(&bus, slot)?;
+                    slot.job = None;
+                    finished += 1;
+                    assign(slot, &mut queue);
+                }
+            }
+            let mut respawn = 0;
+            for slot in slots.iter_mut().filter(|s| s.alive) {
+                if let Some(status) = slot.child.try_wait()? {
+                    slot.alive = false;
+                    if let Some(job) = slot.job.take() {
+                        // Whatever it sent is in (the stream was drained above); start
+                        // its trajectory afresh from the seed.
+                        agg.discard(job.scene, job.trajectory);
+                        let n = attempts.entry(job).or_insert(1);
+                        *n += 1;
+                        if *n > MAX_ATTEMPTS {
+                            bail!(
+                                "worker {} died ({status}) running {} trajectory {}, for the {}th time: giving up",
+                                slot.index,
+                                scenes[job.scene as usize].label(),
+                                job.trajectory,
+                                MAX_ATTEMPTS
+                            );
+                        }
+                        eprintln!(
+                            "usf: worker {} died ({status}) running {} trajectory {}; rerunning it",
+                            slot.index,
+                            scenes[job.scene as usize].label(),
+                            job.trajectory
+                        );
+                        queue.push_front(job);
+                        respawn += 1;
+                    } else if !status.success() {
+                        eprintln!("usf: worker {} exited with {status}", slot.index);
+                    }
+                }
+            }
+            for _ in 0..respawn {
+                let mut slot = spawn(&exe, &run_id, next_index, &setup)?;
+                next_index += 1;
+                assign(&mut slot, &mut queue);
+                slots.push(slot);
+            }
+            if finished == total_jobs {
+                return Ok(());
+            }
+            if !slots.iter().any(|s| s.alive) {
+                bail!(
+                    "all workers have exited with {} trajectories left",
+                    total_jobs - finished
+                );
+            }
+            if last_snapshot.elapsed() >= SNAPSHOT_EVERY {
+                last_snapshot = Instant::now();
+                let snap = snapshot(&run_id, &cfg.name, wall, workers, &agg);
+                board.write(serde_json::to_string(&snap)?.as_bytes())?;
+                progress.show(&snap);
+            }
+            receiver.wait(Duration::from_millis(200))?;
+        }
+    })();
+    for slot in slots.iter_mut() {
+        slot.stdin = None;
+        if outcome.is_err() {
+            let _ = slot.child.kill();
+        }
+        let _ = slot.child.wait();
+    }
+    let final_snapshot = snapshot(&run_id, &cfg.name, wall, workers, &agg);
+    progress.show(&final_snapshot);
+    progress.finish();
+    drop(board);
+    drop(receiver);
+    drop(bus);
+    let _ = ipc::remove_run(&run_id);
+    outcome?;
+    let traffic = agg.traffic.clone();
+    let partial = agg.into_partial(&cfg.name, cfg.seed, hash);
+    let scene_results = results::write(&out_dir, &partial)?;
+    let wall_s = wall.elapsed().as_secs_f64();
+    let agg_cpu = clock.seconds();
+    let worker_cpu: f64 = partial
+        .records
+        .iter()
+        .flat_map(|r| r.done.values().map(|t| t.end.cpu_seconds))
+        .sum();
+    let collisions: u64 = partial
+        .records
+        .iter()
+        .flat_map(|r| r.done.values().map(|t| t.end.collisions))
+        .sum();
+    let timing = json!({
+        "workers": workers,
+        "wall_seconds": wall_s,
+        "collisions_per_second": collisions as f64 / wall_s,
+        "aggregator_cpu_seconds": agg_cpu,
+        "aggregator_core_fraction": agg_cpu / wall_s,
+        "transport": {
+            "blocks": traffic.blocks,
+            "bytes": traffic.bytes,
+            "samples": traffic.samples,
+            "blocks_per_second": traffic.blocks as f64 / wall_s,
+            "bytes_per_second": traffic.bytes as f64 / wall_s,
+            "publish_seconds": traffic.publish_seconds,
+            "publish_fraction_of_worker_time": traffic.publish_seconds / worker_cpu.max(1e-12),
+        },
+        "scenes": partial.scenes.iter().zip(&partial.records).map(|(s, r)| {
+            let cpu: f64 = r.done.values().map(|t| t.end.cpu_seconds).sum();
+            let coll: u64 = r.done.values().map(|t| t.end.collisions).sum();
+            json!({"index": s.index, "cpu_seconds": cpu, "collisions": coll,
+                   "collisions_per_cpu_second": coll as f64 / cpu.max(1e-12)})
+        }).collect::<Vec<_>>(),
+    });
+    std::fs::write(
+        out_dir.join("timing.json"),
+        serde_json::to_string_pretty(&timing)? + "\n",
+    )?;
+    print_table(&out_dir, &scene_results);
+    Ok(())
+}
+
+fn acknowledge(bus: &Bus, slot: &mut Slot) -> Result<()> {
+    if slot.ack.is_none() {
+        slot.ack = Some(bus.signal_notifier(&ack_service(slot.index))?);
+    }
+    let ack = slot.ack.as_ref().expect("just set");
+    // The worker listens before it sends, but its listener may take a moment to be
+    // visible to a notifier created just now.
+    for _ in 0..500 {
+        if ack.ring_counted()? > 0 {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    bail!(
+        "worker {} is not listening for acknowledgements",
+        slot.index
+    )
+}
+
+fn snapshot(run: &str, name: &str, wall: Instant, workers: usize, agg: &Aggregator) -> Snapshot {
+    let scenes = agg.snapshot();
+    let (done, total) = scenes.iter().fold((0u64, 0u64), |(d, t), s| {
+        (d + s.samples, t + s.samples_total)
+    });
+    let elapsed = wall.elapsed().as_secs_f64();
+    let progress = if total > 0 {
+        done as f64 / total as f64
+    } else {
+        1.0
+    };
+    Snapshot {
+        run: run.to_string(),
+        name: name.to_string(),
+        elapsed_seconds: elapsed,
+        workers,
+        progress,
+        eta_seconds: (progress > 0.0).then(|| elapsed * (1.0 - progress) / progress),
+        scenes,
+    }
+}
+
+/// One line per scene, redrawn in place on a terminal.
+struct Progress {
+    enabled: bool,
+    lines: usize,
+}
+
+impl Progress {
+    fn new(enabled: bool) -> Progress {
+        Progress {
+            enabled: enabled && std::io::stderr().is_terminal(),
+            lines: 0,
+        }
+    }
+
+    fn show(&mut self, s: &Snapshot) {
+        if !self.enabled {
+            return;
+        }
+        let mut err = std::io::stderr().lock();
+        if self.lines > 0 {
+            let _ = write!(err, "\x1b[{}A", self.lines);
+        }
+        let eta = s
+            .eta_seconds
+            .map_or("?".to_string(), |e| format!("{e:.0} s"));
+        let _ = writeln!(
+            err,
+            "\x1b[K{}: {:.1}% of samples, {:.0} s elapsed, ETA {eta}",
+            s.name,
+            100.0 * s.progress,
+            s.elapsed_seconds
+        );
+        for sc in &s.scenes {
+            let _ = writeln!(err, "\x1b[K  {}", scene_line(sc));
+        }
+        self.lines = 1 + s.scenes.len();
+    }
+
+    fn finish(&mut self) {
+        self.lines = 0;
+    }
+}
+
+/// "α=0.9 md: 3/8 done, 2 running, 0 failed, 1.2e6 collisions, N⟨ε²⟩ = 1.23 ± 0.05".
+pub fn scene_line(sc: &SceneProgress) -> String {
+    let est = sc.n_eps2.map_or("—".to_string(), |e| {
+        format!("{:.4} ± {:.4}", e.value, e.error)
+    });
+    format!(
+        "{}: {}/{} done, {} running, {} failed, {:.3e} collisions, N<eps^2> = {est}",
+        sc.label, sc.done, sc.trajectories, sc.running, sc.failed, sc.collisions as f64
+    )
+}
+
+fn print_table(dir: &Path, results: &[results::SceneResult]) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "results in {}", dir.display());
+    let _ = writeln!(
+        out,
+        "{:>5} {:>8} {:>3} {:>6} {:>6} {:>18} {:>8} {:>18} {:>8}",
+        "scene", "model", "d", "N", "alpha", "N_eps2", "NS", "decay_rate", "zeta0"
+    );
+    for r in results {
+        let s = &r.summary;
+        let pm = |v: &serde_json::Value| match (v["value"].as_f64(), v["error"].as_f64()) {
+            (Some(x), Some(e)) => format!("{x:.4} ± {e:.4}"),
+            _ => "—".into(),
+        };
+        let _ = writeln!(
+            out,
+            "{:>5} {:>8} {:>3} {:>6} {:>6} {:>18} {:>8.4} {:>18} {:>8.4}",
+            s["index"].as_u64().unwrap_or(0),
+            s["model"].as_str().unwrap_or("?"),
+            s["dim"].as_u64().unwrap_or(0),
+            s["particles"].as_u64().unwrap_or(0),
+            s["alpha"].as_f64().unwrap_or(f64::NAN),
+            pm(&s["N_eps2"]),
+            s["theory"]["N_eps2_NS"].as_f64().unwrap_or(f64::NAN),
+            pm(&s["decay_rate"]),
+            s["theory"]["zeta0_bar"].as_f64().unwrap_or(f64::NAN),
+        );
+        for f in s["flags"].as_array().into_iter().flatten() {
+            let _ = writeln!(out, "      flag: {}", f.as_str().unwrap_or(""));
+        }
+    }
+}

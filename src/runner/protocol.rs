@@ -1,0 +1,123 @@
+//! The records workers send to the aggregator. One stream carries both kinds in order:
+//! sample blocks, then the trajectory's end record, so nothing can overtake.
+
+use crate::trajectory::TrajectoryEnd;
+use anyhow::{Result, bail};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Bumped whenever the layout or meaning of [`Block`] changes.
+pub const FORMAT_VERSION: u32 = 1;
+/// Samples per block: 2 KiB of payload, well inside what the transport moves fastest.
+pub const BLOCK_SAMPLES: usize = 256;
+const DATA_BYTES: usize = BLOCK_SAMPLES * 8;
+
+pub const KIND_SAMPLES: u32 = 1;
+pub const KIND_END: u32 = 2;
+
+/// A block of samples or an end record, laid out for shared memory.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+pub struct Block {
+    pub version: u32,
+    pub kind: u32,
+    pub worker: u32,
+    pub scene: u32,
+    pub trajectory: u64,
+    /// 0, 1, 2, ... per trajectory; the end record takes the next number.
+    pub sequence: u64,
+    /// Index of the first sample in the trajectory.
+    pub first_sample: u64,
+    /// The model's collision count at the last sample (progress).
+    pub collisions: u64,
+    /// Sample interval in model time.
+    pub interval: f64,
+    /// End records: nanoseconds the worker spent loaning and sending this trajectory's
+    /// records (the transport's share of its time).
+    pub publish_ns: u64,
+    /// Samples in `data`, or bytes of the encoded end record.
+    pub len: u32,
+    pub reserved: u32,
+    /// Samples as little-endian f64, or a postcard-encoded [`TrajectoryEnd`].
+    pub data: [u8; DATA_BYTES],
+}
+
+impl Block {
+    pub const EMPTY: Block = Block {
+        version: FORMAT_VERSION,
+        kind: 0,
+        worker: 0,
+        scene: 0,
+        trajectory: 0,
+        sequence: 0,
+        first_sample: 0,
+        collisions: 0,
+        interval: 0.0,
+        publish_ns: 0,
+        len: 0,
+        reserved: 0,
+        data: [0; DATA_BYTES],
+    };
+
+    /// Appends a sample; false if the block is full.
+    pub fn push(&mut self, value: f64) -> bool {
+        let k = self.len as usize;
+        if k == BLOCK_SAMPLES {
+            return false;
+        }
+        self.data[8 * k..8 * k + 8].copy_from_slice(&value.to_le_bytes());
+        self.len += 1;
+        true
+    }
+
+    pub fn is_full(&self) -> bool {
+        self.len as usize == BLOCK_SAMPLES
+    }
+
+    pub fn samples(&self) -> impl Iterator<Item = f64> + '_ {
+        let n = (self.len as usize).min(BLOCK_SAMPLES);
+        self.data[..8 * n]
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+    }
+
+    pub fn set_end(&mut self, end: &TrajectoryEnd) -> Result<()> {
+        let used = postcard::to_slice(end, &mut self.data)
+            .map_err(|e| anyhow::anyhow!("end record does not fit a block: {e}"))?
+            .len();
+        self.kind = KIND_END;
+        self.len = used as u32;
+        Ok(())
+    }
+
+    pub fn end(&self) -> Result<TrajectoryEnd> {
+        if self.kind != KIND_END || self.len as usize > DATA_BYTES {
+            bail!("not an end record");
+        }
+        Ok(postcard::from_bytes(&self.data[..self.len as usize])?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_and_end_records_round_trip() {
+        let mut b = Block::EMPTY;
+        for k in 0..BLOCK_SAMPLES {
+            assert!(b.push(k as f64 * 0.5));
+        }
+        assert!(!b.push(1.0));
+        assert_eq!(b.samples().nth(3), Some(1.5));
+        let end = TrajectoryEnd {
+            scene: 3,
+            trajectory: 7,
+            guards: vec![("overlaps".into(), 0)],
+            error: Some("collapse".into()),
+            ..TrajectoryEnd::default()
+        };
+        let mut e = Block::EMPTY;
+        e.set_end(&end).unwrap();
+        assert_eq!(e.end().unwrap(), end);
+    }
+}

@@ -1,0 +1,176 @@
+//! A scene: one point of a sweep, fully resolved — the model, the gas, the shear, the
+//! durations — and everything derived from it that every process must agree on: the
+//! sampling times, the reference energy of the statistics, the theory to compare with.
+//!
+//! Time conventions. Durations are given as the paper counts them: `warmup` and `measure`
+//! in collisions per particle, `sample_every` and lags in the paper's s = v0 t/λ. Both are
+//! turned into model time with the dilute (Boltzmann) collision rate of the *predicted*
+//! steady temperature T_ref (Grad's a_s for a sheared scene, the initial temperature
+//! otherwise): ν λ/v0 = 2^{d−1} (π/2)^{1/2}, that is 2.507 collisions per particle per unit
+//! s for disks and 5.013 for spheres. The sampling grid is therefore fixed before the run;
+//! the aggregator reports the interval in s of the *measured* steady temperature.
+
+use crate::dsmc::{Dsmc, DsmcParams};
+use crate::langevin::{Langevin, LangevinParams};
+use crate::md::{Md, MdParams};
+use crate::model::{Model, ModelError};
+use crate::rng::StreamId;
+use crate::theory::{self, Dim, Prediction};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Which model runs a scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelKind {
+    Md,
+    Dsmc,
+    Langevin,
+}
+
+impl ModelKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            ModelKind::Md => "md",
+            ModelKind::Dsmc => "dsmc",
+            ModelKind::Langevin => "langevin",
+        }
+    }
+}
+
+/// One resolved scene of a run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    /// Position in the run's sweep; part of every trajectory's seed.
+    pub index: u32,
+    pub model: ModelKind,
+    pub dim: Dim,
+    pub particles: u64,
+    /// Number density n (σ^{-d}).
+    pub density: f64,
+    pub alpha: f64,
+    /// Shear rate a in the paper's units ((T(0)/m)^{1/2}/σ).
+    pub shear_rate: f64,
+    pub initial_temperature: f64,
+    /// The predicted steady temperature that converts s into model time.
+    pub reference_temperature: f64,
+    pub trajectories: u64,
+    /// Collisions per particle before sampling starts.
+    pub warmup: f64,
+    /// Collisions per particle sampled.
+    pub measure: f64,
+    /// Sample interval in s.
+    pub sample_every: f64,
+    /// Lags of C*(s) kept, in samples.
+    pub lags: usize,
+}
+
+/// Sampling times of a trajectory, in model time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Plan {
+    /// Time of the first sample.
+    pub start: f64,
+    pub interval: f64,
+    pub samples: u64,
+}
+
+/// Collisions per particle per unit s in the dilute gas: ν λ / v0 = 2^{d−1} (π/2)^{1/2}.
+pub fn collisions_per_unit_s(dim: Dim) -> f64 {
+    2f64.powi(dim.get() as i32 - 1) * (PI / 2.0).sqrt()
+}
+
+impl Scene {
+    /// Mean free path λ = 1/(n σ^{d−1}).
+    pub fn mean_free_path(&self) -> f64 {
+        1.0 / self.density
+    }
+
+    /// Model time per unit s at the reference temperature.
+    pub fn time_per_s(&self) -> f64 {
+        match self.model {
+            ModelKind::Langevin => 1.0,
+            _ => self.mean_free_path() / (2.0 * self.reference_temperature).sqrt(),
+        }
+    }
+
+    pub fn plan(&self) -> Plan {
+        let nu = collisions_per_unit_s(self.dim);
+        let per_s = self.time_per_s();
+        Plan {
+            start: self.warmup / nu * per_s,
+            interval: self.sample_every * per_s,
+            samples: (self.measure / nu / self.sample_every).floor() as u64,
+        }
+    }
+
+    /// The energy per particle the statistics are accumulated about.
+    pub fn energy_reference(&self) -> f64 {
+        self.dim.f() / 2.0 * self.reference_temperature
+    }
+
+    pub fn prediction(&self) -> Prediction {
+        Prediction::new(self.alpha, self.dim).expect("validated at resolution")
+    }
+
+    /// A short human label: "md d=2 N=2000 α=0.9".
+    pub fn label(&self) -> String {
+        format!(
+            "#{} {} d={} N={} α={}",
+            self.index,
+            self.model.name(),
+            self.dim.get(),
+            self.particles,
+            self.alpha
+        )
+    }
+
+    /// Trajectory `trajectory` of this scene, seeded by (master, scene, trajectory) only.
+    pub fn build(&self, master_seed: u64, trajectory: u64) -> Result<Box<dyn Model>, ModelError> {
+        let rng = StreamId::new(master_seed, self.index, trajectory).rng();
+        let particles = usize::try_from(self.particles)
+            .map_err(|_| ModelError::InvalidScene("too many particles".into()))?;
+        Ok(match self.model {
+            ModelKind::Langevin => Box::new(Langevin::new(
+                LangevinParams::new(self.alpha, self.dim, self.particles)?,
+                rng,
+            )),
+            ModelKind::Dsmc => Box::new(Dsmc::new(
+                self.dim,
+                DsmcParams {
+                    particles,
+                    density: self.density,
+                    restitution: self.alpha,
+                    shear_rate: self.shear_rate,
+                    anti_drag: 0.0,
+                    temperature: self.initial_temperature,
+                },
+                rng,
+            )?),
+            ModelKind::Md => Box::new(Md::new(
+                self.dim,
+                MdParams {
+                    particles,
+                    density: self.density,
+                    restitution: self.alpha,
+                    shear_rate: self.shear_rate,
+                    temperature: self.initial_temperature,
+                },
+                rng,
+            )?),
+        })
+    }
+
+    /// The steady temperature Grad's rheology predicts for this scene's shear rate.
+    pub fn grad_temperature(dim: Dim, alpha: f64, density: f64, shear_rate: f64) -> Option<f64> {
+        let p = Prediction::new(alpha, dim).ok()?;
+        theory::steady_temperature(shear_rate, density, p.a_s_grad).ok()
+    }
+
+    /// The shear rate whose Grad steady temperature is `temperature`: a = a_s v0/λ.
+    pub fn shear_for_temperature(dim: Dim, alpha: f64, density: f64, temperature: f64) -> f64 {
+        let a_s = Prediction::new(alpha, dim)
+            .map(|p| p.a_s_grad)
+            .unwrap_or(0.0);
+        a_s * (2.0 * temperature).sqrt() * density
+    }
+}

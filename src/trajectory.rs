@@ -1,0 +1,153 @@
+//! One trajectory from seed to samples: build the scene's model, advance it through the
+//! warm-up, then hand the energy per particle at each sampling time to a sink. The sink is
+//! whatever carries samples away (a test's vector, a worker's shared-memory block); this
+//! module knows nothing of processes.
+
+use crate::model::{Model, ModelError, Sym3};
+use crate::scene::Scene;
+use serde::{Deserialize, Serialize};
+
+/// Where samples go. An error from the sink aborts the trajectory (a transport failure is
+/// not a property of the trajectory).
+pub trait SampleSink {
+    /// The next sample; `collisions` is the model's running count, for progress.
+    fn push(&mut self, energy_per_particle: f64, collisions: u64) -> anyhow::Result<()>;
+}
+
+impl SampleSink for Vec<f64> {
+    fn push(&mut self, e: f64, _: u64) -> anyhow::Result<()> {
+        Vec::push(self, e);
+        Ok(())
+    }
+}
+
+/// What a finished (or failed) trajectory reports besides its samples.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryEnd {
+    pub scene: u32,
+    pub trajectory: u64,
+    pub samples: u64,
+    /// Collisions (Langevin: steps) in the whole trajectory, warm-up included.
+    pub collisions: u64,
+    /// Collisions during the sampled part.
+    pub measured_collisions: u64,
+    pub events: u64,
+    /// P_ij/n averaged over the sampling times (kinetic part).
+    pub pressure_over_density: Sym3,
+    pub guards: Vec<(String, u64)>,
+    /// CPU time the trajectory took (not part of any physics result).
+    pub cpu_seconds: f64,
+    /// Why the trajectory stopped early, if it did. Such a trajectory is never averaged in.
+    pub error: Option<String>,
+}
+
+/// Runs trajectory `trajectory` of `scene`.
+pub fn run(
+    scene: &Scene,
+    master_seed: u64,
+    trajectory: u64,
+    sink: &mut dyn SampleSink,
+) -> anyhow::Result<TrajectoryEnd> {
+    let clock = CpuClock::start();
+    let mut end = TrajectoryEnd {
+        scene: scene.index,
+        trajectory,
+        ..TrajectoryEnd::default()
+    };
+    let result = sample(scene, master_seed, trajectory, sink, &mut end);
+    end.cpu_seconds = clock.seconds();
+    match result {
+        Ok(Ok(())) => Ok(end),
+        Ok(Err(model_error)) => {
+            end.error = Some(format!(
+                "{}: trajectory {trajectory}: {model_error}",
+                scene.label()
+            ));
+            Ok(end)
+        }
+        Err(sink_error) => Err(sink_error),
+    }
+}
+
+fn sample(
+    scene: &Scene,
+    master_seed: u64,
+    trajectory: u64,
+    sink: &mut dyn SampleSink,
+    end: &mut TrajectoryEnd,
+) -> anyhow::Result<Result<(), ModelError>> {
+    let mut model = match scene.build(master_seed, trajectory) {
+        Ok(m) => m,
+        Err(e) => return Ok(Err(e)),
+    };
+    let plan = scene.plan();
+    let mut pressure = [0.0; 6];
+    let mut first_collisions = None;
+    for k in 0..plan.samples {
+        // Times from the index, never accumulated: no drift of the sampling grid.
+        let t = plan.start + k as f64 * plan.interval;
+        if let Err(e) = model.advance_to(t) {
+            record(end, model.as_ref(), first_collisions, &pressure);
+            return Ok(Err(e));
+        }
+        let d = model.diagnostics();
+        first_collisions.get_or_insert(d.collisions);
+        for (p, q) in pressure.iter_mut().zip(d.pressure_over_density) {
+            *p += q;
+        }
+        let e = model.energy_per_particle();
+        if !e.is_finite() {
+            record(end, model.as_ref(), first_collisions, &pressure);
+            return Ok(Err(ModelError::NonFinite {
+                time: t,
+                what: "energy".into(),
+            }));
+        }
+        sink.push(e, d.collisions)?;
+        end.samples += 1;
+    }
+    record(end, model.as_ref(), first_collisions, &pressure);
+    Ok(Ok(()))
+}
+
+fn record(end: &mut TrajectoryEnd, model: &dyn Model, first: Option<u64>, pressure: &Sym3) {
+    let d = model.diagnostics();
+    end.collisions = d.collisions;
+    end.measured_collisions = d.collisions - first.unwrap_or(d.collisions);
+    end.events = d.events;
+    end.guards = d.guards;
+    let n = end.samples.max(1) as f64;
+    end.pressure_over_density = pressure.map(|p| p / n);
+}
+
+/// CPU time of the calling thread (CLOCK_THREAD_CPUTIME_ID): what a trajectory costs,
+/// whatever else the machine is doing.
+pub struct CpuClock {
+    start: f64,
+}
+
+fn thread_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec through a valid pointer.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    if rc == 0 {
+        ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+    } else {
+        f64::NAN
+    }
+}
+
+impl CpuClock {
+    pub fn start() -> CpuClock {
+        CpuClock {
+            start: thread_cpu_seconds(),
+        }
+    }
+
+    pub fn seconds(&self) -> f64 {
+        thread_cpu_seconds() - self.start
+    }
+}

@@ -1,0 +1,235 @@
+//! The ensemble runner end to end, through the `usf` binary: coordinator, worker processes,
+//! iceoryx2 transport, aggregator, results. The Langevin model is the known answer.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::Duration;
+
+const K: f64 = 3.0;
+
+fn usf() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_usf"))
+}
+
+/// A fresh scratch directory per test.
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("usf-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn run(config: &Path, out: &Path, workers: usize) -> Output {
+    let o = usf()
+        .arg("run")
+        .arg(config)
+        .args([
+            "--out",
+            out.to_str().unwrap(),
+            "--workers",
+            &workers.to_string(),
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "usf run failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+fn summary(out: &Path, name: &str) -> Value {
+    let text = std::fs::read_to_string(out.join(name).join("summary.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+fn estimate(v: &Value) -> (f64, f64) {
+    (v["value"].as_f64().unwrap(), v["error"].as_f64().unwrap())
+}
+
+#[test]
+fn langevin_ensemble_recovers_the_exact_answer_with_honest_error_bars() {
+    let dir = scratch("langevin");
+    // 20 independent repeats of each α: scenes differ in index, hence in seeds.
+    let repeats = 20;
+    let list = |a: f64| vec![format!("{a}"); repeats].join(", ");
+    let config = dir.join("c.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "name = \"lv\"\nseed = 2026\n[defaults]\nmodel = \"langevin\"\nparticles = 2000\n\
+             trajectories = 16\n[[scene]]\nalpha = [{}]\n[[scene]]\nalpha = [{}]\n",
+            list(0.9),
+            list(0.7)
+        ),
+    )
+    .unwrap();
+    run(&config, &dir, 2);
+    let s = summary(&dir, "lv");
+    let scenes = s["scenes"].as_array().unwrap();
+    assert_eq!(scenes.len(), 2 * repeats);
+    for group in scenes.chunks(repeats) {
+        let alpha = group[0]["alpha"].as_f64().unwrap();
+        let exact_n = group[0]["theory"]["N_eps2_untruncated"].as_f64().unwrap();
+        let exact_g = group[0]["theory"]["zeta0_bar"].as_f64().unwrap();
+        for (what, exact, key) in [
+            ("N<eps^2>", exact_n, "N_eps2"),
+            ("gamma", exact_g, "decay_rate"),
+        ] {
+            let vals: Vec<(f64, f64)> = group.iter().map(|sc| estimate(&sc[key])).collect();
+            let (v0, e0) = vals[0];
+            let m = vals.len() as f64;
+            let mean = vals.iter().map(|v| v.0).sum::<f64>() / m;
+            let spread =
+                (vals.iter().map(|v| (v.0 - mean).powi(2)).sum::<f64>() / (m - 1.0)).sqrt();
+            let quoted = vals.iter().map(|v| v.1).sum::<f64>() / m;
+            let pooled_sigmas = (mean - exact).abs() / (spread / m.sqrt());
+            println!(
+                "α = {alpha}: {what} = {v0:.4} ± {e0:.4} (exact {exact:.4}, {:.1}σ); {repeats} repeats: \
+                 mean {mean:.4} ({pooled_sigmas:.1}σ of the mean), spread {spread:.4} vs quoted error {quoted:.4} (ratio {:.2})",
+                (v0 - exact).abs() / e0,
+                spread / quoted
+            );
+            assert!((v0 - exact).abs() < K * e0, "{what} at α = {alpha}");
+            assert!(pooled_sigmas < K, "{what} pooled at α = {alpha}");
+            let ratio = spread / quoted;
+            assert!(
+                (1.0 / 1.5..1.5).contains(&ratio),
+                "{what} error bars at α = {alpha}: {ratio}"
+            );
+        }
+        for sc in group {
+            assert_eq!(sc["flags"].as_array().unwrap().len(), 0, "{sc}");
+        }
+    }
+    // The outputs a physicist plots.
+    let corr = std::fs::read_to_string(dir.join("lv/scene-00-correlation.csv")).unwrap();
+    assert!(corr.starts_with("lag,s,C,error\n1") || corr.starts_with("lag,s,C,error\n0,0,1,"));
+    let hist = std::fs::read_to_string(dir.join("lv/scene-00-histogram.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = hist
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    let integral: f64 = rows.iter().map(|r| r[3] * (r[1] - r[0])).sum();
+    println!("histogram integrates to {integral:.6}");
+    assert!((integral - 1.0).abs() < 1e-9);
+    let timing: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("lv/timing.json")).unwrap())
+            .unwrap();
+    println!(
+        "transport: {} blocks, {:.3e} bytes/s; publish fraction of worker time {:.4}",
+        timing["transport"]["blocks"],
+        timing["transport"]["bytes_per_second"].as_f64().unwrap(),
+        timing["transport"]["publish_fraction_of_worker_time"]
+            .as_f64()
+            .unwrap()
+    );
+}
+
+#[test]
+fn one_and_two_workers_give_byte_identical_summaries() {
+    let dir = scratch("workers");
+    let config = dir.join("c.toml");
+    std::fs::write(
+        &config,
+        "name = \"w\"\nseed = 5\n\
+         [[scene]]\nmodel = \"langevin\"\nalpha = [0.9, 0.8]\ntrajectories = 6\n\
+         [[scene]]\nmodel = \"dsmc\"\nparticles = 200\nalpha = 0.8\ntrajectories = 4\nwarmup = 20\nmeasure = 400\nmax_lag = 40\n",
+    )
+    .unwrap();
+    let one = dir.join("one");
+    let two = dir.join("two");
+    run(&config, &one, 1);
+    run(&config, &two, 2);
+    let a = std::fs::read(one.join("w/summary.json")).unwrap();
+    let b = std::fs::read(two.join("w/summary.json")).unwrap();
+    println!(
+        "summary.json: {} bytes with 1 worker, {} with 2",
+        a.len(),
+        b.len()
+    );
+    assert!(a == b, "summaries differ between 1 and 2 workers");
+    let s = summary(&one, "w");
+    let dsmc = &s["scenes"][2];
+    assert_eq!(dsmc["model"], "dsmc");
+    assert!(dsmc["steady"]["a_s"]["value"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn monitor_attaches_and_sees_progress() {
+    let dir = scratch("monitor");
+    let config = dir.join("c.toml");
+    // About ten seconds of DSMC on 2 workers.
+    std::fs::write(
+        &config,
+        "name = \"mon\"\nseed = 3\n[[scene]]\nmodel = \"dsmc\"\nparticles = 2000\nalpha = 0.9\n\
+         trajectories = 8\nwarmup = 10\nmeasure = 8000\n",
+    )
+    .unwrap();
+    let mut child = usf()
+        .arg("run")
+        .arg(&config)
+        .args(["--out", dir.to_str().unwrap(), "--workers", "2"])
+        .spawn()
+        .unwrap();
+    let once = || -> Option<Value> {
+        let o = usf()
+            .args(["monitor", "--once", "--json"])
+            .arg("mon-")
+            .output()
+            .unwrap();
+        if !o.status.success() {
+            return None;
+        }
+        let text = String::from_utf8(o.stdout).unwrap();
+        serde_json::from_str(text.lines().next()?).ok()
+    };
+    let mut first = None;
+    for _ in 0..50 {
+        std::thread::sleep(Duration::from_millis(200));
+        if let Some(s) = once() {
+            if s["progress"].as_f64().unwrap() > 0.0 {
+                first = Some(s);
+                break;
+            }
+        }
+    }
+    let first = first.expect("a snapshot with progress");
+    std::thread::sleep(Duration::from_millis(1500));
+    let second = once().expect("a second snapshot");
+    let (p1, p2) = (
+        first["progress"].as_f64().unwrap(),
+        second["progress"].as_f64().unwrap(),
+    );
+    println!("monitor: progress {p1:.4} then {p2:.4}");
+    assert!(p2 > p1);
+    assert_eq!(second["scenes"][0]["trajectories"], 8);
+    assert!(child.wait().unwrap().success());
+    assert!(
+        summary(&dir, "mon")["scenes"][0]["N_eps2"]["value"]
+            .as_f64()
+            .is_some()
+    );
+}
+
+#[test]
+fn bad_configs_fail_with_one_line() {
+    let dir = scratch("bad");
+    let config = dir.join("c.toml");
+    std::fs::write(&config, "name = \"b\"\nseed = 1\n[[scene]]\nalpah = 0.9\n").unwrap();
+    let o = usf().arg("run").arg(&config).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    println!("{err}");
+    assert_eq!(o.status.code(), Some(1));
+    assert!(err.contains("alpah"));
+    let o = usf()
+        .arg("run")
+        .arg(dir.join("missing.toml"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("cannot read config"));
+}
