@@ -392,6 +392,7 @@ impl<const D: usize> Model for DsmcState<D> {
             collisions: self.collisions,
             events: self.candidates,
             pressure_over_density: self.pressure(),
+            collisional_transfer: [0.0; 6],
             guards: vec![("majorant_violations".into(), self.violations)],
         }
     }

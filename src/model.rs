@@ -13,9 +13,11 @@ pub struct Diagnostics {
     pub collisions: u64,
     /// Events processed (collisions, cell crossings, rejected candidates, ...).
     pub events: u64,
-    /// Pressure tensor over the number density, P_ij/n, at the current time
-    /// (kinetic part; the MD engine adds the collisional transfer averaged since the last call).
+    /// Kinetic part of the pressure tensor over the number density, P_ij/n, now.
     pub pressure_over_density: Sym3,
+    /// Collisional transfer so far, Σ_collisions Δp_i ⊗ r_ij per particle (MD only): its
+    /// increase over a time Δt, divided by Δt, is the collisional part of P_ij/n.
+    pub collisional_transfer: Sym3,
     /// Guards that fired (TC-model elastic collisions, majorant violations, overlaps, ...).
     pub guards: Vec<(String, u64)>,
 }

@@ -32,7 +32,8 @@ pub struct TrajectoryEnd {
     /// Collisions during the sampled part.
     pub measured_collisions: u64,
     pub events: u64,
-    /// P_ij/n averaged over the sampling times (kinetic part).
+    /// P_ij/n over the sampled part: the kinetic part averaged over the sampling times
+    /// plus the collisional transfer per unit time.
     pub pressure_over_density: Sym3,
     pub guards: Vec<(String, u64)>,
     /// CPU time the trajectory took (not part of any physics result).
@@ -82,22 +83,26 @@ fn sample(
     };
     let plan = scene.plan();
     let mut pressure = [0.0; 6];
-    let mut first_collisions = None;
+    let mut first: Option<First> = None;
     for k in 0..plan.samples {
         // Times from the index, never accumulated: no drift of the sampling grid.
         let t = plan.start + k as f64 * plan.interval;
         if let Err(e) = model.advance_to(t) {
-            record(end, model.as_ref(), first_collisions, &pressure);
+            record(end, model.as_ref(), first.as_ref(), &pressure);
             return Ok(Err(e));
         }
         let d = model.diagnostics();
-        first_collisions.get_or_insert(d.collisions);
+        first.get_or_insert(First {
+            collisions: d.collisions,
+            transfer: d.collisional_transfer,
+            time: t,
+        });
         for (p, q) in pressure.iter_mut().zip(d.pressure_over_density) {
             *p += q;
         }
         let e = model.energy_per_particle();
         if !e.is_finite() {
-            record(end, model.as_ref(), first_collisions, &pressure);
+            record(end, model.as_ref(), first.as_ref(), &pressure);
             return Ok(Err(ModelError::NonFinite {
                 time: t,
                 what: "energy".into(),
@@ -106,18 +111,32 @@ fn sample(
         sink.push(e, d.collisions)?;
         end.samples += 1;
     }
-    record(end, model.as_ref(), first_collisions, &pressure);
+    record(end, model.as_ref(), first.as_ref(), &pressure);
     Ok(Ok(()))
 }
 
-fn record(end: &mut TrajectoryEnd, model: &dyn Model, first: Option<u64>, pressure: &Sym3) {
+/// The model at the first sampling time.
+struct First {
+    collisions: u64,
+    transfer: Sym3,
+    time: f64,
+}
+
+fn record(end: &mut TrajectoryEnd, model: &dyn Model, first: Option<&First>, pressure: &Sym3) {
     let d = model.diagnostics();
     end.collisions = d.collisions;
-    end.measured_collisions = d.collisions - first.unwrap_or(d.collisions);
+    end.measured_collisions = first.map_or(0, |f| d.collisions - f.collisions);
     end.events = d.events;
-    end.guards = d.guards;
     let n = end.samples.max(1) as f64;
-    end.pressure_over_density = pressure.map(|p| p / n);
+    let span = first.map_or(0.0, |f| model.time() - f.time);
+    for (k, out) in end.pressure_over_density.iter_mut().enumerate() {
+        let collisional = match first {
+            Some(f) if span > 0.0 => (d.collisional_transfer[k] - f.transfer[k]) / span,
+            _ => 0.0,
+        };
+        *out = pressure[k] / n + collisional;
+    }
+    end.guards = d.guards;
 }
 
 /// CPU time of the calling thread (CLOCK_THREAD_CPUTIME_ID): what a trajectory costs,

@@ -1,6 +1,8 @@
-//! The reference MD engine against mechanics and kinetic theory. Figures are printed.
+//! The MD engines against mechanics and kinetic theory. The cell-list engine (the one
+//! production runs use) carries the physics; the reference engine, its oracle, is checked
+//! for conservation here and trajectory by trajectory in `md_cells.rs`. Figures are printed.
 
-use usf::md::reference::{MdParams, ReferenceMd};
+use usf::md::{CellMd, MdParams, ReferenceMd};
 use usf::model::Model;
 use usf::rng::StreamId;
 use usf::theory::{self, Dim, Prediction};
@@ -21,176 +23,263 @@ fn scene(
     }
 }
 
+fn cells<const D: usize>(p: MdParams, seed: (u64, u64)) -> CellMd<D> {
+    CellMd::<D>::new(p, StreamId::new(seed.0, 0, seed.1).rng()).unwrap()
+}
+
 /// Runs until `collisions` have happened, in slices of `dt`.
-fn run_collisions<const D: usize>(m: &mut ReferenceMd<D>, collisions: u64, dt: f64) {
+fn run_collisions(m: &mut dyn Model, collisions: u64, dt: f64) {
     while m.diagnostics().collisions < collisions {
         let t = m.time() + dt;
         m.advance_to(t).unwrap();
     }
 }
 
+fn overlaps(m: &dyn Model) -> u64 {
+    m.diagnostics()
+        .guards
+        .iter()
+        .find(|(n, _)| n == "overlaps")
+        .map_or(0, |g| g.1)
+}
+
+/// Contact value of the pair correlation: Henderson (disks), Carnahan–Starling (spheres).
+fn contact_value(d: Dim, density: f64) -> f64 {
+    match d {
+        Dim::Two => {
+            let phi = std::f64::consts::PI * density / 4.0;
+            (1.0 - 7.0 * phi / 16.0) / (1.0 - phi).powi(2)
+        }
+        Dim::Three => {
+            let phi = std::f64::consts::PI * density / 6.0;
+            (1.0 - phi / 2.0) / (1.0 - phi).powi(3)
+        }
+    }
+}
+
 #[test]
 fn elastic_conserves_energy_momentum_and_never_overlaps() {
-    let mut m = ReferenceMd::<2>::new(
-        scene(200, 0.05, 1.0, 0.0, 1.0),
-        StreamId::new(1, 0, 0).rng(),
-    )
-    .unwrap();
+    let mut m = cells::<2>(scene(1000, 0.05, 1.0, 0.0, 1.0), (1, 0));
     let e0 = m.energy_per_particle();
-    run_collisions(&mut m, 100_000, 5.0);
+    run_collisions(&mut m, 200_000, 5.0);
     let drift = (m.energy_per_particle() / e0 - 1.0).abs();
     let direct = (m.energy_direct() / e0 - 1.0).abs();
     let p = m.peculiar_momentum();
     let dmin = m.min_distance();
     println!(
-        "d=2: {} collisions, energy drift {drift:.1e} (sums), {direct:.1e} (direct), momentum {p:?}, min distance {dmin}",
-        m.diagnostics().collisions
+        "cells d=2: {} collisions, {} crossings, energy drift {drift:.1e} (sums), {direct:.1e} (direct), momentum {p:?}, min distance {dmin}, overlaps {}",
+        m.diagnostics().collisions,
+        m.crossings(),
+        overlaps(&m)
     );
     assert!(drift < 1e-10 && direct < 1e-10);
     assert!(p.iter().all(|c| c.abs() < 1e-12));
     assert!(dmin > 1.0 - 1e-9);
+    assert_eq!(overlaps(&m), 0);
 
-    let mut m = ReferenceMd::<3>::new(
-        scene(150, 0.02, 1.0, 0.0, 1.0),
-        StreamId::new(1, 0, 1).rng(),
+    let mut m = cells::<3>(scene(1000, 0.1, 1.0, 0.0, 1.0), (1, 1));
+    let e0 = m.energy_per_particle();
+    run_collisions(&mut m, 100_000, 2.0);
+    let drift = (m.energy_direct() / e0 - 1.0).abs();
+    println!(
+        "cells d=3: {} collisions, energy drift {drift:.1e}, min distance {}",
+        m.diagnostics().collisions,
+        m.min_distance()
+    );
+    assert!(drift < 1e-10);
+    assert!(m.min_distance() > 1.0 - 1e-9);
+    assert_eq!(overlaps(&m), 0);
+
+    // The oracle, on a small box.
+    let mut m = ReferenceMd::<2>::new(
+        scene(150, 0.05, 1.0, 0.0, 1.0),
+        StreamId::new(1, 0, 2).rng(),
     )
     .unwrap();
     let e0 = m.energy_per_particle();
     run_collisions(&mut m, 20_000, 5.0);
     let drift = (m.energy_direct() / e0 - 1.0).abs();
-    println!(
-        "d=3: {} collisions, energy drift {drift:.1e}, min distance {}",
-        m.diagnostics().collisions,
-        m.min_distance()
-    );
+    println!("reference d=2: 20000 collisions, energy drift {drift:.1e}");
     assert!(drift < 1e-10);
     assert!(m.min_distance() > 1.0 - 1e-9);
 }
 
 #[test]
 fn elastic_collision_frequency_is_enskog() {
-    // Hard disks at packing fraction φ: ν = n g(σ) 2 ⟨|g|⟩, with Henderson's g(σ) = (1 − 7φ/16)/(1 − φ)²
-    // and ⟨|g|⟩ = (πT)^{1/2}; each particle meets N − 1 others.
-    let (n_part, density) = (200usize, 0.0637);
-    let phi = std::f64::consts::PI * density / 4.0;
-    let contact = (1.0 - 7.0 * phi / 16.0) / (1.0 - phi).powi(2);
-    let nu = density * (n_part as f64 - 1.0) / n_part as f64
-        * contact
-        * 2.0
-        * std::f64::consts::PI.sqrt();
-    // Collision counts in blocks, over independent trajectories: the spread gives the error.
-    let mut rates = Vec::new();
-    for k in 0..8 {
-        let mut m = ReferenceMd::<2>::new(
-            scene(n_part, density, 1.0, 0.0, 1.0),
-            StreamId::new(3, 0, k).rng(),
-        )
-        .unwrap();
-        m.advance_to(20.0).unwrap();
-        let (c0, t0) = (m.diagnostics().collisions, m.time());
-        m.advance_to(t0 + 200.0).unwrap();
-        rates.push(2.0 * (m.diagnostics().collisions - c0) as f64 / (n_part as f64 * 200.0));
+    // ν = n g(σ) Ω ⟨|g|⟩ per particle, each particle meeting N − 1 others:
+    // disks 2 n g(σ) (πT)^{1/2}, spheres 4 n g(σ) (πT)^{1/2}.
+    for (d, n_part, density) in [(Dim::Two, 1000usize, 0.0637), (Dim::Three, 1000, 0.1)] {
+        let omega = if d == Dim::Two { 2.0 } else { 4.0 };
+        let nu = density * (n_part as f64 - 1.0) / n_part as f64
+            * contact_value(d, density)
+            * omega
+            * std::f64::consts::PI.sqrt();
+        let mut rates = Vec::new();
+        for k in 0..8 {
+            let p = scene(n_part, density, 1.0, 0.0, 1.0);
+            let mut m: Box<dyn Model> = match d {
+                Dim::Two => Box::new(cells::<2>(p, (3, k))),
+                Dim::Three => Box::new(cells::<3>(p, (3, k))),
+            };
+            let span = 50.0 / nu;
+            m.advance_to(5.0 / nu).unwrap();
+            let (c0, t0) = (m.diagnostics().collisions, m.time());
+            m.advance_to(t0 + span).unwrap();
+            rates.push(2.0 * (m.diagnostics().collisions - c0) as f64 / (n_part as f64 * span));
+        }
+        let mean = rates.iter().sum::<f64>() / rates.len() as f64;
+        let err = (rates.iter().map(|r| (r - mean).powi(2)).sum::<f64>()
+            / (rates.len() * (rates.len() - 1)) as f64)
+            .sqrt();
+        println!(
+            "d={}: collision frequency {mean:.5} ± {err:.5}, Enskog {nu:.5} ({:.1}σ)",
+            d.get(),
+            (mean - nu).abs() / err
+        );
+        assert!((mean - nu).abs() < 3.0 * err);
     }
-    let mean = rates.iter().sum::<f64>() / rates.len() as f64;
-    let err = (rates.iter().map(|r| (r - mean).powi(2)).sum::<f64>()
-        / (rates.len() * (rates.len() - 1)) as f64)
-        .sqrt();
-    println!(
-        "φ={phi:.4}: collision frequency {mean:.5} ± {err:.5}, Enskog {nu:.5} ({:.1}σ)",
-        (mean - nu).abs() / err
-    );
-    assert!((mean - nu).abs() < 3.0 * err);
 }
 
 #[test]
 fn homogeneous_cooling_follows_haff() {
-    let (alpha, density, n_part) = (0.9, 0.02, 400usize);
-    let d = Dim::Two;
-    let phi = std::f64::consts::PI * density / 4.0;
-    let contact = (1.0 - 7.0 * phi / 16.0) / (1.0 - phi).powi(2);
-    let eta0 = theory::elastic_viscosity_bar(d) * 2f64.sqrt();
-    let zeta0 = contact * theory::cooling_rate_star(alpha, d) * density / eta0;
-    let horizon = 1.0 / zeta0; // T falls to about 0.44 T(0): the gas stays homogeneous
-    let checkpoints: Vec<f64> = (1..=5).map(|k| horizon * k as f64 / 5.0).collect();
-    let mut mean_t = vec![0.0; checkpoints.len()];
-    let trajectories = 6;
-    for k in 0..trajectories {
-        let mut m = ReferenceMd::<2>::new(
-            scene(n_part, density, alpha, 0.0, 1.0),
-            StreamId::new(4, 0, k).rng(),
-        )
-        .unwrap();
-        for (c, &t) in checkpoints.iter().enumerate() {
-            m.advance_to(t).unwrap();
-            mean_t[c] += m.energy_per_particle() / trajectories as f64; // T = E/N in d = 2
+    let alpha = 0.9;
+    for (d, n_part, density) in [(Dim::Two, 2000usize, 0.02), (Dim::Three, 2000, 0.02)] {
+        // ζ0 = g(σ) ζ* n T/η0, η0 = η̄0 (2T)^{1/2} σ^{1−d}, at T(0) = 1.
+        let eta0 = theory::elastic_viscosity_bar(d) * 2f64.sqrt();
+        let zeta0 =
+            contact_value(d, density) * theory::cooling_rate_star(alpha, d) * density / eta0;
+        let horizon = 1.0 / zeta0; // T falls to about 0.44 T(0): the gas stays homogeneous
+        let checkpoints: Vec<f64> = (1..=5).map(|k| horizon * k as f64 / 5.0).collect();
+        let mut mean_t = vec![0.0; checkpoints.len()];
+        let trajectories = 4;
+        for k in 0..trajectories {
+            let p = scene(n_part, density, alpha, 0.0, 1.0);
+            let mut m: Box<dyn Model> = match d {
+                Dim::Two => Box::new(cells::<2>(p, (4, k))),
+                Dim::Three => Box::new(cells::<3>(p, (4, k))),
+            };
+            for (c, &t) in checkpoints.iter().enumerate() {
+                m.advance_to(t).unwrap();
+                mean_t[c] += 2.0 * m.energy_per_particle() / d.f() / trajectories as f64;
+            }
         }
+        let worst = checkpoints
+            .iter()
+            .zip(&mean_t)
+            .map(|(t, temp)| (temp * (1.0 + zeta0 * t / 2.0).powi(2) - 1.0).abs())
+            .fold(0.0, f64::max);
+        println!(
+            "MD d={} α={alpha}: T(t)/T_Haff(t) − 1 at most {worst:.4} down to T = {:.3} (g(σ) = {:.4})",
+            d.get(),
+            mean_t.last().unwrap(),
+            contact_value(d, density)
+        );
+        assert!(worst < 0.03);
     }
-    let worst = checkpoints
-        .iter()
-        .zip(&mean_t)
-        .map(|(t, temp)| (temp * (1.0 + zeta0 * t / 2.0).powi(2) - 1.0).abs())
-        .fold(0.0, f64::max);
-    println!(
-        "MD d=2 α={alpha}: T(t)/T_Haff(t) − 1 at most {worst:.4} down to T = {:.3} (Enskog g(σ) = {contact:.4})",
-        mean_t.last().unwrap()
-    );
-    assert!(worst < 0.03);
 }
 
 #[test]
-fn lees_edwards_sums_and_momentum_stay_exact() {
+fn lees_edwards_energy_balance_and_momentum_are_exact() {
     let alpha = 0.9;
     let th = Prediction::new(alpha, Dim::Two).unwrap();
     let a = 6.32e-3;
     let t0 = theory::steady_temperature(a, 0.02, th.a_s_grad).unwrap();
-    let mut m = ReferenceMd::<2>::new(scene(300, 0.02, alpha, a, t0), StreamId::new(5, 0, 0).rng())
-        .unwrap();
-    run_collisions(&mut m, 30_000, 20.0);
+    let mut m = cells::<2>(scene(1000, 0.02, alpha, a, t0), (5, 0));
+    let e0 = m.energy_per_particle();
+    run_collisions(&mut m, 100_000, 20.0);
+    let n = 1000.0;
     let (sums, direct) = (m.energy_per_particle(), m.energy_direct());
+    let balance = e0 + (m.shear_work() - m.dissipated()) / n;
     let p = m.peculiar_momentum();
     println!(
-        "LE: after {} collisions E/N = {sums:.6} (sums) vs {direct:.6} (direct), peculiar momentum {p:?}, min distance {:.6}",
+        "LE d=2: after {} collisions (t = {:.0}, strain {:.1}) E/N = {sums:.12} (sums) vs {direct:.12} (direct); \
+         E(0) + (W − Q)/N = {balance:.12} with W/N = {:.6}, Q/N = {:.6}; peculiar momentum {p:?}; min distance {:.6}",
         m.diagnostics().collisions,
+        m.time(),
+        a * m.time(),
+        m.shear_work() / n,
+        m.dissipated() / n,
         m.min_distance()
     );
     assert!((sums / direct - 1.0).abs() < 1e-10);
+    assert!((balance / direct - 1.0).abs() < 1e-10);
     assert!(p.iter().all(|c| c.abs() < 1e-10));
     assert!(m.min_distance() > 1.0 - 1e-9);
+    assert_eq!(overlaps(&m), 0);
+
+    let mut m = cells::<3>(scene(1000, 0.05, alpha, 0.05, 1.0), (5, 1));
+    let e0 = m.energy_per_particle();
+    run_collisions(&mut m, 50_000, 2.0);
+    let balance = e0 + (m.shear_work() - m.dissipated()) / n;
+    println!(
+        "LE d=3: after {} collisions E/N = {:.12} (direct) vs E(0) + (W − Q)/N = {balance:.12}",
+        m.diagnostics().collisions,
+        m.energy_direct()
+    );
+    assert!((balance / m.energy_direct() - 1.0).abs() < 1e-10);
+    assert!(m.peculiar_momentum().iter().all(|c| c.abs() < 1e-10));
 }
 
 #[test]
-fn shear_flow_reaches_grad_shear_rate() {
+fn shear_flow_reaches_grad_shear_rate_with_linear_profile_and_uniform_density() {
     let alpha = 0.9;
     let d = Dim::Two;
     let th = Prediction::new(alpha, d).unwrap();
     let (a, density) = (6.32e-3, 0.02);
     let t0 = theory::steady_temperature(a, density, th.a_s_grad).unwrap();
-    let n_part = 400;
+    let n_part = 2000;
+    let slabs = 8;
     let mut temps = Vec::new();
+    let mut counts = vec![0u64; slabs];
+    let mut vx = vec![0.0; slabs];
+    let mut samples_total = 0;
     for k in 0..4 {
-        let mut m = ReferenceMd::<2>::new(
-            scene(n_part, density, alpha, a, t0),
-            StreamId::new(6, 0, k).rng(),
-        )
-        .unwrap();
-        // ~40 collisions per particle of warm-up (5 relaxation times 1/ζ̄0), then sample.
-        run_collisions(&mut m, 20 * n_part as u64, 20.0);
+        let mut m = cells::<2>(scene(n_part, density, alpha, a, t0), (6, k));
+        // 20 collisions per particle of warm-up (several relaxation times 1/ζ̄0), then sample.
+        run_collisions(&mut m, 10 * n_part as u64, 20.0);
         let mut sum = 0.0;
         let samples = 200;
         for _ in 0..samples {
             let t = m.time() + 10.0;
             m.advance_to(t).unwrap();
             sum += m.energy_per_particle() / samples as f64;
+            for (s, (c, v)) in m.profile(slabs).into_iter().enumerate() {
+                counts[s] += c;
+                vx[s] += v;
+            }
         }
+        samples_total += samples;
         temps.push(sum);
     }
     let temperature = temps.iter().sum::<f64>() / temps.len() as f64; // T = E/N in d = 2
     let a_s = a / (density * (2.0 * temperature).sqrt());
     println!(
-        "MD USF d=2 α={alpha}: a_s = {a_s:.4} (Grad {:.4}, {:+.2}%; NS {:.4}), T = {temperature:.5} per trajectory {temps:?}",
+        "MD USF d=2 α={alpha}: a_s = {a_s:.4} (Grad {:.4}, {:+.2}%; NS {:.4}), T per trajectory {temps:?}",
         th.a_s_grad,
         100.0 * (a_s / th.a_s_grad - 1.0),
         th.a_s_ns
     );
     assert!((a_s / th.a_s_grad - 1.0).abs() < 0.05);
+    // Profiles over 8 slabs: density relative to uniform, and the mean peculiar V_x in units
+    // of the thermal speed (a linear lab profile v_x = a y makes it vanish). Samples of one
+    // trajectory are correlated, so the bound is a fraction, not a multiple of Poisson noise.
+    let mean_count = counts.iter().sum::<u64>() as f64 / slabs as f64;
+    let v_th = temperature.sqrt();
+    let worst_density = counts
+        .iter()
+        .map(|&c| (c as f64 / mean_count - 1.0).abs())
+        .fold(0.0, f64::max);
+    let worst_velocity = counts
+        .iter()
+        .zip(&vx)
+        .map(|(&c, &v)| (v / c as f64 / v_th).abs())
+        .fold(0.0, f64::max);
+    println!(
+        "profiles over {slabs} slabs, {samples_total} snapshots: density within {:.2}% of uniform, mean peculiar V_x within {:.3} v_th of zero (shear across a slab: {:.2} v_th)",
+        100.0 * worst_density,
+        worst_velocity,
+        a * (n_part as f64 / density).sqrt() / slabs as f64 / v_th
+    );
+    assert!(worst_density < 0.05);
+    assert!(worst_velocity < 0.05);
 }

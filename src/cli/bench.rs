@@ -5,8 +5,10 @@
 
 use crate::dsmc::{Dsmc, DsmcParams};
 use crate::langevin::{Langevin, LangevinParams};
+use crate::md::{Md, MdParams};
 use crate::model::Model;
 use crate::rng::seeded;
+use crate::scene::Scene;
 use crate::theory::{Dim, Prediction, steady_temperature};
 use anyhow::Result;
 use clap::{Args, ValueEnum};
@@ -27,6 +29,7 @@ pub struct BenchArgs {
 pub enum BenchModel {
     Langevin,
     Dsmc,
+    Md,
 }
 
 pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
@@ -38,6 +41,7 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
     match args.model {
         BenchModel::Langevin => bench_langevin(args.seconds, out),
         BenchModel::Dsmc => bench_dsmc(args.seconds, out),
+        BenchModel::Md => bench_md(args.seconds, out),
     }
 }
 
@@ -115,6 +119,91 @@ fn bench_dsmc(seconds: f64, out: &mut impl Write) -> Result<()> {
             "events_per_collision": candidates as f64 / collisions as f64,
         });
         writeln!(out, "{line}")?;
+    }
+    Ok(())
+}
+
+/// The MD scenes of the issue: the paper's, a dilute and a dense elastic gas, a sheared one.
+fn bench_md(seconds: f64, out: &mut impl Write) -> Result<()> {
+    let th = Prediction::new(0.9, Dim::Two)?;
+    let a = 6.32e-3;
+    let phi_to_n = |phi: f64| phi * 6.0 / std::f64::consts::PI;
+    let scenes = [
+        (
+            "paper-2d",
+            Dim::Two,
+            MdParams {
+                particles: 2000,
+                density: 0.02,
+                restitution: 0.9,
+                shear_rate: a,
+                temperature: steady_temperature(a, 0.02, th.a_s_grad)?,
+            },
+        ),
+        (
+            "dilute-3d",
+            Dim::Three,
+            MdParams {
+                particles: 4000,
+                density: phi_to_n(0.01),
+                restitution: 1.0,
+                shear_rate: 0.0,
+                temperature: 1.0,
+            },
+        ),
+        (
+            "sheared-3d",
+            Dim::Three,
+            MdParams {
+                particles: 4000,
+                density: phi_to_n(0.01),
+                restitution: 0.9,
+                // Grad's steady temperature is then 1.
+                shear_rate: Scene::shear_for_temperature(Dim::Three, 0.9, phi_to_n(0.01), 1.0),
+                temperature: 1.0,
+            },
+        ),
+        (
+            "dense-3d",
+            Dim::Three,
+            MdParams {
+                particles: 4000,
+                density: phi_to_n(0.30),
+                restitution: 1.0,
+                shear_rate: 0.0,
+                temperature: 1.0,
+            },
+        ),
+    ];
+    for (name, dim, p) in scenes {
+        let mut m = Md::new(dim, p, seeded(3))?;
+        // Out of the timing: two collisions per particle, to leave the initial state.
+        let per_particle = |m: &Md| 2.0 * m.diagnostics().collisions as f64 / p.particles as f64;
+        let mut t = 0.0;
+        let free_time = 0.1 / (p.density.powf(1.0 / dim.f()) * p.temperature.sqrt());
+        while per_particle(&m) < 2.0 {
+            t += free_time;
+            m.advance_to(t)?;
+        }
+        let d0 = m.diagnostics();
+        let start = Instant::now();
+        while start.elapsed().as_secs_f64() < seconds {
+            t += free_time;
+            m.advance_to(t)?;
+        }
+        let elapsed = start.elapsed().as_secs_f64();
+        let d = m.diagnostics();
+        let collisions = d.collisions - d0.collisions;
+        let events = d.events - d0.events;
+        let line = serde_json::json!({
+            "scene": name, "model": "md", "engine": m.engine(), "dim": dim.get(),
+            "particles": p.particles, "density": p.density, "alpha": p.restitution,
+            "shear_rate": p.shear_rate, "collisions": collisions, "events": events,
+            "seconds": elapsed, "collisions_per_second": collisions as f64 / elapsed,
+            "events_per_collision": events as f64 / collisions as f64,
+        });
+        writeln!(out, "{line}")?;
+        out.flush()?;
     }
     Ok(())
 }

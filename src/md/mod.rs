@@ -12,34 +12,58 @@
 //! E(t) = Σ ½|V|² is an exact quadratic in t between collisions: with C_i = V_x(t_i) + a v_y t_i
 //! (constant in free flight), Σ V_x² = Σ C² − 2at Σ C v_y + a²t² Σ v_y².
 
+pub mod cells;
 pub mod reference;
+pub mod setup;
 
 use crate::model::{Diagnostics, Model, ModelError};
 use crate::rng::TrajectoryRng;
 use crate::theory::Dim;
+pub use cells::CellMd;
 pub use reference::{MdParams, ReferenceMd};
 
-/// An MD trajectory of either dimension.
+/// An MD trajectory of either dimension: the cell-list engine where the box holds at
+/// least 4 cells per side, the reference engine in smaller boxes.
 #[derive(Clone, Debug)]
 pub enum Md {
-    Two(ReferenceMd<2>),
-    Three(ReferenceMd<3>),
+    Cells2(CellMd<2>),
+    Cells3(CellMd<3>),
+    Reference2(ReferenceMd<2>),
+    Reference3(ReferenceMd<3>),
 }
 
 impl Md {
     pub fn new(dim: Dim, p: MdParams, rng: TrajectoryRng) -> Result<Md, ModelError> {
-        Ok(match dim {
-            Dim::Two => Md::Two(ReferenceMd::new(p, rng)?),
-            Dim::Three => Md::Three(ReferenceMd::new(p, rng)?),
+        let d = dim.get();
+        let l = (p.particles as f64 / p.density).powf(1.0 / d as f64);
+        let cells =
+            p.density > 0.0 && cells::cells_per_side(d, l, p.density, p.shear_rate > 0.0).is_some();
+        Ok(match (dim, cells) {
+            (Dim::Two, true) => Md::Cells2(CellMd::new(p, rng)?),
+            (Dim::Three, true) => Md::Cells3(CellMd::new(p, rng)?),
+            (Dim::Two, false) => Md::Reference2(ReferenceMd::new(p, rng)?),
+            (Dim::Three, false) => Md::Reference3(ReferenceMd::new(p, rng)?),
         })
+    }
+}
+
+impl Md {
+    /// Which engine runs: "cells" or "reference".
+    pub fn engine(&self) -> &'static str {
+        match self {
+            Md::Cells2(_) | Md::Cells3(_) => "cells",
+            Md::Reference2(_) | Md::Reference3(_) => "reference",
+        }
     }
 }
 
 macro_rules! dispatch {
     ($self:ident, $s:ident => $e:expr) => {
         match $self {
-            Md::Two($s) => $e,
-            Md::Three($s) => $e,
+            Md::Cells2($s) => $e,
+            Md::Cells3($s) => $e,
+            Md::Reference2($s) => $e,
+            Md::Reference3($s) => $e,
         }
     };
 }

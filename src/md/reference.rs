@@ -5,10 +5,8 @@
 //! direction then contains every possible collision partner. A global rescan re-predicts
 //! everything at the horizon, or at once when a collision produces a speed above v_max.
 
-use crate::model::{Diagnostics, Model, ModelError, check_forward, check_scene};
+use crate::model::{Diagnostics, Model, ModelError, check_forward};
 use crate::rng::TrajectoryRng;
-use rand::RngExt;
-use rand_distr::{Distribution, StandardNormal};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
@@ -86,46 +84,8 @@ pub struct ReferenceMd<const D: usize> {
 impl<const D: usize> ReferenceMd<D> {
     pub fn new(p: MdParams, mut rng: TrajectoryRng) -> Result<Self, ModelError> {
         assert!(D == 2 || D == 3, "MD is defined for d = 2 and 3");
-        validate(&p)?;
+        let (l, pos, vel) = super::setup::initial_state::<D>(&p, &mut rng)?;
         let n = p.particles;
-        let l = (n as f64 / p.density).powf(1.0 / D as f64);
-        if l < 3.0 {
-            return Err(ModelError::InvalidScene(format!(
-                "box side {l:.2}σ is too small: use more particles"
-            )));
-        }
-        // Random sequential insertion; refuse densities it cannot reach quickly.
-        let mut pos: Vec<[f64; D]> = Vec::with_capacity(n);
-        let mut attempts = 0u64;
-        while pos.len() < n {
-            attempts += 1;
-            if attempts > 1000 * n as u64 {
-                return Err(ModelError::InvalidScene(format!(
-                    "could not place {n} non-overlapping particles at density {} by random insertion",
-                    p.density
-                )));
-            }
-            let r: [f64; D] = std::array::from_fn(|_| l * rng.random::<f64>());
-            if pos.iter().all(|q| min_image_distance2(&r, q, l) >= 1.0) {
-                pos.push(r);
-            }
-        }
-        let mut vel: Vec<[f64; D]> = (0..n)
-            .map(|_| {
-                std::array::from_fn(|_| Distribution::<f64>::sample(&StandardNormal, &mut rng))
-            })
-            .collect();
-        let mut mean = [0.0; D];
-        vel.iter()
-            .for_each(|v| (0..D).for_each(|k| mean[k] += v[k] / n as f64));
-        vel.iter_mut()
-            .for_each(|v| (0..D).for_each(|k| v[k] -= mean[k]));
-        let kinetic: f64 = vel.iter().map(norm2).sum::<f64>() / (D * n) as f64;
-        let scale = (p.temperature / kinetic).sqrt();
-        for (v, r) in vel.iter_mut().zip(&pos) {
-            v.iter_mut().for_each(|c| *c *= scale);
-            v[0] += p.shear_rate * r[1]; // the lab frame carries the shear profile
-        }
         let mut md = ReferenceMd {
             p,
             l,
@@ -422,19 +382,6 @@ impl<const D: usize> ReferenceMd<D> {
     }
 }
 
-fn validate(p: &MdParams) -> Result<(), ModelError> {
-    check_scene(
-        "MD",
-        p.particles,
-        p.restitution,
-        &[
-            ("density", p.density, true),
-            ("temperature", p.temperature, true),
-            ("shear rate", p.shear_rate, false),
-        ],
-    )
-}
-
 /// The images (ky, mx, mz) of a partner that can hold its nearest copy: ±1 box in y (with the
 /// Lees–Edwards offset), ±1 around the minimum image in x and, in d = 3, in z.
 fn images<const D: usize>() -> impl Iterator<Item = [i8; 3]> {
@@ -469,16 +416,6 @@ fn peculiar_speed<const D: usize>(v: &[f64; D], r: &[f64; D], a: f64) -> f64 {
 #[inline]
 fn norm2<const D: usize>(v: &[f64; D]) -> f64 {
     v.iter().map(|c| c * c).sum()
-}
-
-fn min_image_distance2<const D: usize>(a: &[f64; D], b: &[f64; D], l: f64) -> f64 {
-    (0..D)
-        .map(|k| {
-            let d = a[k] - b[k];
-            let d = d - l * (d / l).round();
-            d * d
-        })
-        .sum()
 }
 
 impl<const D: usize> Model for ReferenceMd<D> {
@@ -521,6 +458,7 @@ impl<const D: usize> Model for ReferenceMd<D> {
                 0.0,
                 0.0,
             ],
+            collisional_transfer: [0.0; 6],
             guards: Vec::new(),
         }
     }

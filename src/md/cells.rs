@@ -1,0 +1,880 @@
+//! The fast engine: cell lists that work with the sliding Lees–Edwards boundary.
+//!
+//! Cells live in the sheared coordinates (ξ, y[, z]) with ξ = x − s(t) y and the strain
+//! s(t) = a t − m reduced to [−½, ½) by an integer m. In those coordinates the Lees–Edwards
+//! images are plain periodic ones (the image of (x, y) at (x − Δ, y − L) with
+//! Δ = aLt mod L has the same ξ mod L), so the neighbour cells of a cell never change with
+//! the offset: no sliding boundary rows, no offset events. The price: ξ moves along a
+//! parabola (dξ/dt = V_x − s v_y, the peculiar velocity), so an ξ crossing solves a
+//! quadratic; and when the strain reaches ½ it is reset to −½ (m → m + 1), which changes
+//! every ξ at once: a global re-binning every 1/a time units, a few thousand collisions
+//! apart in the paper's scene. Contact needs |Δx|, |Δy| ≤ 1, hence |Δξ| ≤ (1 + s²)^{1/2} ≤ 1.12:
+//! cells at least that wide in ξ (1 in y and z) make the 3^d neighbourhood complete.
+//!
+//! Every particle has one scheduled event, the earliest of its next cell crossing and its
+//! predicted collisions with the particles of its neighbourhood. A collision bumps the
+//! stamps of both particles (invalidating every event that involves them); a crossing
+//! changes no trajectory, so it bumps nothing and only re-predicts the crossing particle,
+//! which is how pairs that become neighbours find each other. Positions are stored at
+//! particle-local clocks (delayed states), so an event costs O(1) work on the rest.
+//!
+//! Energy: as in the reference engine, but with the time origin t0 of C_i = V_x + a v_y (t_i − t0)
+//! moved to each re-binning, so that a(t − t0) ≤ 1 and nothing cancels in 10⁹-collision runs.
+
+use super::reference::MdParams;
+use super::setup::initial_state;
+use crate::model::{Diagnostics, Model, ModelError, check_forward};
+use crate::rng::TrajectoryRng;
+
+/// Mean occupancy the cell size aims at, for d = 2 and 3. Small cells mean cheap
+/// neighbourhood scans but many crossings; measured on the `usf bench md` scenes (BENCHMARKS.md),
+/// 0.7–3 are within noise of each other in d = 2 and 0.4–0.7 best in d = 3.
+pub const CELL_OCCUPANCY: [f64; 2] = [1.5, 0.6];
+const NONE: u32 = u32::MAX;
+
+#[derive(Clone, Copy, Debug)]
+enum Kind {
+    Pair {
+        j: u32,
+        sj: u32,
+    },
+    /// Leaves its cell along `axis` (0 = ξ, 1 = y, 2 = z), upwards or not.
+    Cross {
+        axis: u8,
+        up: bool,
+    },
+}
+
+/// The earliest collision a particle found among its neighbours, kept so that a crossing
+/// only has to look at the cells it brings into the neighbourhood.
+#[derive(Clone, Copy, Debug)]
+struct Candidate {
+    time: f64,
+    j: u32,
+    sj: u32,
+}
+
+const NO_CANDIDATE: Candidate = Candidate {
+    time: f64::INFINITY,
+    j: NONE,
+    sj: 0,
+};
+
+/// An indexed binary min-heap: one entry per particle (and one for the re-binning), so an
+/// event replaces the particle's previous one instead of leaving garbage behind.
+#[derive(Clone, Debug)]
+struct Queue {
+    heap: Vec<u32>,
+    slot: Vec<u32>,
+    key: Vec<f64>,
+}
+
+impl Queue {
+    fn new(n: usize) -> Queue {
+        Queue {
+            heap: (0..n as u32).collect(),
+            slot: (0..n as u32).collect(),
+            key: vec![f64::INFINITY; n],
+        }
+    }
+
+    #[inline]
+    fn less(&self, a: u32, b: u32) -> bool {
+        let (ka, kb) = (self.key[a as usize], self.key[b as usize]);
+        ka < kb || (ka == kb && a < b)
+    }
+
+    #[inline]
+    fn top(&self) -> (usize, f64) {
+        let i = self.heap[0] as usize;
+        (i, self.key[i])
+    }
+
+    fn set(&mut self, item: usize, time: f64) {
+        let old = self.key[item];
+        self.key[item] = time;
+        let mut k = self.slot[item] as usize;
+        if time < old {
+            while k > 0 {
+                let parent = (k - 1) / 2;
+                if self.less(self.heap[k], self.heap[parent]) {
+                    self.swap(k, parent);
+                    k = parent;
+                } else {
+                    break;
+                }
+            }
+        } else {
+            let n = self.heap.len();
+            loop {
+                let (l, r) = (2 * k + 1, 2 * k + 2);
+                let mut m = k;
+                if l < n && self.less(self.heap[l], self.heap[m]) {
+                    m = l;
+                }
+                if r < n && self.less(self.heap[r], self.heap[m]) {
+                    m = r;
+                }
+                if m == k {
+                    break;
+                }
+                self.swap(k, m);
+                k = m;
+            }
+        }
+    }
+
+    #[inline]
+    fn swap(&mut self, a: usize, b: usize) {
+        self.heap.swap(a, b);
+        self.slot[self.heap[a] as usize] = a as u32;
+        self.slot[self.heap[b] as usize] = b as u32;
+    }
+}
+
+/// One MD trajectory with cell lists, in dimension `D`.
+#[derive(Clone, Debug)]
+pub struct CellMd<const D: usize> {
+    p: MdParams,
+    l: f64,
+    t: f64,
+    /// Integer part of the strain: s(t) = a t − m ∈ [−½, ½).
+    m: f64,
+    /// Time origin of the energy sums.
+    t0: f64,
+    pos: Vec<[f64; D]>,
+    vel: Vec<[f64; D]>,
+    clock: Vec<f64>,
+    stamp: Vec<u32>,
+    cell: Vec<[u32; D]>,
+    next: Vec<u32>,
+    prev: Vec<u32>,
+    head: Vec<u32>,
+    nc: [usize; D],
+    width: [f64; D],
+    /// Items 0..N are the particles, item N the re-binning.
+    queue: Queue,
+    kind: Vec<Kind>,
+    candidate: Vec<Candidate>,
+    sums: [f64; 4],
+    collisions: u64,
+    events: u64,
+    crossings: u64,
+    rebins: u64,
+    overlaps: u64,
+    dissipated: f64,
+    /// Σ −k n⊗n over collisions (xx, yy, zz, xy, xz, yz): the collisional transfer.
+    transfer: [f64; 6],
+    /// −a ∫ Σ V_x v_y dt up to `work_time`: the streaming part of the shear work.
+    streaming_work: f64,
+    work_time: f64,
+}
+
+/// Cells per side for box side `l` and density `n`; `None` if fewer than 4 fit (the
+/// neighbourhood would then wrap onto itself: use the reference engine).
+pub fn cells_per_side(d: usize, l: f64, density: f64, sheared: bool) -> Option<[usize; 3]> {
+    let occupancy = CELL_OCCUPANCY[if d == 2 { 0 } else { 1 }];
+    let target = (occupancy / density).powf(1.0 / d as f64);
+    let mut nc = [1usize; 3];
+    for (k, slot) in nc.iter_mut().enumerate().take(d) {
+        let min = if k == 0 && sheared { 1.125 } else { 1.0 };
+        let w = target.max(min);
+        let n = ((l / w).floor() as usize).min(1 << 20);
+        if n < 4 {
+            return None;
+        }
+        *slot = n;
+    }
+    Some(nc)
+}
+
+impl<const D: usize> CellMd<D> {
+    pub fn new(p: MdParams, mut rng: TrajectoryRng) -> Result<Self, ModelError> {
+        assert!(D == 2 || D == 3, "MD is defined for d = 2 and 3");
+        let (l, pos, vel) = initial_state::<D>(&p, &mut rng)?;
+        let nc3 = cells_per_side(D, l, p.density, p.shear_rate > 0.0).ok_or_else(|| {
+            ModelError::InvalidScene(format!(
+                "box side {l:.2}σ holds fewer than 4 cells per side: too small for cell lists"
+            ))
+        })?;
+        let nc: [usize; D] = std::array::from_fn(|k| nc3[k]);
+        let width: [f64; D] = std::array::from_fn(|k| l / nc[k] as f64);
+        let n = pos.len();
+        let mut md = CellMd {
+            p,
+            l,
+            t: 0.0,
+            m: 0.0,
+            t0: 0.0,
+            pos,
+            vel,
+            clock: vec![0.0; n],
+            stamp: vec![0; n],
+            cell: vec![[0; D]; n],
+            next: vec![NONE; n],
+            prev: vec![NONE; n],
+            head: vec![NONE; nc.iter().product()],
+            nc,
+            width,
+            queue: Queue::new(n + 1),
+            kind: vec![Kind::Cross { axis: 0, up: true }; n],
+            candidate: vec![NO_CANDIDATE; n],
+            sums: [0.0; 4],
+            collisions: 0,
+            events: 0,
+            crossings: 0,
+            rebins: 0,
+            overlaps: 0,
+            dissipated: 0.0,
+            transfer: [0.0; 6],
+            streaming_work: 0.0,
+            work_time: 0.0,
+        };
+        md.rebin();
+        Ok(md)
+    }
+
+    pub fn box_side(&self) -> f64 {
+        self.l
+    }
+
+    pub fn cells(&self) -> [usize; D] {
+        self.nc
+    }
+
+    fn strain(&self, t: f64) -> f64 {
+        self.p.shear_rate * t - self.m
+    }
+
+    /// Image offset Δ(t) = aLt mod L, from the reduced strain (no large products).
+    fn offset(&self, t: f64) -> f64 {
+        let s = self.strain(t);
+        self.l * (s - s.floor())
+    }
+
+    fn index(&self, c: &[u32; D]) -> usize {
+        c.iter()
+            .zip(&self.nc)
+            .fold(0usize, |acc, (&ck, &n)| acc * n + ck as usize)
+    }
+
+    fn link(&mut self, i: usize) {
+        let c = self.index(&self.cell[i]);
+        let h = self.head[c];
+        self.next[i] = h;
+        self.prev[i] = NONE;
+        if h != NONE {
+            self.prev[h as usize] = i as u32;
+        }
+        self.head[c] = i as u32;
+    }
+
+    fn unlink(&mut self, i: usize) {
+        let (p, n) = (self.prev[i], self.next[i]);
+        if p != NONE {
+            self.next[p as usize] = n;
+        } else {
+            let c = self.index(&self.cell[i]);
+            self.head[c] = n;
+        }
+        if n != NONE {
+            self.prev[n as usize] = p;
+        }
+    }
+
+    /// −a ∫ Σ V_x v_y dt from `work_time` to t, with the sums as they stand: between
+    /// collisions Σ V_x v_y = Σ C v_y − a (t − t0) Σ v_y² is linear in t.
+    fn pending_work(&self, t: f64) -> f64 {
+        let a = self.p.shear_rate;
+        let (t1, t2) = (self.work_time - self.t0, t - self.t0);
+        -a * (self.sums[1] * (t2 - t1) - 0.5 * a * self.sums[2] * (t2 * t2 - t1 * t1))
+    }
+
+    fn settle_work(&mut self, t: f64) {
+        self.streaming_work += self.pending_work(t);
+        self.work_time = t;
+    }
+
+    fn c_of(&self, i: usize) -> f64 {
+        let (v, r) = (&self.vel[i], &self.pos[i]);
+        let a = self.p.shear_rate;
+        v[0] - a * r[1] + a * v[1] * (self.clock[i] - self.t0)
+    }
+
+    fn add_sums(&mut self, i: usize, sign: f64) {
+        let c = self.c_of(i);
+        let v = self.vel[i];
+        self.sums[0] += sign * c * c;
+        self.sums[1] += sign * c * v[1];
+        self.sums[2] += sign * v[1] * v[1];
+        if D == 3 {
+            self.sums[3] += sign * v[2] * v[2];
+        }
+    }
+
+    /// Free flight of i to time t; x and z wrap periodically, y is left to the crossings.
+    fn bring(&mut self, i: usize, t: f64) {
+        let dt = t - self.clock[i];
+        let l = self.l;
+        let (r, v) = (&mut self.pos[i], &self.vel[i]);
+        for k in 0..D {
+            r[k] += v[k] * dt;
+        }
+        r[0] = r[0].rem_euclid(l);
+        if D == 3 {
+            r[2] = r[2].rem_euclid(l);
+        }
+        self.clock[i] = t;
+    }
+
+    /// The Lees–Edwards wrap of i across y = L (up) or y = 0 (down), at time t.
+    fn wrap_y(&mut self, i: usize, up: bool, t: f64) {
+        let (l, a, off) = (self.l, self.p.shear_rate, self.offset(t));
+        let (r, v) = (&mut self.pos[i], &mut self.vel[i]);
+        let sign = if up { 1.0 } else { -1.0 };
+        r[1] -= sign * l;
+        r[0] = (r[0] - sign * off).rem_euclid(l);
+        v[0] -= sign * a * l;
+    }
+
+    /// Position and velocity of j's image ky (in y) relative to i, at time t.
+    #[inline]
+    fn relative(&self, i: usize, j: usize, t: f64, ky: f64) -> ([f64; D], [f64; D]) {
+        let l = self.l;
+        let (ri, rj) = (&self.pos[i], &self.pos[j]);
+        let (vi, vj) = (&self.vel[i], &self.vel[j]);
+        let (di, dj) = (t - self.clock[i], t - self.clock[j]);
+        let mut r = [0.0; D];
+        let mut g = [0.0; D];
+        for k in 0..D {
+            r[k] = (ri[k] + vi[k] * di) - (rj[k] + vj[k] * dj);
+            g[k] = vi[k] - vj[k];
+        }
+        if ky != 0.0 {
+            r[1] -= ky * l;
+            r[0] -= ky * self.offset(t);
+            g[0] -= ky * self.p.shear_rate * l;
+        }
+        r[0] = nearest(r[0], l, 0.5 * l);
+        if D == 3 {
+            r[2] = nearest(r[2], l, 0.5 * l);
+        }
+        (r, g)
+    }
+
+    /// When i (brought to the current time) leaves its cell, and through which face.
+    fn crossing(&self, i: usize) -> (f64, u8, bool) {
+        let (r, v) = (&self.pos[i], &self.vel[i]);
+        let c = &self.cell[i];
+        let mut best = (f64::INFINITY, 0u8, true);
+        for k in 1..D {
+            let w = self.width[k];
+            let lo = c[k] as f64 * w;
+            // For z the stored coordinate is wrapped into [0, L): measure from the cell.
+            let u = if k == 2 {
+                wrap_near(r[k] - lo, self.l)
+            } else {
+                r[k] - lo
+            };
+            let (tau, up) = if v[k] > 0.0 {
+                (((w - u) / v[k]).max(0.0), true)
+            } else if v[k] < 0.0 {
+                ((u / -v[k]).max(0.0), false)
+            } else {
+                (f64::INFINITY, true)
+            };
+            if tau < best.0 {
+                best = (tau, k as u8, up);
+            }
+        }
+        // ξ(τ) = ξ0 + B τ + A τ², the sheared coordinate under free flight.
+        let a = self.p.shear_rate;
+        let s = self.strain(self.t);
+        let w = self.width[0];
+        let xi = r[0] - s * r[1];
+        let u = wrap_near(xi - c[0] as f64 * w, self.l).clamp(0.0, w);
+        let (qa, qb) = (-a * v[1], v[0] - s * v[1] - a * r[1]);
+        let up = first_root(qa, qb, u - w, true);
+        let down = first_root(qa, qb, u, false);
+        if up < best.0 && up <= down {
+            best = (up, 0, true);
+        } else if down < best.0 {
+            best = (down, 0, false);
+        }
+        (self.t + best.0, best.1, best.2)
+    }
+
+    /// Earliest collision of i (brought to the current time) with the particles of the
+    /// cells at offsets `offsets` (each component −1, 0 or 1) from its own.
+    fn scan(&self, i: usize, offsets: impl Iterator<Item = [i8; 3]>) -> Candidate {
+        let t = self.t;
+        let (l, half) = (self.l, 0.5 * self.l);
+        let (off, al) = (self.offset(t), self.p.shear_rate * self.l);
+        let c = self.cell[i];
+        let (ri, vi) = (self.pos[i], self.vel[i]);
+        let mut best = NO_CANDIDATE;
+        for o in offsets {
+            let mut nb = [0u32; D];
+            let mut ky = 0.0;
+            for d in 0..D {
+                let n = self.nc[d] as i64;
+                let raw = c[d] as i64 + o[d] as i64;
+                let (wrapped, k) = if raw >= n {
+                    (raw - n, 1.0)
+                } else if raw < 0 {
+                    (raw + n, -1.0)
+                } else {
+                    (raw, 0.0)
+                };
+                if d == 1 {
+                    ky = k;
+                }
+                nb[d] = wrapped as u32;
+            }
+            // The image's shift, once per cell: (Δ, L) and aL for a row across the boundary.
+            let (sx, sy, sv) = (ky * off, ky * l, ky * al);
+            let mut j = self.head[self.index(&nb)];
+            while j != NONE {
+                let ju = j as usize;
+                j = self.next[ju];
+                if ju == i {
+                    continue;
+                }
+                let (rj, vj) = (&self.pos[ju], &self.vel[ju]);
+                let dj = t - self.clock[ju];
+                let mut r = [0.0; D];
+                let mut g = [0.0; D];
+                for k in 0..D {
+                    r[k] = ri[k] - (rj[k] + vj[k] * dj);
+                    g[k] = vi[k] - vj[k];
+                }
+                r[0] = nearest(r[0] - sx, l, half);
+                r[1] -= sy;
+                g[0] -= sv;
+                if D == 3 {
+                    r[2] = nearest(r[2], l, half);
+                }
+                if let Some(tau) = contact_time(&r, &g)
+                    && t + tau < best.time
+                {
+                    best = Candidate {
+                        time: t + tau,
+                        j: ju as u32,
+                        sj: self.stamp[ju],
+                    };
+                }
+            }
+        }
+        best
+    }
+
+    /// Schedules the earlier of `candidate` and i's next crossing.
+    fn schedule(&mut self, i: usize, candidate: Candidate) {
+        let (cross, axis, up) = self.crossing(i);
+        self.candidate[i] = candidate;
+        if candidate.time < cross {
+            self.kind[i] = Kind::Pair {
+                j: candidate.j,
+                sj: candidate.sj,
+            };
+            self.queue.set(i, candidate.time);
+        } else {
+            self.kind[i] = Kind::Cross { axis, up };
+            self.queue.set(i, cross);
+        }
+    }
+
+    /// Schedules i's earliest event after scanning its whole neighbourhood.
+    fn predict(&mut self, i: usize) {
+        let t = self.t;
+        self.bring(i, t);
+        let best = self.scan(i, neighbourhood::<D>());
+        self.schedule(i, best);
+    }
+
+    /// After i crossed along `axis`: only the layer of cells it brought into its
+    /// neighbourhood is new; the rest is covered by its kept candidate, if still valid.
+    fn predict_after_crossing(&mut self, i: usize, axis: usize, up: bool) {
+        let kept = self.candidate[i];
+        if kept.j != NONE && self.stamp[kept.j as usize] != kept.sj {
+            self.predict(i);
+            return;
+        }
+        let side = if up { 1 } else { -1 };
+        let layer = neighbourhood::<D>().filter(move |o| o[axis] == side);
+        let fresh = self.scan(i, layer);
+        let best = if fresh.time < kept.time { fresh } else { kept };
+        self.schedule(i, best);
+    }
+
+    /// Bins every particle afresh (ξ changes with m), rebases the energy sums and
+    /// re-predicts everything; schedules the next re-binning at strain ½.
+    fn rebin(&mut self) {
+        let t = self.t;
+        let a = self.p.shear_rate;
+        self.head.iter_mut().for_each(|h| *h = NONE);
+        let s = self.strain(t);
+        for i in 0..self.pos.len() {
+            self.bring(i, t);
+            while self.pos[i][1] >= self.l {
+                self.wrap_y(i, true, t);
+            }
+            while self.pos[i][1] < 0.0 {
+                self.wrap_y(i, false, t);
+            }
+            let r = self.pos[i];
+            let xi = (r[0] - s * r[1]).rem_euclid(self.l);
+            let coord = |k: usize, x: f64| -> u32 {
+                ((x / self.width[k]).floor().max(0.0) as usize).min(self.nc[k] - 1) as u32
+            };
+            let mut c = [0u32; D];
+            c[0] = coord(0, xi);
+            c[1] = coord(1, r[1]);
+            if D == 3 {
+                c[2] = coord(2, r[2]);
+            }
+            self.cell[i] = c;
+            self.link(i);
+            self.stamp[i] = self.stamp[i].wrapping_add(1);
+        }
+        self.settle_work(t);
+        self.t0 = t;
+        self.sums = [0.0; 4];
+        for i in 0..self.pos.len() {
+            self.add_sums(i, 1.0);
+        }
+        self.rebins += 1;
+        let n = self.pos.len();
+        let when = if a > 0.0 {
+            ((self.m + 0.5) / a).max(t)
+        } else {
+            f64::INFINITY
+        };
+        self.queue.set(n, when);
+        for i in 0..self.pos.len() {
+            self.predict(i);
+        }
+    }
+
+    fn cross(&mut self, i: usize, axis: usize, up: bool) {
+        let t = self.t;
+        self.bring(i, t);
+        self.unlink(i);
+        let n = self.nc[axis] as u32;
+        let c = &mut self.cell[i][axis];
+        if up {
+            *c += 1;
+            if *c == n {
+                *c = 0;
+                if axis == 1 {
+                    self.wrap_y(i, true, t);
+                }
+            }
+        } else if *c == 0 {
+            *c = n - 1;
+            if axis == 1 {
+                self.wrap_y(i, false, t);
+            }
+        } else {
+            *c -= 1;
+        }
+        self.link(i);
+        self.crossings += 1;
+        self.predict_after_crossing(i, axis, up);
+    }
+
+    fn collide(&mut self, i: usize, j: usize) {
+        let t = self.t;
+        // The partner's image: the nearest one at contact.
+        let mut best = (f64::INFINITY, 0.0);
+        for ky in [0.0, 1.0, -1.0] {
+            let (r, _) = self.relative(i, j, t, ky);
+            let d2 = norm2(&r);
+            if d2 < best.0 {
+                best = (d2, ky);
+            }
+        }
+        let (r, g) = self.relative(i, j, t, best.1);
+        self.settle_work(t);
+        self.add_sums(i, -1.0);
+        self.add_sums(j, -1.0);
+        let dist = best.0.sqrt();
+        let nrm: [f64; D] = std::array::from_fn(|k| r[k] / dist);
+        let gn: f64 = (0..D).map(|k| g[k] * nrm[k]).sum();
+        let alpha = self.p.restitution;
+        let kick = 0.5 * (1.0 + alpha) * gn;
+        self.bring(i, t);
+        self.bring(j, t);
+        for (k, nk) in nrm.iter().enumerate() {
+            self.vel[i][k] -= kick * nk;
+            self.vel[j][k] += kick * nk;
+        }
+        self.dissipated += 0.25 * (1.0 - alpha * alpha) * gn * gn;
+        let nz = if D == 3 { nrm[2] } else { 0.0 };
+        let (nx, ny) = (nrm[0], nrm[1]);
+        for (slot, v) in
+            self.transfer
+                .iter_mut()
+                .zip([nx * nx, ny * ny, nz * nz, nx * ny, nx * nz, ny * nz])
+        {
+            *slot -= kick * v;
+        }
+        self.add_sums(i, 1.0);
+        self.add_sums(j, 1.0);
+        self.stamp[i] = self.stamp[i].wrapping_add(1);
+        self.stamp[j] = self.stamp[j].wrapping_add(1);
+        self.collisions += 1;
+        if dist < 1.0 - 1e-9 {
+            self.overlaps += 1;
+        }
+        self.predict(i);
+        self.predict(j);
+    }
+
+    /// Processes the next event if it happens no later than `target`.
+    fn step(&mut self, target: f64) -> bool {
+        let (i, time) = self.queue.top();
+        if time > target {
+            return false;
+        }
+        self.events += 1;
+        self.t = time;
+        if i == self.pos.len() {
+            // Counted, not recomputed from a t: at a t = m + ½ rounding could go either way.
+            self.m += 1.0;
+            self.rebin();
+            return true;
+        }
+        match self.kind[i] {
+            Kind::Cross { axis, up } => self.cross(i, axis as usize, up),
+            Kind::Pair { j, sj } => {
+                if self.stamp[j as usize] == sj {
+                    self.collide(i, j as usize);
+                } else {
+                    // The partner changed course: i needs a new prediction.
+                    self.predict(i);
+                }
+            }
+        }
+        true
+    }
+
+    /// Smallest pair distance over σ at the current time, over the neighbourhoods (O(N)).
+    pub fn min_distance(&self) -> f64 {
+        let mut best = f64::INFINITY;
+        for i in 0..self.pos.len() {
+            for j in 0..self.pos.len() {
+                if i == j {
+                    continue;
+                }
+                for ky in [0.0, 1.0, -1.0] {
+                    let (r, _) = self.relative(i, j, self.t, ky);
+                    best = best.min(norm2(&r));
+                }
+            }
+        }
+        best.sqrt()
+    }
+
+    /// E/N recomputed from every particle (O(N)): the oracle of the O(1) sums.
+    pub fn energy_direct(&self) -> f64 {
+        let a = self.p.shear_rate;
+        let mut e = 0.0;
+        for i in 0..self.pos.len() {
+            let dt = self.t - self.clock[i];
+            let y = self.pos[i][1] + self.vel[i][1] * dt;
+            let v = self.vel[i];
+            let vx = v[0] - a * y;
+            e += 0.5 * (vx * vx + (1..D).map(|k| v[k] * v[k]).sum::<f64>());
+        }
+        e / self.pos.len() as f64
+    }
+
+    pub fn peculiar_momentum(&self) -> [f64; D] {
+        let a = self.p.shear_rate;
+        let mut m = [0.0; D];
+        for i in 0..self.pos.len() {
+            let y = self.pos[i][1] + self.vel[i][1] * (self.t - self.clock[i]);
+            m[0] += self.vel[i][0] - a * y;
+            (1..D).for_each(|k| m[k] += self.vel[i][k]);
+        }
+        m.map(|c| c / self.pos.len() as f64)
+    }
+
+    /// Energy lost in collisions so far, (1 − α²)/4 (g·σ̂)² each (total, not per particle).
+    pub fn dissipated(&self) -> f64 {
+        self.dissipated
+    }
+
+    /// Work done on the peculiar motion by the shear so far (total): the streaming part
+    /// −a ∫ Σ V_x v_y dt plus the collisional part −a Σ (−k n_x n_y). In the lab frame this
+    /// is the work of the sliding Lees–Edwards boundary: the x-momentum particles carry and
+    /// collisions transfer across y = L, times its speed aL. With the dissipation it closes
+    /// the energy balance E(t) − E(0) = W − Q.
+    pub fn shear_work(&self) -> f64 {
+        self.streaming_work + self.pending_work(self.t) - self.p.shear_rate * self.transfer[3]
+    }
+
+    /// Slabs of equal width across y at the current time: (particles, Σ peculiar V_x) per
+    /// slab. A linear profile v_x = a y means Σ V_x ≈ 0 in every slab; a uniform density,
+    /// equal counts.
+    pub fn profile(&self, slabs: usize) -> Vec<(u64, f64)> {
+        let a = self.p.shear_rate;
+        let mut out = vec![(0u64, 0.0); slabs];
+        for i in 0..self.pos.len() {
+            let y = self.pos[i][1] + self.vel[i][1] * (self.t - self.clock[i]);
+            let y = y.rem_euclid(self.l);
+            let k = ((y / self.l * slabs as f64) as usize).min(slabs - 1);
+            let vx =
+                self.vel[i][0] - a * (self.pos[i][1] + self.vel[i][1] * (self.t - self.clock[i]));
+            out[k].0 += 1;
+            out[k].1 += vx;
+        }
+        out
+    }
+
+    pub fn crossings(&self) -> u64 {
+        self.crossings
+    }
+}
+
+/// x ∈ (−2L, 2L) reduced to [−L/2, L/2] by comparisons (f64::round is a libm call on
+/// baseline x86-64, and this sits in the innermost loop).
+#[inline(always)]
+fn nearest(mut x: f64, l: f64, half: f64) -> f64 {
+    if x > half {
+        x -= l;
+        if x > half {
+            x -= l;
+        }
+    } else if x < -half {
+        x += l;
+        if x < -half {
+            x += l;
+        }
+    }
+    x
+}
+
+#[inline]
+fn wrap_near(x: f64, l: f64) -> f64 {
+    nearest(x, l, 0.5 * l)
+}
+
+/// Offsets of the 3^d cells of a neighbourhood, the cell itself included.
+fn neighbourhood<const D: usize>() -> impl Iterator<Item = [i8; 3]> + Clone {
+    (0..3usize.pow(D as u32)).map(|k| {
+        let mut o = [0i8; 3];
+        let mut rem = k;
+        for slot in o.iter_mut().take(D) {
+            *slot = (rem % 3) as i8 - 1;
+            rem /= 3;
+        }
+        o
+    })
+}
+
+/// Smallest τ ≥ 0 with A τ² + B τ + C = 0 at which the motion crosses outwards (upwards if
+/// `up`, that is with a non-negative slope; downwards otherwise). Infinity if none.
+#[inline]
+fn first_root(a: f64, b: f64, c: f64, up: bool) -> f64 {
+    let outward = |tau: f64| {
+        let slope = 2.0 * a * tau + b;
+        if up { slope > 0.0 } else { slope < 0.0 }
+    };
+    let mut best = f64::INFINITY;
+    let mut consider = |tau: f64| {
+        if tau.is_finite() && tau >= 0.0 && tau < best && outward(tau) {
+            best = tau;
+        }
+    };
+    if a == 0.0 {
+        if b != 0.0 {
+            consider(-c / b);
+        }
+        return best;
+    }
+    let disc = b * b - 4.0 * a * c;
+    if disc < 0.0 {
+        return best;
+    }
+    let q = -0.5 * (b + b.signum() * disc.sqrt());
+    if q != 0.0 {
+        consider(q / a);
+        consider(c / q);
+    } else {
+        consider(0.0);
+    }
+    // Round-off can leave a particle a hair outside its cell, moving out: leave at once.
+    if (up && c > 0.0 || !up && c < 0.0) && outward(0.0) {
+        best = 0.0;
+    }
+    best
+}
+
+/// Time until |r + g τ| = 1 for an approaching pair, if they meet.
+#[inline]
+fn contact_time<const D: usize>(r: &[f64; D], g: &[f64; D]) -> Option<f64> {
+    let b: f64 = (0..D).map(|k| r[k] * g[k]).sum();
+    if b >= 0.0 {
+        return None;
+    }
+    let g2 = norm2(g);
+    let c = norm2(r) - 1.0;
+    let disc = b * b - g2 * c;
+    if disc <= 0.0 {
+        return None;
+    }
+    Some((c / (-b + disc.sqrt())).max(0.0))
+}
+
+#[inline]
+fn norm2<const D: usize>(v: &[f64; D]) -> f64 {
+    v.iter().map(|c| c * c).sum()
+}
+
+impl<const D: usize> Model for CellMd<D> {
+    fn time(&self) -> f64 {
+        self.t
+    }
+
+    fn advance_to(&mut self, target: f64) -> Result<(), ModelError> {
+        check_forward(self.t, target)?;
+        while self.step(target) {}
+        self.t = target;
+        let e = self.energy_per_particle();
+        if !e.is_finite() {
+            return Err(ModelError::NonFinite {
+                time: self.t,
+                what: "energy".into(),
+            });
+        }
+        Ok(())
+    }
+
+    fn energy_per_particle(&self) -> f64 {
+        let (a, tau) = (self.p.shear_rate, self.t - self.t0);
+        let [cc, cv, vv, zz] = self.sums;
+        0.5 * (cc - 2.0 * a * tau * cv + a * a * tau * tau * vv + vv + zz) / self.pos.len() as f64
+    }
+
+    fn diagnostics(&self) -> Diagnostics {
+        let (a, tau) = (self.p.shear_rate, self.t - self.t0);
+        let [cc, cv, vv, zz] = self.sums;
+        let n = self.pos.len() as f64;
+        Diagnostics {
+            collisions: self.collisions,
+            events: self.events,
+            pressure_over_density: [
+                (cc - 2.0 * a * tau * cv + a * a * tau * tau * vv) / n,
+                vv / n,
+                zz / n,
+                (cv - a * tau * vv) / n,
+                0.0,
+                0.0,
+            ],
+            collisional_transfer: self.transfer.map(|x| x / n),
+            guards: vec![("overlaps".into(), self.overlaps)],
+        }
+    }
+}
