@@ -29,7 +29,7 @@ const CONNECT_TIMEOUT: Duration = Duration::from_secs(20);
 
 /// Where a run's shared-memory bookkeeping lives.
 pub fn root_path(run: &str) -> String {
-    format!("/tmp/usf-iceoryx2/{run}/")
+    format!("/tmp/usf-iox2/{run}/")
 }
 
 /// A process's membership in one run.
@@ -50,7 +50,7 @@ impl Bus {
         }
         set_log_level_from_env_or(LogLevel::Error);
         let mut config = Config::default();
-        config.global.prefix = FileName::new(format!("usf_{run}_").as_bytes())
+        config.global.prefix = FileName::new(format!("usf{run}_").as_bytes())
             .map_err(|e| anyhow!("run id {run:?} is not a valid file name prefix: {e:?}"))?;
         config.global.set_root_path(
             &Path::new(root_path(run).as_bytes())
@@ -353,7 +353,7 @@ impl SnapshotReader {
 /// Removes what a finished run left in shared memory and on disk (iceoryx2 keeps a small
 /// global management segment per prefix alive after its last node is gone).
 pub fn remove_run(run: &str) -> Result<()> {
-    let prefix = format!("usf_{run}_");
+    let prefix = format!("usf{run}_");
     if let Ok(dir) = std::fs::read_dir("/dev/shm") {
         for e in dir.flatten() {
             if e.file_name().to_string_lossy().starts_with(&prefix) {

@@ -277,7 +277,25 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             _ => scene.plan().interval * (2.0 * temperature).sqrt() / scene.mean_free_path(),
         };
         let e = Ensemble::new(&units, scene.particles, interval_s).map_err(|e| e.to_string())?;
-        let fit = fit_decay(&e, WindowRule::default());
+        // The default window starts past the rounded top (C* < e^-1.5). Where C* is too
+        // noisy there, fall back to earlier starts, and say so: the top may bias γ low.
+        let rules = [1.5f64, 1.0, 0.5].map(|depth| WindowRule {
+            start_below: (-depth).exp(),
+            ..WindowRule::default()
+        });
+        let mut fit = fit_decay(&e, rules[0]);
+        for (k, rule) in rules.iter().enumerate().skip(1) {
+            if fit.is_ok() {
+                break;
+            }
+            if let Ok(f) = fit_decay(&e, *rule) {
+                flags.push(format!(
+                    "early_fit_window: C* too noisy below e^-1.5; fitted from C* < e^-{}, where the rounded top may bias the decay rate",
+                    [1.5, 1.0, 0.5][k]
+                ));
+                fit = Ok(f);
+            }
+        }
         let decay = match &fit {
             Ok(DecayFit {
                 rate,

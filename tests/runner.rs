@@ -178,7 +178,7 @@ fn monitor_attaches_and_sees_progress() {
     let once = || -> Option<Value> {
         let o = usf()
             .args(["monitor", "--once", "--json"])
-            .arg("mon-")
+            .arg("mon")
             .output()
             .unwrap();
         if !o.status.success() {

@@ -12,7 +12,7 @@ use std::time::Duration;
 
 #[derive(Debug, Args)]
 pub struct MonitorArgs {
-    /// Run id or run name (prefix); default: every running run.
+    /// Run id, or run name (or its beginning); default: every running run.
     pub run: Option<String>,
     /// Print one snapshot and exit.
     #[arg(long)]
@@ -28,7 +28,7 @@ pub fn run(args: &MonitorArgs, out: &mut dyn Write) -> Result<()> {
         .filter(|e| {
             args.run
                 .as_ref()
-                .is_none_or(|r| e.run == *r || e.run.starts_with(r.as_str()) || e.name == *r)
+                .is_none_or(|r| e.run == *r || e.name == *r || e.name.starts_with(r.as_str()))
         })
         .collect();
     if runs.is_empty() {

@@ -121,13 +121,13 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let out_dir = opts.out.join(&cfg.name);
     let clock = CpuClock::start();
     let wall = Instant::now();
+    // Short: it ends up in socket paths, which the OS limits to ~100 bytes.
     let run_id = format!(
-        "{}-{}-{:x}",
-        cfg.name,
+        "{:x}{:05x}",
         std::process::id(),
         std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.subsec_nanos())
+            .map_or(0, |d| d.subsec_micros())
     );
     let bus = Bus::join(&run_id)?;
     let receiver = bus.stream_receiver::<Block>(SAMPLES, 4 * workers + 4, BUFFER)?;

@@ -14,7 +14,7 @@ pub struct Entry {
 }
 
 fn dir() -> PathBuf {
-    PathBuf::from("/tmp/usf-iceoryx2/registry")
+    PathBuf::from("/tmp/usf-iox2/registry")
 }
 
 /// Removes the entry when dropped.
