@@ -30,10 +30,11 @@ pub enum ModelError {
     #[error("non-finite state at t = {time}: {what}")]
     NonFinite { time: f64, what: String },
     #[error(
-        "inelastic collapse at t = {time}: {collisions} collisions in a time in which fewer than {limit} were expected; enable the TC guard or raise α"
+        "inelastic collapse at t = {time}: {collisions} collisions in the last {span:.3e} time units, where even 1000 times the Boltzmann rate allows {limit}; raise α or lower the density"
     )]
     Collapse {
         time: f64,
+        span: f64,
         collisions: u64,
         limit: u64,
     },

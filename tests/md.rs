@@ -283,3 +283,26 @@ fn shear_flow_reaches_grad_shear_rate_with_linear_profile_and_uniform_density() 
     assert!(worst_density < 0.05);
     assert!(worst_velocity < 0.05);
 }
+
+#[test]
+fn inelastic_collapse_stops_the_trajectory_with_an_error() {
+    // Strongly inelastic, dense disks without shear: clusters form and the collision rate
+    // diverges. The engine must stop with a clear error rather than hang.
+    let mut m = cells::<2>(scene(500, 0.3, 0.1, 0.0, 1.0), (7, 0));
+    let mut result = Ok(());
+    for k in 1..=2000 {
+        result = m.advance_to(k as f64);
+        if result.is_err() {
+            break;
+        }
+    }
+    let err = result.expect_err("collapse detected");
+    println!(
+        "α = 0.1, φ = 0.24: {err} (after {} collisions)",
+        m.diagnostics().collisions
+    );
+    assert!(matches!(err, usf::model::ModelError::Collapse { .. }));
+    // A dilute, mildly inelastic gas is never flagged.
+    let mut m = cells::<2>(scene(1000, 0.02, 0.9, 0.0, 1.0), (7, 1));
+    m.advance_to(2000.0).unwrap();
+}

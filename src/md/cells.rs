@@ -168,7 +168,17 @@ pub struct CellMd<const D: usize> {
     /// −a ∫ Σ V_x v_y dt up to `work_time`: the streaming part of the shear work.
     streaming_work: f64,
     work_time: f64,
+    /// Start (time, collisions) of the current collapse-watch window.
+    watch: (f64, u64),
+    failure: Option<ModelError>,
 }
+
+/// Collisions per particle per watch window, and how many times the Boltzmann collision
+/// rate at the current temperature the rate in a window may reach before the trajectory
+/// is declared collapsed (clusters raise it by the contact value, a few at most; inelastic
+/// collapse makes it diverge).
+const WATCH_COLLISIONS_PER_PARTICLE: u64 = 10;
+const COLLAPSE_RATE_FACTOR: f64 = 1000.0;
 
 /// Cells per side for box side `l` and density `n`; `None` if fewer than 4 fit (the
 /// neighbourhood would then wrap onto itself: use the reference engine).
@@ -229,6 +239,8 @@ impl<const D: usize> CellMd<D> {
             transfer: [0.0; 6],
             streaming_work: 0.0,
             work_time: 0.0,
+            watch: (0.0, 0),
+            failure: None,
         };
         md.rebin();
         Ok(md)
@@ -627,8 +639,34 @@ impl<const D: usize> CellMd<D> {
         if dist < 1.0 - 1e-9 {
             self.overlaps += 1;
         }
+        let n = self.pos.len() as u64;
+        if self.collisions - self.watch.1 >= WATCH_COLLISIONS_PER_PARTICLE * n {
+            self.watch_collapse();
+        }
         self.predict(i);
         self.predict(j);
+    }
+
+    /// Compares the collision rate of the window that just ended with the Boltzmann rate
+    /// ν = Ω_d n (πT)^{1/2} (Ω = 2 disks, 4 spheres) at the current temperature.
+    fn watch_collapse(&mut self) {
+        let (t0, c0) = self.watch;
+        let n = self.pos.len() as f64;
+        let span = self.t - t0;
+        let per_particle = 2.0 * (self.collisions - c0) as f64 / n;
+        let temperature = 2.0 * self.energy_per_particle() / D as f64;
+        let omega = if D == 2 { 2.0 } else { 4.0 };
+        let expected = omega * self.p.density * (std::f64::consts::PI * temperature).sqrt();
+        let limit = COLLAPSE_RATE_FACTOR * expected * span;
+        if per_particle > limit {
+            self.failure = Some(ModelError::Collapse {
+                time: self.t,
+                span,
+                collisions: self.collisions - c0,
+                limit: (limit * n / 2.0).floor() as u64,
+            });
+        }
+        self.watch = (self.t, self.collisions);
     }
 
     /// Processes the next event if it happens no later than `target`.
@@ -840,7 +878,14 @@ impl<const D: usize> Model for CellMd<D> {
 
     fn advance_to(&mut self, target: f64) -> Result<(), ModelError> {
         check_forward(self.t, target)?;
-        while self.step(target) {}
+        if let Some(e) = &self.failure {
+            return Err(e.clone());
+        }
+        while self.step(target) {
+            if let Some(e) = &self.failure {
+                return Err(e.clone());
+            }
+        }
         self.t = target;
         let e = self.energy_per_particle();
         if !e.is_finite() {
