@@ -106,7 +106,7 @@ impl Bus {
     }
 
     /// A sending end of a lossless stream; waits until the receiver is connected.
-    pub fn stream_sender<T: Debug + ZeroCopySend + 'static>(
+    pub fn stream_sender<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
         what: &str,
     ) -> Result<StreamSender<T>> {
@@ -139,6 +139,7 @@ impl Bus {
             publisher,
             wake,
             what: what.to_string(),
+            resends: std::cell::Cell::new(0),
         })
     }
 
@@ -235,9 +236,10 @@ pub struct StreamSender<T: Debug + ZeroCopySend + 'static> {
     publisher: Publisher<ipc::Service, T, ()>,
     wake: SignalNotifier,
     what: String,
+    resends: std::cell::Cell<u64>,
 }
 
-impl<T: Debug + ZeroCopySend + 'static> StreamSender<T> {
+impl<T: Debug + ZeroCopySend + Copy + 'static> StreamSender<T> {
     /// A record in shared memory, initialised to `init`.
     pub fn loan(&self, init: T) -> Result<SampleMut<ipc::Service, T, ()>> {
         Ok(self
@@ -248,14 +250,33 @@ impl<T: Debug + ZeroCopySend + 'static> StreamSender<T> {
     }
 
     /// Delivers a record (waiting while the receiver's buffer is full) and rings.
+    ///
+    /// Even a blocking send can return Ok(0) without delivering: seen under load, when the
+    /// sender's list of chunks in use is full because the receiver has not yet returned
+    /// them. Such a record is sent again (a copy: the loan is gone), so nothing is lost.
     pub fn send(&self, record: SampleMut<ipc::Service, T, ()>) -> Result<()> {
-        let delivered = record
-            .send()
-            .map_err(|e| anyhow!("send on stream {} failed: {e:?}", self.what))?;
-        if delivered == 0 {
-            bail!("stream {}: the receiver is gone", self.what);
+        let copy = *record.payload();
+        let fail = |e| anyhow!("send on stream {} failed: {e:?}", self.what);
+        let mut delivered = record.send().map_err(fail)?;
+        let start = Instant::now();
+        while delivered == 0 {
+            if start.elapsed() > CONNECT_TIMEOUT {
+                bail!(
+                    "stream {}: no receiver took a record for {CONNECT_TIMEOUT:?}",
+                    self.what
+                );
+            }
+            self.resends.set(self.resends.get() + 1);
+            std::thread::sleep(Duration::from_micros(200));
+            let _ = self.publisher.update_connections();
+            delivered = self.publisher.send_copy(copy).map_err(fail)?;
         }
         self.wake.ring()
+    }
+
+    /// Records sent again after an undelivered send.
+    pub fn resends(&self) -> u64 {
+        self.resends.get()
     }
 }
 

@@ -36,8 +36,9 @@ pub struct TrajectoryEnd {
     /// plus the collisional transfer per unit time.
     pub pressure_over_density: Sym3,
     pub guards: Vec<(String, u64)>,
-    /// CPU time the trajectory took (not part of any physics result).
+    /// CPU and wall time the trajectory took (not part of any physics result).
     pub cpu_seconds: f64,
+    pub wall_seconds: f64,
     /// Why the trajectory stopped early, if it did. Such a trajectory is never averaged in.
     pub error: Option<String>,
 }
@@ -50,6 +51,7 @@ pub fn run(
     sink: &mut dyn SampleSink,
 ) -> anyhow::Result<TrajectoryEnd> {
     let clock = CpuClock::start();
+    let wall = std::time::Instant::now();
     let mut end = TrajectoryEnd {
         scene: scene.index,
         trajectory,
@@ -57,6 +59,7 @@ pub fn run(
     };
     let result = sample(scene, master_seed, trajectory, sink, &mut end);
     end.cpu_seconds = clock.seconds();
+    end.wall_seconds = wall.elapsed().as_secs_f64();
     match result {
         Ok(Ok(())) => Ok(end),
         Ok(Err(model_error)) => {

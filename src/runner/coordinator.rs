@@ -249,10 +249,10 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let scene_results = results::write(&out_dir, &partial)?;
     let wall_s = wall.elapsed().as_secs_f64();
     let agg_cpu = clock.seconds();
-    let worker_cpu: f64 = partial
+    let worker_wall: f64 = partial
         .records
         .iter()
-        .flat_map(|r| r.done.values().map(|t| t.end.cpu_seconds))
+        .flat_map(|r| r.done.values().map(|t| t.end.wall_seconds))
         .sum();
     let collisions: u64 = partial
         .records
@@ -272,7 +272,9 @@ pub fn run(opts: &RunOptions) -> Result<()> {
             "blocks_per_second": traffic.blocks as f64 / wall_s,
             "bytes_per_second": traffic.bytes as f64 / wall_s,
             "publish_seconds": traffic.publish_seconds,
-            "publish_fraction_of_worker_time": traffic.publish_seconds / worker_cpu.max(1e-12),
+            // Wall time in loan + send (waiting on a full buffer included) over the
+            // trajectories' wall time.
+            "publish_fraction_of_worker_time": traffic.publish_seconds / worker_wall.max(1e-12),
         },
         "scenes": partial.scenes.iter().zip(&partial.records).map(|(s, r)| {
             let cpu: f64 = r.done.values().map(|t| t.end.cpu_seconds).sum();
