@@ -233,3 +233,81 @@ fn bad_configs_fail_with_one_line() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("cannot read config"));
 }
+
+/// Worker processes of the run named `name`, from /proc.
+fn worker_pids(name: &str) -> Vec<u32> {
+    let Ok(entries) = std::fs::read_dir("/tmp/usf-iox2/registry") else {
+        return Vec::new();
+    };
+    let runs: Vec<String> = entries
+        .flatten()
+        .filter_map(|e| std::fs::read_to_string(e.path()).ok())
+        .filter_map(|t| serde_json::from_str::<Value>(&t).ok())
+        .filter(|v| v["name"] == name)
+        .filter_map(|v| v["run"].as_str().map(String::from))
+        .collect();
+    let mut pids = Vec::new();
+    for p in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = p.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(p.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmd
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        if args.iter().any(|a| a == "worker") && runs.iter().any(|r| args.contains(r)) {
+            pids.push(pid);
+        }
+    }
+    pids
+}
+
+#[test]
+fn a_killed_workers_trajectory_is_rerun_and_counted_once() {
+    let dir = scratch("kill");
+    let config = dir.join("c.toml");
+    std::fs::write(
+        &config,
+        "name = \"kill\"\nseed = 8\n[[scene]]\nmodel = \"dsmc\"\nparticles = 1000\nalpha = 0.9\n\
+         trajectories = 6\nwarmup = 10\nmeasure = 6000\n",
+    )
+    .unwrap();
+    let calm = dir.join("calm");
+    run(&config, &calm, 2);
+    let hurt = dir.join("hurt");
+    let child = usf()
+        .arg("run")
+        .arg(&config)
+        .args(["--out", hurt.to_str().unwrap(), "--workers", "2"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut killed = None;
+    for _ in 0..100 {
+        std::thread::sleep(Duration::from_millis(100));
+        if let Some(&pid) = worker_pids("kill").first() {
+            std::thread::sleep(Duration::from_millis(300));
+            let status = Command::new("kill")
+                .args(["-9", &pid.to_string()])
+                .status()
+                .unwrap();
+            assert!(status.success());
+            killed = Some(pid);
+            break;
+        }
+    }
+    let killed = killed.expect("found a worker to kill");
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    println!("killed worker {killed}; coordinator said: {}", err.trim());
+    assert!(out.status.success());
+    assert!(err.contains("rerunning"));
+    let a = std::fs::read(calm.join("kill/summary.json")).unwrap();
+    let b = std::fs::read(hurt.join("kill/summary.json")).unwrap();
+    assert!(a == b, "the rerun changed the results");
+    let s = summary(&hurt, "kill");
+    assert_eq!(s["scenes"][0]["trajectories"], 6);
+}
