@@ -21,6 +21,7 @@
 //! Energy: as in the reference engine, but with the time origin t0 of C_i = V_x + a v_y (t_i − t0)
 //! moved to each re-binning, so that a(t − t0) ≤ 1 and nothing cancels in 10⁹-collision runs.
 
+use super::contact::{contact_time, norm2};
 use super::reference::MdParams;
 use super::setup::initial_state;
 use crate::model::{Diagnostics, Model, ModelError, check_forward};
@@ -848,27 +849,6 @@ fn first_root(a: f64, b: f64, c: f64, up: bool) -> f64 {
         best = 0.0;
     }
     best
-}
-
-/// Time until |r + g τ| = 1 for an approaching pair, if they meet.
-#[inline]
-fn contact_time<const D: usize>(r: &[f64; D], g: &[f64; D]) -> Option<f64> {
-    let b: f64 = (0..D).map(|k| r[k] * g[k]).sum();
-    if b >= 0.0 {
-        return None;
-    }
-    let g2 = norm2(g);
-    let c = norm2(r) - 1.0;
-    let disc = b * b - g2 * c;
-    if disc <= 0.0 {
-        return None;
-    }
-    Some((c / (-b + disc.sqrt())).max(0.0))
-}
-
-#[inline]
-fn norm2<const D: usize>(v: &[f64; D]) -> f64 {
-    v.iter().map(|c| c * c).sum()
 }
 
 impl<const D: usize> Model for CellMd<D> {

@@ -13,6 +13,7 @@
 //! (constant in free flight), Σ V_x² = Σ C² − 2at Σ C v_y + a²t² Σ v_y².
 
 pub mod cells;
+mod contact;
 pub mod reference;
 pub mod setup;
 

@@ -5,6 +5,7 @@
 //! direction then contains every possible collision partner. A global rescan re-predicts
 //! everything at the horizon, or at once when a collision produces a speed above v_max.
 
+use super::contact::{contact_time, norm2};
 use crate::model::{Diagnostics, Model, ModelError, check_forward};
 use crate::rng::TrajectoryRng;
 use std::cmp::Ordering;
@@ -390,32 +391,10 @@ fn images<const D: usize>() -> impl Iterator<Item = [i8; 3]> {
         .flat_map(move |ky| (-1..=1i8).flat_map(move |mx| zs.iter().map(move |&mz| [ky, mx, mz])))
 }
 
-/// Time until |r + g τ| = 1 for an approaching pair, if they meet.
-#[inline]
-fn contact_time<const D: usize>(r: &[f64; D], g: &[f64; D]) -> Option<f64> {
-    let b: f64 = (0..D).map(|k| r[k] * g[k]).sum();
-    if b >= 0.0 {
-        return None;
-    }
-    let g2 = norm2(g);
-    let c = norm2(r) - 1.0;
-    let disc = b * b - g2 * c;
-    if disc <= 0.0 {
-        return None;
-    }
-    // Stable root; an overlap from round-off (c < 0) collides at once.
-    Some((c / (-b + disc.sqrt())).max(0.0))
-}
-
 fn peculiar_speed<const D: usize>(v: &[f64; D], r: &[f64; D], a: f64) -> f64 {
     let mut u = *v;
     u[0] -= a * r[1];
     norm2(&u).sqrt()
-}
-
-#[inline]
-fn norm2<const D: usize>(v: &[f64; D]) -> f64 {
-    v.iter().map(|c| c * c).sum()
 }
 
 impl<const D: usize> Model for ReferenceMd<D> {
