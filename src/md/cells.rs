@@ -717,27 +717,24 @@ impl<const D: usize> CellMd<D> {
 
     /// E/N recomputed from every particle (O(N)): the oracle of the O(1) sums.
     pub fn energy_direct(&self) -> f64 {
-        let a = self.p.shear_rate;
-        let mut e = 0.0;
-        for i in 0..self.pos.len() {
-            let dt = self.t - self.clock[i];
-            let y = self.pos[i][1] + self.vel[i][1] * dt;
-            let v = self.vel[i];
-            let vx = v[0] - a * y;
-            e += 0.5 * (vx * vx + (1..D).map(|k| v[k] * v[k]).sum::<f64>());
-        }
-        e / self.pos.len() as f64
+        super::peculiar::energy_per_particle(
+            &self.pos,
+            &self.vel,
+            &self.clock,
+            self.t,
+            self.p.shear_rate,
+        )
     }
 
+    /// Total peculiar momentum per particle (zero but for round-off).
     pub fn peculiar_momentum(&self) -> [f64; D] {
-        let a = self.p.shear_rate;
-        let mut m = [0.0; D];
-        for i in 0..self.pos.len() {
-            let y = self.pos[i][1] + self.vel[i][1] * (self.t - self.clock[i]);
-            m[0] += self.vel[i][0] - a * y;
-            (1..D).for_each(|k| m[k] += self.vel[i][k]);
-        }
-        m.map(|c| c / self.pos.len() as f64)
+        super::peculiar::momentum_per_particle(
+            &self.pos,
+            &self.vel,
+            &self.clock,
+            self.t,
+            self.p.shear_rate,
+        )
     }
 
     /// Energy lost in collisions so far, (1 − α²)/4 (g·σ̂)² each (total, not per particle).

@@ -14,6 +14,7 @@
 
 pub mod cells;
 mod contact;
+mod peculiar;
 pub mod reference;
 pub mod setup;
 
