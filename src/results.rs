@@ -17,7 +17,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
-pub const PARTIAL_VERSION: u32 = 1;
+pub const PARTIAL_VERSION: u32 = 2;
 /// Histogram of z = √N (E/E_ref − 1): bins of 0.2 over ±12, wide enough for the few-percent
 /// offset between the predicted and the measured steady energy.
 const BINS: usize = 120;
@@ -72,7 +72,8 @@ impl Histogram {
 /// A finished trajectory.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct TrajectoryRecord {
-    pub stats: SeriesStats,
+    /// The trajectory's statistics: one unit, or its batches (see `Scene::batches`).
+    pub units: Vec<SeriesStats>,
     pub histogram: Histogram,
     pub end: TrajectoryEnd,
 }
@@ -93,6 +94,13 @@ pub struct Partial {
     pub config_hash: u64,
     pub scenes: Vec<Scene>,
     pub records: Vec<SceneRecord>,
+}
+
+impl SceneRecord {
+    /// Every unit of statistics, in trajectory order.
+    pub fn units(&self) -> impl Iterator<Item = &SeriesStats> {
+        self.done.values().flat_map(|t| &t.units)
+    }
 }
 
 impl Partial {
@@ -195,13 +203,13 @@ fn est(e: Estimate) -> Value {
     json!({"value": e.value, "error": e.error})
 }
 
-/// Fewer trajectories than this and the jackknife error bar is itself uncertain by > 25%.
-const FEW_TRAJECTORIES: usize = 8;
+/// Fewer units than this and the jackknife error bar is itself uncertain by > 25%.
+const FEW_UNITS: usize = 8;
 
 pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
     let th = scene.prediction();
     let mut flags: Vec<String> = Vec::new();
-    let units: Vec<SeriesStats> = rec.done.values().map(|t| t.stats.clone()).collect();
+    let units: Vec<SeriesStats> = rec.units().cloned().collect();
     let collisions: u64 = rec.done.values().map(|t| t.end.collisions).sum::<u64>()
         + rec.failed.values().map(|t| t.collisions).sum::<u64>();
     if !rec.failed.is_empty() {
@@ -218,9 +226,16 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             scene.trajectories
         ));
     }
-    if units.len() < FEW_TRAJECTORIES && units.len() >= 2 {
+    if units.len() > rec.done.len() {
         flags.push(format!(
-            "few_trajectories: error bars from the spread of only {} trajectories",
+            "batch_means: error bars from {} blocks of {} trajectories (blocks of ≥ 5 × max_lag); P_ij/p errors from the trajectories alone",
+            units.len(),
+            rec.done.len()
+        ));
+    }
+    if units.len() < FEW_UNITS && units.len() >= 2 {
+        flags.push(format!(
+            "few_trajectories: error bars from the spread of only {} units",
             units.len()
         ));
     }
@@ -260,7 +275,8 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         "density": scene.density,
         "alpha": scene.alpha,
         "shear_rate": scene.shear_rate,
-        "trajectories": units.len(),
+        "trajectories": rec.done.len(),
+        "units": units.len(),
         "samples": units.iter().map(|u| u.count).sum::<u64>(),
         "collisions": collisions,
         "theory": theory,
@@ -302,40 +318,54 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
                 window,
                 points,
                 chi2_per_dof,
+                nonlinear,
             }) => {
                 if *points < 5 {
                     flags.push(format!("short_fit_window: only {points} points"));
                 }
-                json!({"value": rate.value, "error": rate.error, "window": window,
-                       "points": points, "chi2_per_dof": chi2_per_dof})
+                // The Gauss–Newton fit of C* itself replaces the log-linear one where it
+                // has the smaller error bar; both are reported.
+                let (best, method) = match nonlinear {
+                    Some(g) if g.error < rate.error => (*g, "gauss_newton"),
+                    _ => (*rate, "log_linear"),
+                };
+                json!({"value": best.value, "error": best.error, "method": method,
+                       "window": window, "points": points, "chi2_per_dof": chi2_per_dof,
+                       "log_linear": est(*rate),
+                       "gauss_newton": nonlinear.map(est)})
             }
             Err(err) => {
                 flags.push(format!("decay_fit_failed: {err}"));
                 Value::Null
             }
         };
+        // Energy by unit (trajectory or batch; units have equal length but for the last
+        // batch's few extra samples), stresses by trajectory.
+        let energies: Vec<Vec<f64>> = units
+            .iter()
+            .map(|u| vec![u.reference + u.power_sums[0] / u.count as f64])
+            .collect();
         let rows: Vec<Vec<f64>> = rec
             .done
             .values()
             .map(|t| {
                 let p = t.end.pressure_over_density;
-                let mean_e = t.stats.reference + t.stats.power_sums[0] / t.stats.count as f64;
-                vec![mean_e, p[0], p[1], p[2], p[3]]
+                vec![p[0], p[1], p[2], p[3]]
             })
             .collect();
-        let t_est = jackknife(&rows, |m| 2.0 * m[0] / d);
+        let t_est = jackknife(&energies, |m| 2.0 * m[0] / d);
         let steady = if scene.model == ModelKind::Langevin {
             json!({"temperature": est(t_est)})
         } else {
             let lambda = scene.mean_free_path();
             let a = scene.shear_rate;
-            let p_of = |m: &[f64]| (m[1] + m[2] + if d == 3.0 { m[3] } else { 0.0 }) / d;
+            let p_of = |m: &[f64]| (m[0] + m[1] + if d == 3.0 { m[2] } else { 0.0 }) / d;
             json!({
                 "temperature": est(t_est),
-                "a_s": est(jackknife(&rows, |m| a * lambda / (2.0 * (2.0 * m[0] / d)).sqrt())),
-                "P_xx": est(jackknife(&rows, |m| m[1] / p_of(m))),
-                "P_yy": est(jackknife(&rows, |m| m[2] / p_of(m))),
-                "P_xy": est(jackknife(&rows, |m| m[4] / p_of(m))),
+                "a_s": est(jackknife(&energies, |m| a * lambda / (2.0 * (2.0 * m[0] / d)).sqrt())),
+                "P_xx": est(jackknife(&rows, |m| m[0] / p_of(m))),
+                "P_yy": est(jackknife(&rows, |m| m[1] / p_of(m))),
+                "P_xy": est(jackknife(&rows, |m| m[3] / p_of(m))),
             })
         };
         let off = temperature / scene.reference_temperature - 1.0;

@@ -19,6 +19,9 @@ use crate::theory::{self, Dim, Prediction};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
+/// With fewer trajectories than this, error bars come from batch means within them.
+pub const MIN_TRAJECTORIES_FOR_SPREAD: u64 = 8;
+
 /// Which model runs a scene.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -101,6 +104,20 @@ impl Scene {
             interval: self.sample_every * per_s,
             samples: (self.measure / nu / self.sample_every).floor() as u64,
         }
+    }
+
+    /// Units of statistics per trajectory: 1 when there are enough trajectories for their
+    /// spread to give the error bars, otherwise batch means — blocks of at least 5 × the
+    /// longest lag (≈ 30 correlation times with the default lags), aiming at 16 units in all.
+    pub fn batches(&self) -> (usize, u64) {
+        let samples = self.plan().samples;
+        if self.trajectories >= MIN_TRAJECTORIES_FOR_SPREAD {
+            return (1, samples);
+        }
+        let wanted = 16u64.div_ceil(self.trajectories);
+        let longest = samples / (5 * self.lags.max(1) as u64).max(1);
+        let blocks = wanted.min(longest).max(1);
+        (blocks as usize, samples / blocks)
     }
 
     /// The energy per particle the statistics are accumulated about.

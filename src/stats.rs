@@ -86,6 +86,45 @@ impl SeriesStats {
     }
 }
 
+/// A series cut into consecutive blocks of `block_len` samples (the last takes the rest),
+/// each its own unit: batch means, for scenes with too few trajectories for their spread
+/// alone to give an error bar. Blocks should span many correlation times.
+#[derive(Clone, Debug)]
+pub struct BlockedSeries {
+    block_len: u64,
+    blocks_wanted: usize,
+    done: Vec<SeriesStats>,
+    current: SeriesStats,
+}
+
+impl BlockedSeries {
+    pub fn new(reference: f64, lags: usize, blocks: usize, block_len: u64) -> BlockedSeries {
+        BlockedSeries {
+            block_len: block_len.max(1),
+            blocks_wanted: blocks.max(1),
+            done: Vec::new(),
+            current: SeriesStats::new(reference, lags),
+        }
+    }
+
+    pub fn push(&mut self, energy: f64) {
+        if self.current.count == self.block_len && self.done.len() + 1 < self.blocks_wanted {
+            let fresh = SeriesStats::new(self.current.reference, self.current.lags());
+            let mut full = std::mem::replace(&mut self.current, fresh);
+            full.finish();
+            self.done.push(full);
+        }
+        self.current.push(energy);
+    }
+
+    /// The blocks, in order.
+    pub fn finish(mut self) -> Vec<SeriesStats> {
+        self.current.finish();
+        self.done.push(self.current);
+        self.done
+    }
+}
+
 /// Totals over a set of units, from which every estimate is a smooth function.
 #[derive(Clone, Debug, Default)]
 struct Totals {
@@ -321,6 +360,9 @@ pub struct DecayFit {
     pub points: usize,
     /// χ² per degree of freedom of the weighted fit (correlated points: only a guide).
     pub chi2_per_dof: f64,
+    /// The same window fitted by Gauss–Newton on C* itself (not its logarithm), with its
+    /// jackknife error; `None` if it did not converge.
+    pub nonlinear: Option<Estimate>,
 }
 
 /// Weighted least squares of ln C*(s) = c − γ s on the window; error by jackknife.
@@ -389,6 +431,25 @@ pub fn fit_decay(ens: &Ensemble, rule: WindowRule) -> Result<DecayFit, StatsErro
     }
     let mean = rates.iter().sum::<f64>() / m;
     let var = (m - 1.0) / m * rates.iter().map(|r| (r - mean).powi(2)).sum::<f64>();
+    let sigma: Vec<f64> = (start..=end).map(|k| c[k].error.max(1e-300)).collect();
+    let nonlinear = (|| {
+        let gn = |corr: &dyn Fn(usize) -> f64| {
+            let y: Vec<f64> = (start..=end).map(corr).collect();
+            gauss_newton(&s, &y, &sigma, (c00.exp(), gamma))
+        };
+        let value = gn(&|k| c[k].value)?;
+        let rates: Vec<f64> = ens
+            .jackknife_correlation
+            .iter()
+            .map(|jc| gn(&|k| jc[k]))
+            .collect::<Option<_>>()?;
+        let mean = rates.iter().sum::<f64>() / m;
+        let var = (m - 1.0) / m * rates.iter().map(|r| (r - mean).powi(2)).sum::<f64>();
+        Some(Estimate {
+            value,
+            error: var.sqrt(),
+        })
+    })();
     Ok(DecayFit {
         rate: Estimate {
             value: gamma,
@@ -397,7 +458,33 @@ pub fn fit_decay(ens: &Ensemble, rule: WindowRule) -> Result<DecayFit, StatsErro
         window: [s[0], s[points - 1]],
         points,
         chi2_per_dof: chi2 / (points as f64 - 2.0),
+        nonlinear,
     })
+}
+
+/// Weighted least squares of y = A e^{−γ s} by Gauss–Newton steps (each a faer least-squares
+/// solve of the linearized problem), from `start` = (A, γ); the converged γ.
+fn gauss_newton(s: &[f64], y: &[f64], sigma: &[f64], start: (f64, f64)) -> Option<f64> {
+    let (mut amp, mut gamma) = start;
+    let n = s.len();
+    for _ in 0..50 {
+        let jac = Mat::from_fn(n, 2, |i, j| {
+            let e = (-gamma * s[i]).exp() / sigma[i];
+            if j == 0 { e } else { -amp * s[i] * e }
+        });
+        let res = Mat::from_fn(n, 1, |i, _| (y[i] - amp * (-gamma * s[i]).exp()) / sigma[i]);
+        let step = jac.qr().solve_lstsq(&res);
+        let (da, dg) = (step[(0, 0)], step[(1, 0)]);
+        if !(da.is_finite() && dg.is_finite()) {
+            return None;
+        }
+        amp += da;
+        gamma += dg;
+        if dg.abs() <= 1e-12 * gamma.abs().max(1e-12) {
+            return (gamma.is_finite() && gamma > 0.0).then_some(gamma);
+        }
+    }
+    None
 }
 
 #[cfg(test)]
@@ -456,6 +543,16 @@ mod tests {
         assert!(e.n_eps2.sigmas_from(0.25) < 3.0);
         assert!(e.correlation[1].sigmas_from(0.0) < 3.0);
         assert!(e.excess_kurtosis.sigmas_from(-1.2) < 3.0);
+    }
+
+    #[test]
+    fn blocks_partition_the_series() {
+        let mut b = BlockedSeries::new(1.0, 2, 3, 4);
+        (0..14).for_each(|k| b.push(1.0 + k as f64));
+        let blocks = b.finish();
+        let counts: Vec<u64> = blocks.iter().map(|s| s.count).collect();
+        assert_eq!(counts, vec![4, 4, 6]);
+        assert_eq!(blocks[1].power_sums[0], 4.0 + 5.0 + 6.0 + 7.0);
     }
 
     #[test]

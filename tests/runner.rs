@@ -100,6 +100,25 @@ fn langevin_ensemble_recovers_the_exact_answer_with_honest_error_bars() {
                 "{what} error bars at α = {alpha}: {ratio}"
             );
         }
+        // Both fits of γ, pooled over the repeats.
+        for method in ["log_linear", "gauss_newton"] {
+            let vals: Vec<(f64, f64)> = group
+                .iter()
+                .map(|sc| estimate(&sc["decay_rate"][method]))
+                .collect();
+            let m = vals.len() as f64;
+            let mean = vals.iter().map(|v| v.0).sum::<f64>() / m;
+            let quoted = vals.iter().map(|v| v.1).sum::<f64>() / m;
+            let chosen = group
+                .iter()
+                .filter(|sc| sc["decay_rate"]["method"] == method)
+                .count();
+            println!(
+                "α = {alpha}: γ by {method}: mean {mean:.4} ({:.1}σ of the mean from ζ̄0 {exact_g:.4}), mean error {quoted:.4}, chosen in {chosen}/{repeats}",
+                (mean - exact_g).abs() / (quoted / m.sqrt())
+            );
+            assert!((mean - exact_g).abs() < K * quoted / m.sqrt(), "{method}");
+        }
         for sc in group {
             assert_eq!(sc["flags"].as_array().unwrap().len(), 0, "{sc}");
         }
@@ -310,4 +329,46 @@ fn a_killed_workers_trajectory_is_rerun_and_counted_once() {
     assert!(a == b, "the rerun changed the results");
     let s = summary(&hurt, "kill");
     assert_eq!(s["scenes"][0]["trajectories"], 6);
+}
+
+#[test]
+fn batch_means_give_honest_error_bars_from_two_trajectories() {
+    let dir = scratch("batches");
+    let repeats = 20;
+    let config = dir.join("c.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "name = \"bm\"\nseed = 77\n[defaults]\nmodel = \"langevin\"\ntrajectories = 2\n\
+             [[scene]]\nalpha = [{}]\n",
+            vec!["0.9"; repeats].join(", ")
+        ),
+    )
+    .unwrap();
+    run(&config, &dir, 2);
+    let s = summary(&dir, "bm");
+    let scenes = s["scenes"].as_array().unwrap();
+    let exact = scenes[0]["theory"]["N_eps2_untruncated"].as_f64().unwrap();
+    let vals: Vec<(f64, f64)> = scenes.iter().map(|sc| estimate(&sc["N_eps2"])).collect();
+    let m = vals.len() as f64;
+    let mean = vals.iter().map(|v| v.0).sum::<f64>() / m;
+    let spread = (vals.iter().map(|v| (v.0 - mean).powi(2)).sum::<f64>() / (m - 1.0)).sqrt();
+    let quoted = vals.iter().map(|v| v.1).sum::<f64>() / m;
+    let flags = scenes[0]["flags"].as_array().unwrap();
+    println!(
+        "2 trajectories per scene, {repeats} repeats: N<eps^2> first {:.4} ± {:.4}, mean {mean:.4} (exact {exact:.4}, {:.1}σ of the mean); \
+         spread {spread:.4} vs quoted {quoted:.4} (ratio {:.2}); flags {flags:?}",
+        vals[0].0,
+        vals[0].1,
+        (mean - exact).abs() / (spread / m.sqrt()),
+        spread / quoted
+    );
+    assert!(
+        flags
+            .iter()
+            .any(|f| f.as_str().unwrap().starts_with("batch_means"))
+    );
+    assert!((vals[0].0 - exact).abs() < K * vals[0].1);
+    assert!((mean - exact).abs() < K * spread / m.sqrt());
+    assert!((1.0 / 1.5..1.5).contains(&(spread / quoted)));
 }

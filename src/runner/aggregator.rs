@@ -5,7 +5,7 @@
 use super::protocol::{Block, FORMAT_VERSION, KIND_END, KIND_SAMPLES};
 use crate::results::{Histogram, Partial, SceneRecord, TrajectoryRecord};
 use crate::scene::Scene;
-use crate::stats::{Ensemble, Estimate, SeriesStats};
+use crate::stats::{BlockedSeries, Ensemble, Estimate, SeriesStats};
 use crate::trajectory::TrajectoryEnd;
 use anyhow::{Result, bail};
 use serde::Serialize;
@@ -14,7 +14,7 @@ use std::collections::BTreeMap;
 /// A trajectory whose blocks are arriving.
 struct Open {
     worker: u32,
-    stats: SeriesStats,
+    stats: BlockedSeries,
     histogram: Histogram,
     next_sequence: u64,
     next_sample: u64,
@@ -118,7 +118,10 @@ impl Aggregator {
         }
         let open = s.open.entry(b.trajectory).or_insert_with(|| Open {
             worker: b.worker,
-            stats: SeriesStats::new(s.scene.energy_reference(), s.scene.lags),
+            stats: {
+                let (blocks, len) = s.scene.batches();
+                BlockedSeries::new(s.scene.energy_reference(), s.scene.lags, blocks, len)
+            },
             histogram: Histogram::new(s.scene.energy_reference(), s.scene.particles),
             next_sequence: 0,
             next_sample: 0,
@@ -170,7 +173,7 @@ impl Aggregator {
             KIND_END => {
                 let end: TrajectoryEnd = b.end()?;
                 self.traffic.publish_seconds += b.publish_ns as f64 * 1e-9;
-                let mut open = s.open.remove(&b.trajectory).expect("present");
+                let open = s.open.remove(&b.trajectory).expect("present");
                 if end.scene != b.scene || end.trajectory != b.trajectory {
                     bail!("end record names another trajectory");
                 }
@@ -187,11 +190,10 @@ impl Aggregator {
                 if failed {
                     s.record.failed.insert(b.trajectory, end);
                 } else {
-                    open.stats.finish();
                     s.record.done.insert(
                         b.trajectory,
                         TrajectoryRecord {
-                            stats: open.stats,
+                            units: open.stats.finish(),
                             histogram: open.histogram,
                             end,
                         },
@@ -213,13 +215,12 @@ impl Aggregator {
         self.scenes
             .iter()
             .map(|s| {
-                let units: Vec<SeriesStats> =
-                    s.record.done.values().map(|t| t.stats.clone()).collect();
+                let units: Vec<SeriesStats> = s.record.units().cloned().collect();
                 let n_eps2 = Ensemble::new(&units, s.scene.particles, 1.0)
                     .ok()
                     .map(|e| e.n_eps2);
                 let open_samples: u64 = s.open.values().map(|o| o.next_sample).sum();
-                let done_samples: u64 = s.record.done.values().map(|t| t.stats.count).sum();
+                let done_samples: u64 = s.record.units().map(|u| u.count).sum();
                 let collisions = s
                     .record
                     .done
