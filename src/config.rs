@@ -45,6 +45,7 @@ pub struct SceneSpec {
     pub measure: Option<f64>,
     pub sample_every: Option<f64>,
     pub max_lag: Option<f64>,
+    pub tc_guard: Option<f64>,
 }
 
 impl SceneSpec {
@@ -73,6 +74,7 @@ impl SceneSpec {
             measure: self.measure.or(d.measure),
             sample_every: self.sample_every.or(d.sample_every),
             max_lag: self.max_lag.or(d.max_lag),
+            tc_guard: self.tc_guard.or(d.tc_guard),
         }
     }
 }
@@ -224,6 +226,13 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
              max_lag = {max_lag} s: the correlation at long lags would rest on almost nothing"
         );
     }
+    let tc_guard = spec.tc_guard.unwrap_or(0.0);
+    if !(tc_guard.is_finite() && tc_guard >= 0.0) {
+        bail!("tc_guard must be a finite number ≥ 0 (in s), got {tc_guard}");
+    }
+    if tc_guard > 0.0 && model != ModelKind::Md {
+        bail!("tc_guard (the TC model against inelastic collapse) applies to model = \"md\" only");
+    }
     let lags = (max_lag / sample_every).ceil() as usize;
     if lags > 100_000 {
         bail!("max_lag / sample_every = {lags} lags: raise sample_every or lower max_lag");
@@ -243,6 +252,7 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
         measure,
         sample_every,
         lags,
+        tc_guard,
     })
 }
 

@@ -30,7 +30,7 @@ pub enum ModelError {
     #[error("non-finite state at t = {time}: {what}")]
     NonFinite { time: f64, what: String },
     #[error(
-        "inelastic collapse at t = {time}: {collisions} collisions in the last {span:.3e} time units, where even 1000 times the Boltzmann rate allows {limit}; raise α or lower the density"
+        "inelastic collapse at t = {time}: {collisions} collisions in the last {span:.3e} time units, where even 1000 times the Boltzmann rate allows {limit}; raise α, lower the density, or set tc_guard (the TC model)"
     )]
     Collapse {
         time: f64,

@@ -66,6 +66,8 @@ pub struct Scene {
     pub sample_every: f64,
     /// Lags of C*(s) kept, in samples.
     pub lags: usize,
+    /// MD only: TC-model time t_c in s (0: off).
+    pub tc_guard: f64,
 }
 
 /// Sampling times of a trajectory, in model time.
@@ -171,6 +173,7 @@ impl Scene {
                     restitution: self.alpha,
                     shear_rate: self.shear_rate,
                     temperature: self.initial_temperature,
+                    tc: self.tc_guard * self.time_per_s(),
                 },
                 rng,
             )?),

@@ -20,6 +20,7 @@ fn scene(
         restitution: alpha,
         shear_rate,
         temperature,
+        tc: 0.0,
     }
 }
 
@@ -302,6 +303,25 @@ fn inelastic_collapse_stops_the_trajectory_with_an_error() {
         m.diagnostics().collisions
     );
     assert!(matches!(err, usf::model::ModelError::Collapse { .. }));
+    // The TC model (a collision within t_c of a particle's previous one is elastic) keeps
+    // the same gas going.
+    let mut p = scene(500, 0.3, 0.1, 0.0, 1.0);
+    p.tc = 1e-4;
+    let mut m = cells::<2>(p, (7, 0));
+    m.advance_to(200.0).unwrap();
+    let tc = m
+        .diagnostics()
+        .guards
+        .iter()
+        .find(|g| g.0 == "tc_elastic")
+        .unwrap()
+        .1;
+    println!(
+        "with t_c = 1e-4: {} collisions to t = 200, {tc} of them made elastic, T = {:.3e}",
+        m.diagnostics().collisions,
+        m.energy_per_particle()
+    );
+    assert!(tc > 0);
     // A dilute, mildly inelastic gas is never flagged.
     let mut m = cells::<2>(scene(1000, 0.02, 0.9, 0.0, 1.0), (7, 1));
     m.advance_to(2000.0).unwrap();

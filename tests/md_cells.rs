@@ -12,6 +12,7 @@ fn params(particles: usize, density: f64, alpha: f64, a: f64, t: f64) -> MdParam
         restitution: alpha,
         shear_rate: a,
         temperature: t,
+        tc: 0.0,
     }
 }
 

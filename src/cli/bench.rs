@@ -138,6 +138,7 @@ fn bench_md(seconds: f64, out: &mut impl Write) -> Result<()> {
                 restitution: 0.9,
                 shear_rate: a,
                 temperature: steady_temperature(a, 0.02, th.a_s_grad)?,
+                tc: 0.0,
             },
         ),
         (
@@ -149,6 +150,7 @@ fn bench_md(seconds: f64, out: &mut impl Write) -> Result<()> {
                 restitution: 1.0,
                 shear_rate: 0.0,
                 temperature: 1.0,
+                tc: 0.0,
             },
         ),
         (
@@ -161,6 +163,7 @@ fn bench_md(seconds: f64, out: &mut impl Write) -> Result<()> {
                 // Grad's steady temperature is then 1.
                 shear_rate: Scene::shear_for_temperature(Dim::Three, 0.9, phi_to_n(0.01), 1.0),
                 temperature: 1.0,
+                tc: 0.0,
             },
         ),
         (
@@ -172,6 +175,7 @@ fn bench_md(seconds: f64, out: &mut impl Write) -> Result<()> {
                 restitution: 1.0,
                 shear_rate: 0.0,
                 temperature: 1.0,
+                tc: 0.0,
             },
         ),
     ];

@@ -164,6 +164,10 @@ pub struct CellMd<const D: usize> {
     rebins: u64,
     overlaps: u64,
     dissipated: f64,
+    /// Time of each particle's last collision (TC model).
+    last_collision: Vec<f64>,
+    /// Collisions made elastic by the TC model.
+    tc_elastic: u64,
     /// Σ −k n⊗n over collisions (xx, yy, zz, xy, xz, yz): the collisional transfer.
     transfer: [f64; 6],
     /// −a ∫ Σ V_x v_y dt up to `work_time`: the streaming part of the shear work.
@@ -237,6 +241,8 @@ impl<const D: usize> CellMd<D> {
             rebins: 0,
             overlaps: 0,
             dissipated: 0.0,
+            last_collision: vec![f64::NEG_INFINITY; n],
+            tc_elastic: 0,
             transfer: [0.0; 6],
             streaming_work: 0.0,
             work_time: 0.0,
@@ -614,7 +620,16 @@ impl<const D: usize> CellMd<D> {
         let dist = best.0.sqrt();
         let nrm: [f64; D] = std::array::from_fn(|k| r[k] / dist);
         let gn: f64 = (0..D).map(|k| g[k] * nrm[k]).sum();
-        let alpha = self.p.restitution;
+        let tc = self.p.tc;
+        let alpha =
+            if tc > 0.0 && (t - self.last_collision[i] < tc || t - self.last_collision[j] < tc) {
+                self.tc_elastic += 1;
+                1.0
+            } else {
+                self.p.restitution
+            };
+        self.last_collision[i] = t;
+        self.last_collision[j] = t;
         let kick = 0.5 * (1.0 + alpha) * gn;
         self.bring(i, t);
         self.bring(j, t);
@@ -896,7 +911,10 @@ impl<const D: usize> Model for CellMd<D> {
                 0.0,
             ],
             collisional_transfer: self.transfer.map(|x| x / n),
-            guards: vec![("overlaps".into(), self.overlaps)],
+            guards: vec![
+                ("overlaps".into(), self.overlaps),
+                ("tc_elastic".into(), self.tc_elastic),
+            ],
         }
     }
 }

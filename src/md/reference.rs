@@ -22,6 +22,9 @@ pub struct MdParams {
     pub shear_rate: f64,
     /// Initial temperature (Maxwellian peculiar velocities, zero momentum, exact T).
     pub temperature: f64,
+    /// TC model (Luding & McNamara): a collision of a particle that collided less than
+    /// `tc` ago is elastic, which prevents inelastic collapse. 0 turns it off.
+    pub tc: f64,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -80,6 +83,10 @@ pub struct ReferenceMd<const D: usize> {
     events: u64,
     /// Energy dissipated in collisions, (1−α²)/4 (g·σ̂)² each.
     dissipated: f64,
+    /// Time of each particle's last collision (TC model).
+    last_collision: Vec<f64>,
+    /// Collisions made elastic by the TC model.
+    tc_elastic: u64,
 }
 
 impl<const D: usize> ReferenceMd<D> {
@@ -104,6 +111,8 @@ impl<const D: usize> ReferenceMd<D> {
             collisions: 0,
             events: 0,
             dissipated: 0.0,
+            last_collision: vec![f64::NEG_INFINITY; n],
+            tc_elastic: 0,
         };
         md.recompute_sums();
         md.rescan();
@@ -279,7 +288,16 @@ impl<const D: usize> ReferenceMd<D> {
         let dist = norm2(&r).sqrt();
         let n: [f64; D] = std::array::from_fn(|k| r[k] / dist);
         let gn: f64 = (0..D).map(|k| g[k] * n[k]).sum();
-        let alpha = self.p.restitution;
+        let tc = self.p.tc;
+        let alpha =
+            if tc > 0.0 && (t - self.last_collision[i] < tc || t - self.last_collision[j] < tc) {
+                self.tc_elastic += 1;
+                1.0
+            } else {
+                self.p.restitution
+            };
+        self.last_collision[i] = t;
+        self.last_collision[j] = t;
         let kick = 0.5 * (1.0 + alpha) * gn;
         self.bring(i, t);
         self.bring(j, t);
@@ -433,7 +451,7 @@ impl<const D: usize> Model for ReferenceMd<D> {
                 0.0,
             ],
             collisional_transfer: [0.0; 6],
-            guards: Vec::new(),
+            guards: vec![("tc_elastic".into(), self.tc_elastic)],
         }
     }
 }

@@ -17,6 +17,7 @@ pub fn validate(p: &MdParams) -> Result<(), ModelError> {
             ("density", p.density, true),
             ("temperature", p.temperature, true),
             ("shear rate", p.shear_rate, false),
+            ("tc", p.tc, false),
         ],
     )
 }
