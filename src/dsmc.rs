@@ -62,12 +62,17 @@ pub struct DsmcState<const D: usize> {
     window_end: f64,
     /// Σ V_x², Σ V_x V_y, Σ V_y², Σ V_z² at the reference time.
     sums: [f64; 4],
-    /// The two largest |V| at the reference time, including velocities inserted since
-    /// (a superset of the current speeds: still a bound).
+    /// Bound on |V_i(t)| over the window without the anti-drag factor: the weights of the
+    /// pair selection. |V(t)|² = (V_x − a(t − t_ref)V_y)² + V_y² (+ V_z²) is convex in t, so
+    /// its largest value is at one end of the window.
+    w: Vec<f64>,
+    /// Σ w_i.
+    wsum: f64,
+    /// Largest w_i, including weights replaced since (a bound on every w_i, for the
+    /// rejection sampling of the weighted particle).
     vmax: f64,
-    vsecond: f64,
-    /// Majorant of |g| over the window.
-    gmax: f64,
+    /// e^{b (window length)}: the anti-drag's growth of every speed over the window.
+    growth: f64,
     /// β_d σ^{d−1}/V: pair collision rate per unit relative speed.
     pair_rate: f64,
     next_candidate: f64,
@@ -114,9 +119,10 @@ impl<const D: usize> DsmcState<D> {
             t_ref: 0.0,
             window_end: 0.0,
             sums: [0.0; 4],
+            w: vec![0.0; n],
+            wsum: 0.0,
             vmax: 0.0,
-            vsecond: 0.0,
-            gmax: 0.0,
+            growth: 1.0,
             pair_rate: beta / volume,
             next_candidate: 0.0,
             collisions: 0,
@@ -145,48 +151,57 @@ impl<const D: usize> DsmcState<D> {
         let n = self.v.len() as f64;
         mean.iter_mut().for_each(|m| *m /= n);
         let mut sums = [0.0; 4];
-        let (mut first, mut second) = (0.0f64, 0.0f64);
-        for vi in &mut self.v {
+        for vi in self.v.iter_mut() {
             (0..D).for_each(|k| vi[k] -= mean[k]);
             add_sums(&mut sums, vi, 1.0);
-            let s2 = norm2(vi);
-            if s2 > first {
-                second = first;
-                first = s2;
-            } else if s2 > second {
-                second = s2;
-            }
         }
         self.sums = sums;
         self.t_ref = self.t;
-        self.vmax = first.sqrt();
-        self.vsecond = second.sqrt();
         // Window: short enough that streaming grows speeds by at most 10%, and about one
         // mean free time long so that a rebase (O(N)) costs about as much as N/2 collisions.
         let temperature = (sums[0] + sums[2] + sums[3]) / (D as f64 * self.v.len() as f64);
         let free_time =
             1.0 / (self.pair_rate * self.v.len() as f64 * 1.77 * temperature.sqrt()).max(1e-300);
-        let growth = self.p.shear_rate.max(self.p.anti_drag);
-        let length = if growth > 0.0 {
-            free_time.min(0.05 / growth)
-        } else {
+        // The anti-drag grows every speed by e^{bτ}: keep that under 10% per window. The
+        // shear needs no limit (the weights bound each speed exactly), but a(t − t_ref)
+        // stays below one mean free time's worth so the stored velocities stay well scaled.
+        let length = if self.p.anti_drag > 0.0 {
+            free_time.min(0.095 / self.p.anti_drag)
+        } else if self.p.shear_rate > 0.0 {
             free_time
+        } else {
+            // Nothing streams: the window only bounds the drift of the running sums, and a
+            // longer one makes the O(N) rebase rarer.
+            8.0 * free_time
         };
         self.window_end = self.t + length;
-        self.update_majorant();
+        self.growth = (self.p.anti_drag * length).exp();
+        let (mut wsum, mut vmax) = (0.0f64, 0.0f64);
+        for i in 0..self.v.len() {
+            let w = self.weight(&self.v[i]);
+            self.w[i] = w;
+            wsum += w;
+            vmax = vmax.max(w);
+        }
+        self.wsum = wsum;
+        self.vmax = vmax;
         self.draw_candidate();
     }
 
-    fn update_majorant(&mut self) {
-        let length = self.window_end - self.t_ref;
-        let growth = (self.p.anti_drag * length).exp() * (1.0 + self.p.shear_rate * length);
-        // |g_ij| ≤ |V_i| + |V_j| ≤ the sum of the two largest speeds.
-        self.gmax = (self.vmax + self.vsecond) * growth;
+    /// max(|V(t_ref)|, |V(window_end)|) of a velocity stored at t_ref (without anti-drag).
+    #[inline]
+    fn weight(&self, r: &[f64; D]) -> f64 {
+        let shift = self.p.shear_rate * (self.window_end - self.t_ref);
+        let mut end = *r;
+        end[0] -= shift * r[1];
+        norm2(r).max(norm2(&end)).sqrt()
     }
 
+    /// Candidates come at the rate Σ_{i<j} pair_rate (w_i + w_j) G = pair_rate (N − 1) W G,
+    /// the majorant of the true rate Σ_{i<j} pair_rate |g_ij|, since |g_ij| ≤ |V_i| + |V_j|.
     fn draw_candidate(&mut self) {
         let n = self.v.len() as f64;
-        let rate = self.pair_rate * n * (n - 1.0) / 2.0 * self.gmax;
+        let rate = self.pair_rate * (n - 1.0) * self.wsum * self.growth;
         let wait: f64 = Exp1.sample(&mut self.rng);
         self.next_candidate = self.t + wait / rate;
     }
@@ -220,22 +235,26 @@ impl<const D: usize> DsmcState<D> {
         add_sums(&mut self.sums, &self.v[i], -1.0);
         add_sums(&mut self.sums, &r, 1.0);
         self.v[i] = r;
-        let speed = norm2(&r).sqrt();
-        if speed > self.vsecond {
-            if speed > self.vmax {
-                self.vsecond = self.vmax;
-                self.vmax = speed;
-            } else {
-                self.vsecond = speed;
-            }
-            self.update_majorant();
-        }
+        let w = self.weight(&r);
+        self.wsum += w - self.w[i];
+        self.w[i] = w;
+        self.vmax = self.vmax.max(w);
     }
 
     fn candidate(&mut self) {
         self.candidates += 1;
         let n = self.v.len();
-        let i = self.rng.random_range(0..n);
+        // A pair with probability ∝ w_i + w_j: i ∝ w_i (by rejection against vmax, one
+        // 64-bit draw per try: index from the high half, the uniform from the low half),
+        // j uniform among the others.
+        let i = loop {
+            let x = self.rng.next_u64();
+            let k = (((x >> 32) * n as u64) >> 32) as usize;
+            let u = (x & 0xFFFF_FFFF) as f64 * (1.0 / 4_294_967_296.0);
+            if u * self.vmax < self.w[k] {
+                break k;
+            }
+        };
         let mut j = self.rng.random_range(0..n - 1);
         if j >= i {
             j += 1;
@@ -243,10 +262,11 @@ impl<const D: usize> DsmcState<D> {
         let (v1, v2) = (self.velocity(i), self.velocity(j));
         let g: [f64; D] = std::array::from_fn(|k| v1[k] - v2[k]);
         let speed = norm2(&g).sqrt();
-        if speed > self.gmax {
+        let bound = (self.w[i] + self.w[j]) * self.growth;
+        if speed > bound {
             self.violations += 1;
         }
-        if self.rng.random::<f64>() * self.gmax >= speed {
+        if self.rng.random::<f64>() * bound >= speed {
             return;
         }
         let sigma = scattering_direction(&g, speed, &mut self.rng);
@@ -316,33 +336,34 @@ fn scattering_direction<const D: usize>(g: &[f64; D], speed: f64, rng: &mut impl
             }
         })
     } else {
-        // cos²θ uniform on (0, 1), φ uniform; e1, e2 span the plane normal to ĝ.
-        let c = rng.random::<f64>().sqrt();
-        let s = (1.0 - c * c).sqrt();
-        let phi = 2.0 * PI * rng.random::<f64>();
-        let (sp, cp) = phi.sin_cos();
-        let helper = if gh[0].abs() < 0.9 {
-            [1.0, 0.0, 0.0]
-        } else {
-            [0.0, 1.0, 0.0]
+        // σ̂ = (ĝ + û)/|ĝ + û| with û uniform on the sphere: the half angle θ of the rhombus
+        // has density sin 2θ on (0, π/2), which is the ∝ ĝ·σ̂ law. û by Marsaglia's method
+        // (no trigonometry).
+        let u = loop {
+            let (x1, x2) = (
+                2.0 * rng.random::<f64>() - 1.0,
+                2.0 * rng.random::<f64>() - 1.0,
+            );
+            let q = x1 * x1 + x2 * x2;
+            if q < 1.0 {
+                let f = 2.0 * (1.0 - q).sqrt();
+                break [x1 * f, x2 * f, 1.0 - 2.0 * q];
+            }
         };
-        let e1 = normalize(cross(&[gh[0], gh[1], gh[2]], &helper));
-        let e2 = cross(&[gh[0], gh[1], gh[2]], &e1);
-        std::array::from_fn(|k| c * gh[k] + s * (cp * e1[k] + sp * e2[k]))
+        let h: [f64; D] = std::array::from_fn(|k| gh[k] + u[k]);
+        let n = norm2(&h).sqrt();
+        if n < 1e-12 {
+            // û = −ĝ (probability zero): a grazing contact, any normal to ĝ will do.
+            let m = gh[0].hypot(gh[1]);
+            return std::array::from_fn(|k| match (k, m > 1e-9) {
+                (0, true) => -gh[1] / m,
+                (1, true) => gh[0] / m,
+                (0, false) => 1.0,
+                _ => 0.0,
+            });
+        }
+        h.map(|c| c / n)
     }
-}
-
-fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-
-fn normalize(v: [f64; 3]) -> [f64; 3] {
-    let n = norm2(&v).sqrt();
-    v.map(|c| c / n)
 }
 
 impl<const D: usize> Model for DsmcState<D> {
