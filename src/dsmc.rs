@@ -255,10 +255,13 @@ impl<const D: usize> DsmcState<D> {
                 break k;
             }
         };
-        let mut j = self.rng.random_range(0..n - 1);
+        // j and the acceptance uniform from one draw, as for i.
+        let x = self.rng.next_u64();
+        let mut j = (((x >> 32) * (n as u64 - 1)) >> 32) as usize;
         if j >= i {
             j += 1;
         }
+        let u = (x & 0xFFFF_FFFF) as f64 * (1.0 / 4_294_967_296.0);
         let (v1, v2) = (self.velocity(i), self.velocity(j));
         let g: [f64; D] = std::array::from_fn(|k| v1[k] - v2[k]);
         let speed = norm2(&g).sqrt();
@@ -266,7 +269,7 @@ impl<const D: usize> DsmcState<D> {
         if speed > bound {
             self.violations += 1;
         }
-        if self.rng.random::<f64>() * bound >= speed {
+        if u * bound >= speed {
             return;
         }
         let sigma = scattering_direction(&g, speed, &mut self.rng);
@@ -340,10 +343,10 @@ fn scattering_direction<const D: usize>(g: &[f64; D], speed: f64, rng: &mut impl
         // has density sin 2θ on (0, π/2), which is the ∝ ĝ·σ̂ law. û by Marsaglia's method
         // (no trigonometry).
         let u = loop {
-            let (x1, x2) = (
-                2.0 * rng.random::<f64>() - 1.0,
-                2.0 * rng.random::<f64>() - 1.0,
-            );
+            // Two 32-bit uniforms from one draw: ample resolution for a direction.
+            let x = rng.next_u64();
+            let half = |b: u64| (b & 0xFFFF_FFFF) as f64 * (2.0 / 4_294_967_296.0) - 1.0;
+            let (x1, x2) = (half(x >> 32), half(x));
             let q = x1 * x1 + x2 * x2;
             if q < 1.0 {
                 let f = 2.0 * (1.0 - q).sqrt();
