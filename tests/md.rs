@@ -204,6 +204,14 @@ fn lees_edwards_energy_balance_and_momentum_are_exact() {
     );
     assert!((sums / direct - 1.0).abs() < 1e-10);
     assert!((balance / direct - 1.0).abs() < 1e-10);
+    // The stored times count from an origin that follows the run (the last re-binning).
+    println!(
+        "time {:.1}, stored time {:.1} (re-binning every 1/a = {:.1})",
+        m.time(),
+        m.internal_time(),
+        1.0 / a
+    );
+    assert!(m.internal_time() < 2.0 / a);
     assert!(p.iter().all(|c| c.abs() < 1e-10));
     assert!(m.min_distance() > 1.0 - 1e-9);
     assert_eq!(overlaps(&m), 0);

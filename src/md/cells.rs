@@ -125,6 +125,11 @@ impl Queue {
         }
     }
 
+    /// Subtracts `dt` from every key: the heap order is unchanged.
+    fn shift(&mut self, dt: f64) {
+        self.key.iter_mut().for_each(|k| *k -= dt);
+    }
+
     #[inline]
     fn swap(&mut self, a: usize, b: usize) {
         self.heap.swap(a, b);
@@ -138,7 +143,11 @@ impl Queue {
 pub struct CellMd<const D: usize> {
     p: MdParams,
     l: f64,
+    /// Time since `base`: every stored time (clocks, events, origins) counts from `base`,
+    /// which moves forward every few collisions per particle (see `rebase_time`), so that
+    /// time differences keep full precision in runs of 10⁹ collisions and more.
     t: f64,
+    base: f64,
     /// Integer part of the strain: s(t) = a t − m ∈ [−½, ½).
     m: f64,
     /// Time origin of the energy sums.
@@ -219,6 +228,7 @@ impl<const D: usize> CellMd<D> {
             p,
             l,
             t: 0.0,
+            base: 0.0,
             m: 0.0,
             t0: 0.0,
             pos,
@@ -683,6 +693,35 @@ impl<const D: usize> CellMd<D> {
             });
         }
         self.watch = (self.t, self.collisions);
+        self.rebase_time();
+    }
+
+    /// Moves the time origin to the present (to the last re-binning under shear, so that the
+    /// strain's integer part m becomes 0 and the Lees–Edwards offset stays aLt mod L exactly).
+    /// Every stored time shifts by the same amount; event order is unchanged.
+    fn rebase_time(&mut self) {
+        let a = self.p.shear_rate;
+        let shift = if a > 0.0 { self.m / a } else { self.t };
+        if shift == 0.0 {
+            return;
+        }
+        self.base += shift;
+        self.t -= shift;
+        self.t0 -= shift;
+        self.work_time -= shift;
+        self.watch.0 -= shift;
+        if a > 0.0 {
+            self.m = 0.0;
+        }
+        self.clock.iter_mut().for_each(|c| *c -= shift);
+        self.last_collision.iter_mut().for_each(|c| *c -= shift);
+        self.candidate.iter_mut().for_each(|c| c.time -= shift);
+        self.queue.shift(shift);
+    }
+
+    /// Time since the start of the trajectory, as the stored times see it (for tests).
+    pub fn internal_time(&self) -> f64 {
+        self.t
     }
 
     /// Processes the next event if it happens no later than `target`.
@@ -865,20 +904,21 @@ fn first_root(a: f64, b: f64, c: f64, up: bool) -> f64 {
 
 impl<const D: usize> Model for CellMd<D> {
     fn time(&self) -> f64 {
-        self.t
+        self.base + self.t
     }
 
     fn advance_to(&mut self, target: f64) -> Result<(), ModelError> {
-        check_forward(self.t, target)?;
+        check_forward(self.time(), target)?;
         if let Some(e) = &self.failure {
             return Err(e.clone());
         }
-        while self.step(target) {
+        // The target in stored time, recomputed after each event: the origin may move.
+        while self.step((target - self.base).max(self.t)) {
             if let Some(e) = &self.failure {
                 return Err(e.clone());
             }
         }
-        self.t = target;
+        self.t = (target - self.base).max(self.t);
         let e = self.energy_per_particle();
         if !e.is_finite() {
             return Err(ModelError::NonFinite {
