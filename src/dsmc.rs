@@ -299,11 +299,6 @@ impl<const D: usize> DsmcState<D> {
         ]
     }
 
-    /// Collisions per particle so far.
-    pub fn collisions_per_particle(&self) -> f64 {
-        2.0 * self.collisions as f64 / self.v.len() as f64
-    }
-
     pub fn candidates(&self) -> u64 {
         self.candidates
     }

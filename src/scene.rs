@@ -15,7 +15,7 @@ use crate::langevin::{Langevin, LangevinParams};
 use crate::md::{Md, MdParams};
 use crate::model::{Model, ModelError};
 use crate::rng::StreamId;
-use crate::theory::{self, Dim, Prediction};
+use crate::theory::{Dim, Prediction};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -178,12 +178,6 @@ impl Scene {
                 rng,
             )?),
         })
-    }
-
-    /// The steady temperature Grad's rheology predicts for this scene's shear rate.
-    pub fn grad_temperature(dim: Dim, alpha: f64, density: f64, shear_rate: f64) -> Option<f64> {
-        let p = Prediction::new(alpha, dim).ok()?;
-        theory::steady_temperature(shear_rate, density, p.a_s_grad).ok()
     }
 
     /// The shear rate whose Grad steady temperature is `temperature`: a = a_s v0/λ.

@@ -263,14 +263,6 @@ impl<const D: usize> CellMd<D> {
         Ok(md)
     }
 
-    pub fn box_side(&self) -> f64 {
-        self.l
-    }
-
-    pub fn cells(&self) -> [usize; D] {
-        self.nc
-    }
-
     fn strain(&self, t: f64) -> f64 {
         self.p.shear_rate * t - self.m
     }

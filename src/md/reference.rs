@@ -119,10 +119,6 @@ impl<const D: usize> ReferenceMd<D> {
         Ok(md)
     }
 
-    pub fn box_side(&self) -> f64 {
-        self.l
-    }
-
     /// Image offset Δ(t) = aLt mod L.
     fn offset(&self, t: f64) -> f64 {
         (self.p.shear_rate * self.l * t).rem_euclid(self.l)

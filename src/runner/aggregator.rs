@@ -51,6 +51,7 @@ pub struct Traffic {
     pub bytes: u64,
     pub samples: u64,
     pub publish_seconds: f64,
+    pub resends: u64,
 }
 
 pub struct Aggregator {
@@ -173,6 +174,7 @@ impl Aggregator {
             KIND_END => {
                 let end: TrajectoryEnd = b.end()?;
                 self.traffic.publish_seconds += b.publish_ns as f64 * 1e-9;
+                self.traffic.resends += b.resends as u64;
                 let open = s.open.remove(&b.trajectory).expect("present");
                 if end.scene != b.scene || end.trajectory != b.trajectory {
                     bail!("end record names another trajectory");

@@ -81,15 +81,12 @@ fn assign(slot: &mut Slot, queue: &mut VecDeque<Job>) {
     match queue.pop_front() {
         Some(job) => {
             let line = serde_json::to_string(&job).expect("job serializes");
-            let sent = slot
-                .stdin
-                .as_mut()
-                .map(|s| writeln!(s, "{line}").and_then(|_| s.flush()).is_ok())
-                .unwrap_or(false);
-            // If the pipe is broken the worker is dead; its exit is noticed and the job
+            // A broken pipe means the worker is dead: its exit is noticed and the job
             // requeued from `slot.job`.
+            if let Some(s) = slot.stdin.as_mut() {
+                let _ = writeln!(s, "{line}").and_then(|_| s.flush());
+            }
             slot.job = Some(job);
-            let _ = sent;
         }
         None => {
             slot.stdin = None;
@@ -272,6 +269,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
             "blocks_per_second": traffic.blocks as f64 / wall_s,
             "bytes_per_second": traffic.bytes as f64 / wall_s,
             "publish_seconds": traffic.publish_seconds,
+            "resends": traffic.resends,
             // Wall time in loan + send (waiting on a full buffer included) over the
             // trajectories' wall time.
             "publish_fraction_of_worker_time": traffic.publish_seconds / worker_wall.max(1e-12),

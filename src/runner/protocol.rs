@@ -36,7 +36,8 @@ pub struct Block {
     pub publish_ns: u64,
     /// Samples in `data`, or bytes of the encoded end record.
     pub len: u32,
-    pub reserved: u32,
+    /// End records: records of this trajectory sent again after an undelivered send.
+    pub resends: u32,
     /// Samples as little-endian f64, or a postcard-encoded [`TrajectoryEnd`].
     pub data: [u8; DATA_BYTES],
 }
@@ -54,7 +55,7 @@ impl Block {
         interval: 0.0,
         publish_ns: 0,
         len: 0,
-        reserved: 0,
+        resends: 0,
         data: [0; DATA_BYTES],
     };
 

@@ -97,12 +97,14 @@ fn run_job(
         opened: Instant::now(),
         publish: Duration::ZERO,
     };
+    let resends = stream.resends();
     let end = trajectory::run(scene, seed, trajectory, &mut sink)?;
     sink.flush()?;
     let t = Instant::now();
     let mut record = stream.loan(sink.header())?;
     record.payload_mut().set_end(&end)?;
     record.payload_mut().publish_ns = (sink.publish + t.elapsed()).as_nanos() as u64;
+    record.payload_mut().resends = (stream.resends() - resends) as u32;
     stream.send(record)?;
     let start = Instant::now();
     while acks.wait(Duration::from_millis(500))? == 0 {
