@@ -61,80 +61,81 @@ const NO_CANDIDATE: Candidate = Candidate {
     sj: 0,
 };
 
-/// An indexed binary min-heap: one entry per particle (and one for the re-binning), so an
-/// event replaces the particle's previous one instead of leaving garbage behind.
+/// An indexed 4-ary min-heap: one entry per particle (and one for the re-binning), so an
+/// event replaces the particle's previous one instead of leaving garbage behind. Keys sit
+/// in the heap array itself (no indirection when comparing), and four children per node
+/// halve the depth: most updates move the just-processed root down to its new place.
 #[derive(Clone, Debug)]
 struct Queue {
-    heap: Vec<u32>,
+    /// (time, item), heap-ordered by time then item (ties broken deterministically).
+    heap: Vec<(f64, u32)>,
+    /// Position of each item in `heap`.
     slot: Vec<u32>,
-    key: Vec<f64>,
+}
+
+#[inline(always)]
+fn before(a: (f64, u32), b: (f64, u32)) -> bool {
+    a.0 < b.0 || (a.0 == b.0 && a.1 < b.1)
 }
 
 impl Queue {
     fn new(n: usize) -> Queue {
         Queue {
-            heap: (0..n as u32).collect(),
+            heap: (0..n as u32).map(|i| (f64::INFINITY, i)).collect(),
             slot: (0..n as u32).collect(),
-            key: vec![f64::INFINITY; n],
         }
-    }
-
-    #[inline]
-    fn less(&self, a: u32, b: u32) -> bool {
-        let (ka, kb) = (self.key[a as usize], self.key[b as usize]);
-        ka < kb || (ka == kb && a < b)
     }
 
     #[inline]
     fn top(&self) -> (usize, f64) {
-        let i = self.heap[0] as usize;
-        (i, self.key[i])
+        let (time, i) = self.heap[0];
+        (i as usize, time)
     }
 
     fn set(&mut self, item: usize, time: f64) {
-        let old = self.key[item];
-        self.key[item] = time;
         let mut k = self.slot[item] as usize;
+        let old = self.heap[k].0;
+        let entry = (time, item as u32);
         if time < old {
             while k > 0 {
-                let parent = (k - 1) / 2;
-                if self.less(self.heap[k], self.heap[parent]) {
-                    self.swap(k, parent);
-                    k = parent;
-                } else {
+                let parent = (k - 1) / 4;
+                let p = self.heap[parent];
+                if !before(entry, p) {
                     break;
                 }
+                self.heap[k] = p;
+                self.slot[p.1 as usize] = k as u32;
+                k = parent;
             }
         } else {
             let n = self.heap.len();
             loop {
-                let (l, r) = (2 * k + 1, 2 * k + 2);
-                let mut m = k;
-                if l < n && self.less(self.heap[l], self.heap[m]) {
-                    m = l;
-                }
-                if r < n && self.less(self.heap[r], self.heap[m]) {
-                    m = r;
-                }
-                if m == k {
+                let first = 4 * k + 1;
+                if first >= n {
                     break;
                 }
-                self.swap(k, m);
+                let mut m = first;
+                for c in first + 1..(first + 4).min(n) {
+                    if before(self.heap[c], self.heap[m]) {
+                        m = c;
+                    }
+                }
+                let child = self.heap[m];
+                if !before(child, entry) {
+                    break;
+                }
+                self.heap[k] = child;
+                self.slot[child.1 as usize] = k as u32;
                 k = m;
             }
         }
+        self.heap[k] = entry;
+        self.slot[item] = k as u32;
     }
 
     /// Subtracts `dt` from every key: the heap order is unchanged.
     fn shift(&mut self, dt: f64) {
-        self.key.iter_mut().for_each(|k| *k -= dt);
-    }
-
-    #[inline]
-    fn swap(&mut self, a: usize, b: usize) {
-        self.heap.swap(a, b);
-        self.slot[self.heap[a] as usize] = a as u32;
-        self.slot[self.heap[b] as usize] = b as u32;
+        self.heap.iter_mut().for_each(|e| e.0 -= dt);
     }
 }
 
@@ -341,9 +342,10 @@ impl<const D: usize> CellMd<D> {
         for k in 0..D {
             r[k] += v[k] * dt;
         }
-        r[0] = r[0].rem_euclid(l);
+        // Flights between events are short against L: a comparison, not fmod (a libm call).
+        r[0] = wrap_box(r[0], l);
         if D == 3 {
-            r[2] = r[2].rem_euclid(l);
+            r[2] = wrap_box(r[2], l);
         }
         self.clock[i] = t;
     }
@@ -836,6 +838,21 @@ fn nearest(mut x: f64, l: f64, half: f64) -> f64 {
         }
     }
     x
+}
+
+/// x reduced to [0, L), cheaply when it is at most one box away.
+#[inline(always)]
+fn wrap_box(x: f64, l: f64) -> f64 {
+    if x >= l {
+        let y = x - l;
+        if y < l { y } else { x.rem_euclid(l) }
+    } else if x < 0.0 {
+        let y = x + l;
+        // x + l can round up to l itself for a tiny negative x.
+        if y >= 0.0 && y < l { y } else { x.rem_euclid(l) }
+    } else {
+        x
+    }
 }
 
 #[inline]
