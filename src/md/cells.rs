@@ -139,6 +139,14 @@ impl Queue {
     }
 }
 
+#[derive(Clone, Copy, Debug)]
+struct Body<const D: usize> {
+    r: [f64; D],
+    v: [f64; D],
+    clock: f64,
+    next: u32,
+}
+
 /// One MD trajectory with cell lists, in dimension `D`.
 #[derive(Clone, Debug)]
 pub struct CellMd<const D: usize> {
@@ -153,12 +161,11 @@ pub struct CellMd<const D: usize> {
     m: f64,
     /// Time origin of the energy sums.
     t0: f64,
-    pos: Vec<[f64; D]>,
-    vel: Vec<[f64; D]>,
-    clock: Vec<f64>,
+    /// Position and velocity (lab frame) at the local clock, and the cell-list link: what
+    /// a neighbourhood scan reads of each neighbour, in one cache line (d = 3).
+    body: Vec<Body<D>>,
     stamp: Vec<u32>,
     cell: Vec<[u32; D]>,
-    next: Vec<u32>,
     prev: Vec<u32>,
     head: Vec<u32>,
     nc: [usize; D],
@@ -232,12 +239,18 @@ impl<const D: usize> CellMd<D> {
             base: 0.0,
             m: 0.0,
             t0: 0.0,
-            pos,
-            vel,
-            clock: vec![0.0; n],
+            body: pos
+                .into_iter()
+                .zip(vel)
+                .map(|(r, v)| Body {
+                    r,
+                    v,
+                    clock: 0.0,
+                    next: NONE,
+                })
+                .collect(),
             stamp: vec![0; n],
             cell: vec![[0; D]; n],
-            next: vec![NONE; n],
             prev: vec![NONE; n],
             head: vec![NONE; nc.iter().product()],
             nc,
@@ -283,7 +296,7 @@ impl<const D: usize> CellMd<D> {
     fn link(&mut self, i: usize) {
         let c = self.index(&self.cell[i]);
         let h = self.head[c];
-        self.next[i] = h;
+        self.body[i].next = h;
         self.prev[i] = NONE;
         if h != NONE {
             self.prev[h as usize] = i as u32;
@@ -292,9 +305,9 @@ impl<const D: usize> CellMd<D> {
     }
 
     fn unlink(&mut self, i: usize) {
-        let (p, n) = (self.prev[i], self.next[i]);
+        let (p, n) = (self.prev[i], self.body[i].next);
         if p != NONE {
-            self.next[p as usize] = n;
+            self.body[p as usize].next = n;
         } else {
             let c = self.index(&self.cell[i]);
             self.head[c] = n;
@@ -318,14 +331,14 @@ impl<const D: usize> CellMd<D> {
     }
 
     fn c_of(&self, i: usize) -> f64 {
-        let (v, r) = (&self.vel[i], &self.pos[i]);
+        let (v, r) = (&self.body[i].v, &self.body[i].r);
         let a = self.p.shear_rate;
-        v[0] - a * r[1] + a * v[1] * (self.clock[i] - self.t0)
+        v[0] - a * r[1] + a * v[1] * (self.body[i].clock - self.t0)
     }
 
     fn add_sums(&mut self, i: usize, sign: f64) {
         let c = self.c_of(i);
-        let v = self.vel[i];
+        let v = self.body[i].v;
         self.sums[0] += sign * c * c;
         self.sums[1] += sign * c * v[1];
         self.sums[2] += sign * v[1] * v[1];
@@ -336,9 +349,10 @@ impl<const D: usize> CellMd<D> {
 
     /// Free flight of i to time t; x and z wrap periodically, y is left to the crossings.
     fn bring(&mut self, i: usize, t: f64) {
-        let dt = t - self.clock[i];
+        let dt = t - self.body[i].clock;
         let l = self.l;
-        let (r, v) = (&mut self.pos[i], &self.vel[i]);
+        let b = &mut self.body[i];
+        let (r, v) = (&mut b.r, &b.v);
         for k in 0..D {
             r[k] += v[k] * dt;
         }
@@ -347,13 +361,14 @@ impl<const D: usize> CellMd<D> {
         if D == 3 {
             r[2] = wrap_box(r[2], l);
         }
-        self.clock[i] = t;
+        self.body[i].clock = t;
     }
 
     /// The Lees–Edwards wrap of i across y = L (up) or y = 0 (down), at time t.
     fn wrap_y(&mut self, i: usize, up: bool, t: f64) {
         let (l, a, off) = (self.l, self.p.shear_rate, self.offset(t));
-        let (r, v) = (&mut self.pos[i], &mut self.vel[i]);
+        let b = &mut self.body[i];
+        let (r, v) = (&mut b.r, &mut b.v);
         let sign = if up { 1.0 } else { -1.0 };
         r[1] -= sign * l;
         r[0] = (r[0] - sign * off).rem_euclid(l);
@@ -364,9 +379,9 @@ impl<const D: usize> CellMd<D> {
     #[inline]
     fn relative(&self, i: usize, j: usize, t: f64, ky: f64) -> ([f64; D], [f64; D]) {
         let l = self.l;
-        let (ri, rj) = (&self.pos[i], &self.pos[j]);
-        let (vi, vj) = (&self.vel[i], &self.vel[j]);
-        let (di, dj) = (t - self.clock[i], t - self.clock[j]);
+        let (ri, rj) = (&self.body[i].r, &self.body[j].r);
+        let (vi, vj) = (&self.body[i].v, &self.body[j].v);
+        let (di, dj) = (t - self.body[i].clock, t - self.body[j].clock);
         let mut r = [0.0; D];
         let mut g = [0.0; D];
         for k in 0..D {
@@ -387,7 +402,7 @@ impl<const D: usize> CellMd<D> {
 
     /// When i (brought to the current time) leaves its cell, and through which face.
     fn crossing(&self, i: usize) -> (f64, u8, bool) {
-        let (r, v) = (&self.pos[i], &self.vel[i]);
+        let (r, v) = (&self.body[i].r, &self.body[i].v);
         let c = &self.cell[i];
         let mut best = (f64::INFINITY, 0u8, true);
         for k in 1..D {
@@ -434,7 +449,7 @@ impl<const D: usize> CellMd<D> {
         let (l, half) = (self.l, 0.5 * self.l);
         let (off, al) = (self.offset(t), self.p.shear_rate * self.l);
         let c = self.cell[i];
-        let (ri, vi) = (self.pos[i], self.vel[i]);
+        let (ri, vi) = (self.body[i].r, self.body[i].v);
         let mut best = NO_CANDIDATE;
         for o in offsets {
             let mut nb = [0u32; D];
@@ -459,12 +474,12 @@ impl<const D: usize> CellMd<D> {
             let mut j = self.head[self.index(&nb)];
             while j != NONE {
                 let ju = j as usize;
-                j = self.next[ju];
+                j = self.body[ju].next;
                 if ju == i {
                     continue;
                 }
-                let (rj, vj) = (&self.pos[ju], &self.vel[ju]);
-                let dj = t - self.clock[ju];
+                let (rj, vj) = (&self.body[ju].r, &self.body[ju].v);
+                let dj = t - self.body[ju].clock;
                 let mut r = [0.0; D];
                 let mut g = [0.0; D];
                 for k in 0..D {
@@ -537,15 +552,15 @@ impl<const D: usize> CellMd<D> {
         let a = self.p.shear_rate;
         self.head.iter_mut().for_each(|h| *h = NONE);
         let s = self.strain(t);
-        for i in 0..self.pos.len() {
+        for i in 0..self.body.len() {
             self.bring(i, t);
-            while self.pos[i][1] >= self.l {
+            while self.body[i].r[1] >= self.l {
                 self.wrap_y(i, true, t);
             }
-            while self.pos[i][1] < 0.0 {
+            while self.body[i].r[1] < 0.0 {
                 self.wrap_y(i, false, t);
             }
-            let r = self.pos[i];
+            let r = self.body[i].r;
             let xi = (r[0] - s * r[1]).rem_euclid(self.l);
             let coord = |k: usize, x: f64| -> u32 {
                 ((x / self.width[k]).floor().max(0.0) as usize).min(self.nc[k] - 1) as u32
@@ -563,18 +578,18 @@ impl<const D: usize> CellMd<D> {
         self.settle_work(t);
         self.t0 = t;
         self.sums = [0.0; 4];
-        for i in 0..self.pos.len() {
+        for i in 0..self.body.len() {
             self.add_sums(i, 1.0);
         }
         self.rebins += 1;
-        let n = self.pos.len();
+        let n = self.body.len();
         let when = if a > 0.0 {
             ((self.m + 0.5) / a).max(t)
         } else {
             f64::INFINITY
         };
         self.queue.set(n, when);
-        for i in 0..self.pos.len() {
+        for i in 0..self.body.len() {
             self.predict(i);
         }
     }
@@ -638,8 +653,8 @@ impl<const D: usize> CellMd<D> {
         self.bring(i, t);
         self.bring(j, t);
         for (k, nk) in nrm.iter().enumerate() {
-            self.vel[i][k] -= kick * nk;
-            self.vel[j][k] += kick * nk;
+            self.body[i].v[k] -= kick * nk;
+            self.body[j].v[k] += kick * nk;
         }
         self.dissipated += 0.25 * (1.0 - alpha * alpha) * gn * gn;
         let nz = if D == 3 { nrm[2] } else { 0.0 };
@@ -659,7 +674,7 @@ impl<const D: usize> CellMd<D> {
         if dist < 1.0 - 1e-9 {
             self.overlaps += 1;
         }
-        let n = self.pos.len() as u64;
+        let n = self.body.len() as u64;
         if self.collisions - self.watch.1 >= WATCH_COLLISIONS_PER_PARTICLE * n {
             self.watch_collapse();
         }
@@ -671,7 +686,7 @@ impl<const D: usize> CellMd<D> {
     /// ν = Ω_d n (πT)^{1/2} (Ω = 2 disks, 4 spheres) at the current temperature.
     fn watch_collapse(&mut self) {
         let (t0, c0) = self.watch;
-        let n = self.pos.len() as f64;
+        let n = self.body.len() as f64;
         let span = self.t - t0;
         let per_particle = 2.0 * (self.collisions - c0) as f64 / n;
         let temperature = 2.0 * self.energy_per_particle() / D as f64;
@@ -707,7 +722,7 @@ impl<const D: usize> CellMd<D> {
         if a > 0.0 {
             self.m = 0.0;
         }
-        self.clock.iter_mut().for_each(|c| *c -= shift);
+        self.body.iter_mut().for_each(|b| b.clock -= shift);
         self.last_collision.iter_mut().for_each(|c| *c -= shift);
         self.candidate.iter_mut().for_each(|c| c.time -= shift);
         self.queue.shift(shift);
@@ -726,7 +741,7 @@ impl<const D: usize> CellMd<D> {
         }
         self.events += 1;
         self.t = time;
-        if i == self.pos.len() {
+        if i == self.body.len() {
             // Counted, not recomputed from a t: at a t = m + ½ rounding could go either way.
             self.m += 1.0;
             self.rebin();
@@ -749,8 +764,8 @@ impl<const D: usize> CellMd<D> {
     /// Smallest pair distance over σ at the current time, over the neighbourhoods (O(N)).
     pub fn min_distance(&self) -> f64 {
         let mut best = f64::INFINITY;
-        for i in 0..self.pos.len() {
-            for j in 0..self.pos.len() {
+        for i in 0..self.body.len() {
+            for j in 0..self.body.len() {
                 if i == j {
                     continue;
                 }
@@ -766,9 +781,7 @@ impl<const D: usize> CellMd<D> {
     /// E/N recomputed from every particle (O(N)): the oracle of the O(1) sums.
     pub fn energy_direct(&self) -> f64 {
         super::peculiar::energy_per_particle(
-            &self.pos,
-            &self.vel,
-            &self.clock,
+            self.body.iter().map(|b| (&b.r, &b.v, b.clock)),
             self.t,
             self.p.shear_rate,
         )
@@ -777,9 +790,7 @@ impl<const D: usize> CellMd<D> {
     /// Total peculiar momentum per particle (zero but for round-off).
     pub fn peculiar_momentum(&self) -> [f64; D] {
         super::peculiar::momentum_per_particle(
-            &self.pos,
-            &self.vel,
-            &self.clock,
+            self.body.iter().map(|b| (&b.r, &b.v, b.clock)),
             self.t,
             self.p.shear_rate,
         )
@@ -805,12 +816,12 @@ impl<const D: usize> CellMd<D> {
     pub fn profile(&self, slabs: usize) -> Vec<(u64, f64)> {
         let a = self.p.shear_rate;
         let mut out = vec![(0u64, 0.0); slabs];
-        for i in 0..self.pos.len() {
-            let y = self.pos[i][1] + self.vel[i][1] * (self.t - self.clock[i]);
+        for i in 0..self.body.len() {
+            let y = self.body[i].r[1] + self.body[i].v[1] * (self.t - self.body[i].clock);
             let y = y.rem_euclid(self.l);
             let k = ((y / self.l * slabs as f64) as usize).min(slabs - 1);
-            let vx =
-                self.vel[i][0] - a * (self.pos[i][1] + self.vel[i][1] * (self.t - self.clock[i]));
+            let vx = self.body[i].v[0]
+                - a * (self.body[i].r[1] + self.body[i].v[1] * (self.t - self.body[i].clock));
             out[k].0 += 1;
             out[k].1 += vx;
         }
@@ -849,7 +860,11 @@ fn wrap_box(x: f64, l: f64) -> f64 {
     } else if x < 0.0 {
         let y = x + l;
         // x + l can round up to l itself for a tiny negative x.
-        if y >= 0.0 && y < l { y } else { x.rem_euclid(l) }
+        if y >= 0.0 && y < l {
+            y
+        } else {
+            x.rem_euclid(l)
+        }
     } else {
         x
     }
@@ -941,13 +956,13 @@ impl<const D: usize> Model for CellMd<D> {
     fn energy_per_particle(&self) -> f64 {
         let (a, tau) = (self.p.shear_rate, self.t - self.t0);
         let [cc, cv, vv, zz] = self.sums;
-        0.5 * (cc - 2.0 * a * tau * cv + a * a * tau * tau * vv + vv + zz) / self.pos.len() as f64
+        0.5 * (cc - 2.0 * a * tau * cv + a * a * tau * tau * vv + vv + zz) / self.body.len() as f64
     }
 
     fn diagnostics(&self) -> Diagnostics {
         let (a, tau) = (self.p.shear_rate, self.t - self.t0);
         let [cc, cv, vv, zz] = self.sums;
-        let n = self.pos.len() as f64;
+        let n = self.body.len() as f64;
         Diagnostics {
             collisions: self.collisions,
             events: self.events,

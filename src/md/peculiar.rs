@@ -1,5 +1,6 @@
 //! Peculiar quantities recomputed from every particle (O(N)), for both MD engines: the
-//! oracles of their O(1) running sums. Particles are stored at local clocks in the lab frame.
+//! oracles of their O(1) running sums. Particles come as (position, velocity, local clock)
+//! in the lab frame.
 
 /// Peculiar velocity V = v − a y x̂ of a particle at time t (y may have left [0, L): V is
 /// the same for every Lees–Edwards image).
@@ -12,34 +13,31 @@ fn peculiar<const D: usize>(r: &[f64; D], v: &[f64; D], clock: f64, t: f64, a: f
 }
 
 /// E/N = Σ ½|V|² / N at time t.
-pub fn energy_per_particle<const D: usize>(
-    pos: &[[f64; D]],
-    vel: &[[f64; D]],
-    clock: &[f64],
+pub fn energy_per_particle<'a, const D: usize>(
+    particles: impl Iterator<Item = (&'a [f64; D], &'a [f64; D], f64)>,
     t: f64,
     a: f64,
 ) -> f64 {
-    let e: f64 = (0..pos.len())
-        .map(|i| {
-            let u = peculiar(&pos[i], &vel[i], clock[i], t, a);
-            0.5 * u.iter().map(|c| c * c).sum::<f64>()
-        })
-        .sum();
-    e / pos.len() as f64
+    let (mut e, mut n) = (0.0, 0usize);
+    for (r, v, c) in particles {
+        let u = peculiar(r, v, c, t, a);
+        e += 0.5 * u.iter().map(|x| x * x).sum::<f64>();
+        n += 1;
+    }
+    e / n as f64
 }
 
 /// Σ V / N at time t (zero but for round-off).
-pub fn momentum_per_particle<const D: usize>(
-    pos: &[[f64; D]],
-    vel: &[[f64; D]],
-    clock: &[f64],
+pub fn momentum_per_particle<'a, const D: usize>(
+    particles: impl Iterator<Item = (&'a [f64; D], &'a [f64; D], f64)>,
     t: f64,
     a: f64,
 ) -> [f64; D] {
-    let mut m = [0.0; D];
-    for i in 0..pos.len() {
-        let u = peculiar(&pos[i], &vel[i], clock[i], t, a);
+    let (mut m, mut n) = ([0.0; D], 0usize);
+    for (r, v, c) in particles {
+        let u = peculiar(r, v, c, t, a);
         (0..D).for_each(|k| m[k] += u[k]);
+        n += 1;
     }
-    m.map(|c| c / pos.len() as f64)
+    m.map(|x| x / n as f64)
 }

@@ -368,9 +368,11 @@ impl<const D: usize> ReferenceMd<D> {
     /// E/N recomputed from every particle (O(N)): the oracle of the O(1) sums.
     pub fn energy_direct(&self) -> f64 {
         super::peculiar::energy_per_particle(
-            &self.pos,
-            &self.vel,
-            &self.clock,
+            self.pos
+                .iter()
+                .zip(&self.vel)
+                .zip(&self.clock)
+                .map(|((r, v), &c)| (r, v, c)),
             self.t,
             self.p.shear_rate,
         )
@@ -379,9 +381,11 @@ impl<const D: usize> ReferenceMd<D> {
     /// Total peculiar momentum per particle (zero but for round-off).
     pub fn peculiar_momentum(&self) -> [f64; D] {
         super::peculiar::momentum_per_particle(
-            &self.pos,
-            &self.vel,
-            &self.clock,
+            self.pos
+                .iter()
+                .zip(&self.vel)
+                .zip(&self.clock)
+                .map(|((r, v), &c)| (r, v, c)),
             self.t,
             self.p.shear_rate,
         )
