@@ -334,3 +334,13 @@ fn inelastic_collapse_stops_the_trajectory_with_an_error() {
     let mut m = cells::<2>(scene(1000, 0.02, 0.9, 0.0, 1.0), (7, 1));
     m.advance_to(2000.0).unwrap();
 }
+
+#[test]
+fn a_density_random_insertion_cannot_reach_is_refused_clearly() {
+    // Disks at packing fraction 0.75: beyond the jamming of random insertion (≈ 0.55).
+    let p = scene(400, 0.75 * 4.0 / std::f64::consts::PI, 1.0, 0.0, 1.0);
+    let err = CellMd::<2>::new(p, StreamId::new(8, 0, 0).rng()).expect_err("too dense");
+    println!("{err}");
+    assert!(err.to_string().contains("could not place 400"));
+    assert!(err.to_string().contains("packing fraction 0.750"));
+}
