@@ -23,6 +23,9 @@ pub struct BenchArgs {
     /// Wall time per scene, seconds.
     #[arg(long, default_value_t = 3.0)]
     pub seconds: f64,
+    /// Run only the scene of this name (paper-2d, dilute-3d, sheared-3d, dense-3d).
+    #[arg(long)]
+    pub scene: Option<String>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -40,8 +43,8 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
     );
     match args.model {
         BenchModel::Langevin => bench_langevin(args.seconds, out),
-        BenchModel::Dsmc => bench_dsmc(args.seconds, out),
-        BenchModel::Md => bench_md(args.seconds, out),
+        BenchModel::Dsmc => bench_dsmc(args.seconds, args.scene.as_deref(), out),
+        BenchModel::Md => bench_md(args.seconds, args.scene.as_deref(), out),
     }
 }
 
@@ -68,7 +71,7 @@ fn bench_langevin(seconds: f64, out: &mut impl Write) -> Result<()> {
     Ok(())
 }
 
-fn bench_dsmc(seconds: f64, out: &mut impl Write) -> Result<()> {
+fn bench_dsmc(seconds: f64, only: Option<&str>, out: &mut impl Write) -> Result<()> {
     let th = Prediction::new(0.9, Dim::Two)?;
     let a = 6.32e-3;
     let scenes = [
@@ -97,7 +100,11 @@ fn bench_dsmc(seconds: f64, out: &mut impl Write) -> Result<()> {
             },
         ),
     ];
+    check_scene(only, scenes.iter().map(|s| s.0))?;
     for (name, dim, p) in scenes {
+        if only.is_some_and(|o| o != name) {
+            continue;
+        }
         let mut m = Dsmc::new(dim, p, seeded(2))?;
         // Warm start outside the timing: one collision per particle.
         let mean_free_time = 1.0 / (p.density * 2.0 * 1.77 * p.temperature.sqrt());
@@ -124,7 +131,7 @@ fn bench_dsmc(seconds: f64, out: &mut impl Write) -> Result<()> {
 }
 
 /// The MD scenes of the issue: the paper's, a dilute and a dense elastic gas, a sheared one.
-fn bench_md(seconds: f64, out: &mut impl Write) -> Result<()> {
+fn bench_md(seconds: f64, only: Option<&str>, out: &mut impl Write) -> Result<()> {
     let th = Prediction::new(0.9, Dim::Two)?;
     let a = 6.32e-3;
     let phi_to_n = |phi: f64| phi * 6.0 / std::f64::consts::PI;
@@ -179,7 +186,11 @@ fn bench_md(seconds: f64, out: &mut impl Write) -> Result<()> {
             },
         ),
     ];
+    check_scene(only, scenes.iter().map(|s| s.0))?;
     for (name, dim, p) in scenes {
+        if only.is_some_and(|o| o != name) {
+            continue;
+        }
         let mut m = Md::new(dim, p, seeded(3))?;
         // Out of the timing: two collisions per particle, to leave the initial state.
         let per_particle = |m: &Md| 2.0 * m.diagnostics().collisions as f64 / p.particles as f64;
@@ -210,4 +221,15 @@ fn bench_md(seconds: f64, out: &mut impl Write) -> Result<()> {
         out.flush()?;
     }
     Ok(())
+}
+
+/// A `--scene` that names none of the scenes is an error listing them, not an empty run.
+fn check_scene<'a>(only: Option<&str>, names: impl Iterator<Item = &'a str> + Clone) -> Result<()> {
+    match only {
+        Some(o) if !names.clone().any(|n| n == o) => {
+            let known: Vec<&str> = names.collect();
+            anyhow::bail!("no bench scene {o:?}; the scenes are {}", known.join(", "))
+        }
+        _ => Ok(()),
+    }
 }

@@ -21,6 +21,7 @@
 //! Energy: as in the reference engine, but with the time origin t0 of C_i = V_x + a v_y (t_i − t0)
 //! moved to each re-binning, so that a(t − t0) ≤ 1 and nothing cancels in 10⁹-collision runs.
 
+use super::calendar::Calendar;
 use super::contact::{contact_time, norm2};
 use super::reference::MdParams;
 use super::setup::initial_state;
@@ -61,84 +62,6 @@ const NO_CANDIDATE: Candidate = Candidate {
     sj: 0,
 };
 
-/// An indexed 4-ary min-heap: one entry per particle (and one for the re-binning), so an
-/// event replaces the particle's previous one instead of leaving garbage behind. Keys sit
-/// in the heap array itself (no indirection when comparing), and four children per node
-/// halve the depth: most updates move the just-processed root down to its new place.
-#[derive(Clone, Debug)]
-struct Queue {
-    /// (time, item), heap-ordered by time then item (ties broken deterministically).
-    heap: Vec<(f64, u32)>,
-    /// Position of each item in `heap`.
-    slot: Vec<u32>,
-}
-
-#[inline(always)]
-fn before(a: (f64, u32), b: (f64, u32)) -> bool {
-    a.0 < b.0 || (a.0 == b.0 && a.1 < b.1)
-}
-
-impl Queue {
-    fn new(n: usize) -> Queue {
-        Queue {
-            heap: (0..n as u32).map(|i| (f64::INFINITY, i)).collect(),
-            slot: (0..n as u32).collect(),
-        }
-    }
-
-    #[inline]
-    fn top(&self) -> (usize, f64) {
-        let (time, i) = self.heap[0];
-        (i as usize, time)
-    }
-
-    fn set(&mut self, item: usize, time: f64) {
-        let mut k = self.slot[item] as usize;
-        let old = self.heap[k].0;
-        let entry = (time, item as u32);
-        if time < old {
-            while k > 0 {
-                let parent = (k - 1) / 4;
-                let p = self.heap[parent];
-                if !before(entry, p) {
-                    break;
-                }
-                self.heap[k] = p;
-                self.slot[p.1 as usize] = k as u32;
-                k = parent;
-            }
-        } else {
-            let n = self.heap.len();
-            loop {
-                let first = 4 * k + 1;
-                if first >= n {
-                    break;
-                }
-                let mut m = first;
-                for c in first + 1..(first + 4).min(n) {
-                    if before(self.heap[c], self.heap[m]) {
-                        m = c;
-                    }
-                }
-                let child = self.heap[m];
-                if !before(child, entry) {
-                    break;
-                }
-                self.heap[k] = child;
-                self.slot[child.1 as usize] = k as u32;
-                k = m;
-            }
-        }
-        self.heap[k] = entry;
-        self.slot[item] = k as u32;
-    }
-
-    /// Subtracts `dt` from every key: the heap order is unchanged.
-    fn shift(&mut self, dt: f64) {
-        self.heap.iter_mut().for_each(|e| e.0 -= dt);
-    }
-}
-
 #[derive(Clone, Copy, Debug)]
 struct Body<const D: usize> {
     r: [f64; D],
@@ -171,7 +94,7 @@ pub struct CellMd<const D: usize> {
     nc: [usize; D],
     width: [f64; D],
     /// Items 0..N are the particles, item N the re-binning.
-    queue: Queue,
+    queue: Calendar,
     kind: Vec<Kind>,
     candidate: Vec<Candidate>,
     sums: [f64; 4],
@@ -255,7 +178,7 @@ impl<const D: usize> CellMd<D> {
             head: vec![NONE; nc.iter().product()],
             nc,
             width,
-            queue: Queue::new(n + 1),
+            queue: Calendar::new(n + 1),
             kind: vec![Kind::Cross { axis: 0, up: true }; n],
             candidate: vec![NO_CANDIDATE; n],
             sums: [0.0; 4],
@@ -274,6 +197,7 @@ impl<const D: usize> CellMd<D> {
             failure: None,
         };
         md.rebin();
+        md.queue.rebuild(md.t);
         Ok(md)
     }
 
@@ -725,7 +649,7 @@ impl<const D: usize> CellMd<D> {
         self.body.iter_mut().for_each(|b| b.clock -= shift);
         self.last_collision.iter_mut().for_each(|c| *c -= shift);
         self.candidate.iter_mut().for_each(|c| c.time -= shift);
-        self.queue.shift(shift);
+        self.queue.shift(shift, self.t);
     }
 
     /// Time since the start of the trajectory, as the stored times see it (for tests).

@@ -12,6 +12,7 @@
 //! E(t) = Σ ½|V|² is an exact quadratic in t between collisions: with C_i = V_x(t_i) + a v_y t_i
 //! (constant in free flight), Σ V_x² = Σ C² − 2at Σ C v_y + a²t² Σ v_y².
 
+mod calendar;
 pub mod cells;
 mod contact;
 mod peculiar;
