@@ -366,49 +366,85 @@ impl<const D: usize> CellMd<D> {
         (self.t + best.0, best.1, best.2)
     }
 
-    /// Earliest collision of i (brought to the current time) with the particles of the
-    /// cells at offsets `offsets` (each component −1, 0 or 1) from its own.
-    fn scan(&self, i: usize, offsets: impl Iterator<Item = [i8; 3]>) -> Candidate {
+    /// The cells of i's neighbourhood (its own and the 3^d − 1 around it), or with
+    /// `layer = Some((axis, side))` only those at offset `side` along `axis`: each as
+    /// (cell index, y image −1, 0 or 1 across the Lees–Edwards boundary).
+    #[inline]
+    fn cells_around(&self, i: usize, layer: Option<(usize, i8)>) -> ([(u32, i8); 27], usize) {
+        let c = self.cell[i];
+        // Per axis: the wrapped neighbour coordinates times the axis stride, and the image.
+        let mut opts = [[(0u32, 0i8); 3]; 3];
+        let mut counts = [1usize; 3];
+        let mut stride = 1u32;
+        for d in (0..D).rev() {
+            let n = self.nc[d] as i64;
+            let sides: &[i8] = match layer {
+                Some((axis, side)) if axis == d => {
+                    if side > 0 {
+                        &[1]
+                    } else {
+                        &[-1]
+                    }
+                }
+                _ => &[-1, 0, 1],
+            };
+            for (slot, &o) in opts[d].iter_mut().zip(sides) {
+                let raw = c[d] as i64 + o as i64;
+                let (w, k) = if raw >= n {
+                    (raw - n, 1)
+                } else if raw < 0 {
+                    (raw + n, -1)
+                } else {
+                    (raw, 0)
+                };
+                *slot = (w as u32 * stride, if d == 1 { k } else { 0 });
+            }
+            counts[d] = sides.len();
+            stride *= self.nc[d] as u32;
+        }
+        let mut out = [(0u32, 0i8); 27];
+        let mut len = 0;
+        for &(c0, k0) in &opts[0][..counts[0]] {
+            for &(c1, k1) in &opts[1][..counts[1]] {
+                if D == 2 {
+                    out[len] = (c0 + c1, k0 + k1);
+                    len += 1;
+                } else {
+                    for &(c2, _) in &opts[2][..counts[2]] {
+                        out[len] = (c0 + c1 + c2, k0 + k1);
+                        len += 1;
+                    }
+                }
+            }
+        }
+        (out, len)
+    }
+
+    /// Earliest collision of i (brought to the current time) with the particles of `cells`.
+    fn scan(&self, i: usize, cells: &[(u32, i8)]) -> Candidate {
         let t = self.t;
         let (l, half) = (self.l, 0.5 * self.l);
         let (off, al) = (self.offset(t), self.p.shear_rate * self.l);
-        let c = self.cell[i];
         let (ri, vi) = (self.body[i].r, self.body[i].v);
         let mut best = NO_CANDIDATE;
-        for o in offsets {
-            let mut nb = [0u32; D];
-            let mut ky = 0.0;
-            for d in 0..D {
-                let n = self.nc[d] as i64;
-                let raw = c[d] as i64 + o[d] as i64;
-                let (wrapped, k) = if raw >= n {
-                    (raw - n, 1.0)
-                } else if raw < 0 {
-                    (raw + n, -1.0)
-                } else {
-                    (raw, 0.0)
-                };
-                if d == 1 {
-                    ky = k;
-                }
-                nb[d] = wrapped as u32;
-            }
+        for &(cell, ky) in cells {
             // The image's shift, once per cell: (Δ, L) and aL for a row across the boundary.
+            let ky = ky as f64;
             let (sx, sy, sv) = (ky * off, ky * l, ky * al);
-            let mut j = self.head[self.index(&nb)];
+            let mut j = self.head[cell as usize];
             while j != NONE {
                 let ju = j as usize;
-                j = self.body[ju].next;
+                let bj = &self.body[ju];
+                j = bj.next;
                 if ju == i {
                     continue;
                 }
-                let (rj, vj) = (&self.body[ju].r, &self.body[ju].v);
-                let dj = t - self.body[ju].clock;
+                let dj = t - bj.clock;
                 let mut r = [0.0; D];
                 let mut g = [0.0; D];
                 for k in 0..D {
-                    r[k] = ri[k] - (rj[k] + vj[k] * dj);
-                    g[k] = vi[k] - vj[k];
+                    r[k] = ri[k] - (bj.r[k] + bj.v[k] * dj);
+                    g[k] = vi[k] - bj.v[k];
                 }
                 r[0] = nearest(r[0] - sx, l, half);
                 r[1] -= sy;
@@ -450,7 +486,8 @@ impl<const D: usize> CellMd<D> {
     fn predict(&mut self, i: usize) {
         let t = self.t;
         self.bring(i, t);
-        let best = self.scan(i, neighbourhood::<D>());
+        let (cells, len) = self.cells_around(i, None);
+        let best = self.scan(i, &cells[..len]);
         self.schedule(i, best);
     }
 
@@ -463,8 +500,8 @@ impl<const D: usize> CellMd<D> {
             return;
         }
         let side = if up { 1 } else { -1 };
-        let layer = neighbourhood::<D>().filter(move |o| o[axis] == side);
-        let fresh = self.scan(i, layer);
+        let (cells, len) = self.cells_around(i, Some((axis, side)));
+        let fresh = self.scan(i, &cells[..len]);
         let best = if fresh.time < kept.time { fresh } else { kept };
         self.schedule(i, best);
     }
@@ -797,19 +834,6 @@ fn wrap_box(x: f64, l: f64) -> f64 {
 #[inline]
 fn wrap_near(x: f64, l: f64) -> f64 {
     nearest(x, l, 0.5 * l)
-}
-
-/// Offsets of the 3^d cells of a neighbourhood, the cell itself included.
-fn neighbourhood<const D: usize>() -> impl Iterator<Item = [i8; 3]> + Clone {
-    (0..3usize.pow(D as u32)).map(|k| {
-        let mut o = [0i8; 3];
-        let mut rem = k;
-        for slot in o.iter_mut().take(D) {
-            *slot = (rem % 3) as i8 - 1;
-            rem /= 3;
-        }
-        o
-    })
 }
 
 /// Smallest τ ≥ 0 with A τ² + B τ + C = 0 at which the motion crosses outwards (upwards if
