@@ -68,9 +68,15 @@ impl Calendar {
     /// Absolute bucket number of a finite time, never before the current bucket.
     #[inline(always)]
     fn number(&self, time: f64) -> i64 {
-        let k = ((time - self.origin) * self.inv_width).floor();
-        // Beyond i64 (a time far past the horizon) saturates, which is still past it.
-        (k as i64).max(self.current)
+        // The cast truncates, a floor for the non-negative (and f64::floor is a libm call);
+        // a time before the calendar's start is clamped to the current bucket anyway, and
+        // one beyond i64 saturates, which is still past the horizon.
+        let x = (time - self.origin) * self.inv_width;
+        if x <= 0.0 {
+            self.current
+        } else {
+            (x as i64).max(self.current)
+        }
     }
 
     #[inline(always)]

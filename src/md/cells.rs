@@ -356,12 +356,9 @@ impl<const D: usize> CellMd<D> {
         let xi = r[0] - s * r[1];
         let u = wrap_near(xi - c[0] as f64 * w, self.l).clamp(0.0, w);
         let (qa, qb) = (-a * v[1], v[0] - s * v[1] - a * r[1]);
-        let up = first_root(qa, qb, u - w, true);
-        let down = first_root(qa, qb, u, false);
-        if up < best.0 && up <= down {
-            best = (up, 0, true);
-        } else if down < best.0 {
-            best = (down, 0, false);
+        let (tau, up) = parabola_exit(qa, qb, u, w);
+        if tau < best.0 {
+            best = (tau, 0, up);
         }
         (self.t + best.0, best.1, best.2)
     }
@@ -836,42 +833,86 @@ fn wrap_near(x: f64, l: f64) -> f64 {
     nearest(x, l, 0.5 * l)
 }
 
-/// Smallest τ ≥ 0 with A τ² + B τ + C = 0 at which the motion crosses outwards (upwards if
-/// `up`, that is with a non-negative slope; downwards otherwise). Infinity if none.
+/// First exit of u(τ) = u + Bτ + Aτ² from [0, w], with u ∈ [0, w]: (τ, through the top).
+/// In closed form, with the roots taken in their cancellation-free forms.
 #[inline]
-fn first_root(a: f64, b: f64, c: f64, up: bool) -> f64 {
-    let outward = |tau: f64| {
-        let slope = 2.0 * a * tau + b;
-        if up { slope > 0.0 } else { slope < 0.0 }
-    };
-    let mut best = f64::INFINITY;
-    let mut consider = |tau: f64| {
-        if tau.is_finite() && tau >= 0.0 && tau < best && outward(tau) {
-            best = tau;
-        }
-    };
+fn parabola_exit(a: f64, b: f64, u: f64, w: f64) -> (f64, bool) {
+    if a < 0.0 {
+        // The mirror image u → w − u turns a downward parabola into an upward one.
+        let (tau, top) = parabola_exit(-a, -b, w - u, w);
+        return (tau, !top);
+    }
+    let top = w - u;
     if a == 0.0 {
-        if b != 0.0 {
-            consider(-c / b);
+        return if b > 0.0 {
+            (top / b, true)
+        } else if b < 0.0 {
+            (u / -b, false)
+        } else {
+            (f64::INFINITY, true)
+        };
+    }
+    // Moving down, the bottom comes first if the dip reaches it: the smaller root of
+    // Aτ² + Bτ + u = 0 (before the vertex, so before the top is reached).
+    if b < 0.0 {
+        let disc = b * b - 4.0 * a * u;
+        if disc >= 0.0 {
+            return (2.0 * u / (disc.sqrt() - b), false);
         }
-        return best;
     }
-    let disc = b * b - 4.0 * a * c;
-    if disc < 0.0 {
-        return best;
-    }
-    let q = -0.5 * (b + b.signum() * disc.sqrt());
-    if q != 0.0 {
-        consider(q / a);
-        consider(c / q);
+    // The top is reached for sure: the root ≥ 0 of Aτ² + Bτ − top = 0.
+    let root = (b * b + 4.0 * a * top).sqrt();
+    let tau = if b >= 0.0 {
+        let q = b + root;
+        // q = 0 only at the top already, at rest in ξ: it leaves at once.
+        if q > 0.0 { 2.0 * top / q } else { 0.0 }
     } else {
-        consider(0.0);
+        (root - b) / (2.0 * a)
+    };
+    (tau, true)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parabola_exit;
+
+    /// Against a fine march along the parabola: the first τ at which u(τ) leaves [0, w].
+    #[test]
+    fn parabola_exit_is_the_first_exit() {
+        let w = 2.0;
+        for &a in &[-0.3, -0.01, 0.0, 0.01, 0.3] {
+            for &b in &[-1.5, -0.2, 0.0, 0.2, 1.5] {
+                for &u in &[0.0, 0.3, 1.0, 1.9, 2.0] {
+                    let (tau, top) = parabola_exit(a, b, u, w);
+                    let at = |t: f64| u + b * t + a * t * t;
+                    let h = 1e-4;
+                    let mut t = 0.0;
+                    let march = loop {
+                        let x = at(t + h);
+                        if !(0.0..=w).contains(&x) {
+                            break Some((t + h, x > w));
+                        }
+                        t += h;
+                        if t > 100.0 {
+                            break None;
+                        }
+                    };
+                    match march {
+                        None => assert!(tau > 99.0, "a {a} b {b} u {u}: {tau}"),
+                        Some((tm, up)) => {
+                            assert!(
+                                (tau - tm).abs() <= 2.0 * h,
+                                "a {a} b {b} u {u}: {tau} vs {tm}"
+                            );
+                            if tm > 2.0 * h {
+                                assert_eq!(top, up, "a {a} b {b} u {u}");
+                            }
+                        }
+                    }
+                }
+            }
+        }
     }
-    // Round-off can leave a particle a hair outside its cell, moving out: leave at once.
-    if (up && c > 0.0 || !up && c < 0.0) && outward(0.0) {
-        best = 0.0;
-    }
-    best
 }
 
 impl<const D: usize> Model for CellMd<D> {
