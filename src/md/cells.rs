@@ -93,6 +93,10 @@ pub struct CellMd<const D: usize> {
     head: Vec<u32>,
     nc: [usize; D],
     width: [f64; D],
+    /// Per axis, for a neighbour coordinate c + o (stored at c + o + 1, o ∈ {−1, 0, 1}):
+    /// its wrapped value times the axis' stride in the cell index, and the y image it lies
+    /// in (−1, 0 or 1; always 0 off the y axis). Lookups instead of wrap arithmetic.
+    axis_cells: [Vec<(u32, i8)>; D],
     /// Items 0..N are the particles, item N the re-binning.
     queue: Calendar,
     kind: Vec<Kind>,
@@ -178,6 +182,7 @@ impl<const D: usize> CellMd<D> {
             head: vec![NONE; nc.iter().product()],
             nc,
             width,
+            axis_cells: axis_cells(nc),
             queue: Calendar::new(n + 1),
             kind: vec![Kind::Cross { axis: 0, up: true }; n],
             candidate: vec![NO_CANDIDATE; n],
@@ -363,104 +368,76 @@ impl<const D: usize> CellMd<D> {
         (self.t + best.0, best.1, best.2)
     }
 
-    /// The cells of i's neighbourhood (its own and the 3^d − 1 around it), or with
-    /// `layer = Some((axis, side))` only those at offset `side` along `axis`: each as
-    /// (cell index, y image −1, 0 or 1 across the Lees–Edwards boundary).
-    #[inline]
-    fn cells_around(&self, i: usize, layer: Option<(usize, i8)>) -> ([(u32, i8); 27], usize) {
+    /// Earliest collision of i (brought to the current time) with the particles of its
+    /// neighbourhood (its own cell and the 3^d − 1 around it), or with `layer =
+    /// Some((axis, side))` only of the cells at offset `side` (±1) along `axis`.
+    fn scan(&self, i: usize, layer: Option<(usize, i8)>) -> Candidate {
         let c = self.cell[i];
-        // Per axis: the wrapped neighbour coordinates times the axis stride, and the image.
-        let mut opts = [[(0u32, 0i8); 3]; 3];
-        let mut counts = [1usize; 3];
-        let mut stride = 1u32;
-        for d in (0..D).rev() {
-            let n = self.nc[d] as i64;
-            let sides: &[i8] = match layer {
+        let range = |d: usize| -> &[(u32, i8)] {
+            let at = c[d] as usize;
+            match layer {
                 Some((axis, side)) if axis == d => {
-                    if side > 0 {
-                        &[1]
-                    } else {
-                        &[-1]
-                    }
+                    let k = (at as isize + 1 + side as isize) as usize;
+                    &self.axis_cells[d][k..k + 1]
                 }
-                _ => &[-1, 0, 1],
-            };
-            for (slot, &o) in opts[d].iter_mut().zip(sides) {
-                let raw = c[d] as i64 + o as i64;
-                let (w, k) = if raw >= n {
-                    (raw - n, 1)
-                } else if raw < 0 {
-                    (raw + n, -1)
-                } else {
-                    (raw, 0)
-                };
-                *slot = (w as u32 * stride, if d == 1 { k } else { 0 });
+                _ => &self.axis_cells[d][at..at + 3],
             }
-            counts[d] = sides.len();
-            stride *= self.nc[d] as u32;
-        }
-        let mut out = [(0u32, 0i8); 27];
-        let mut len = 0;
-        for &(c0, k0) in &opts[0][..counts[0]] {
-            for &(c1, k1) in &opts[1][..counts[1]] {
-                if D == 2 {
-                    out[len] = (c0 + c1, k0 + k1);
-                    len += 1;
-                } else {
-                    for &(c2, _) in &opts[2][..counts[2]] {
-                        out[len] = (c0 + c1 + c2, k0 + k1);
-                        len += 1;
-                    }
-                }
-            }
-        }
-        (out, len)
-    }
-
-    /// Earliest collision of i (brought to the current time) with the particles of `cells`.
-    fn scan(&self, i: usize, cells: &[(u32, i8)]) -> Candidate {
-        let t = self.t;
-        let (l, half) = (self.l, 0.5 * self.l);
-        let (off, al) = (self.offset(t), self.p.shear_rate * self.l);
-        let (ri, vi) = (self.body[i].r, self.body[i].v);
+        };
+        let near = Near::new(self, i);
         let mut best = NO_CANDIDATE;
-        for &(cell, ky) in cells {
-            // The image's shift, once per cell: (Δ, L) and aL for a row across the boundary.
-            let ky = ky as f64;
-            let (sx, sy, sv) = (ky * off, ky * l, ky * al);
-            let mut j = self.head[cell as usize];
-            while j != NONE {
-                let ju = j as usize;
-                let bj = &self.body[ju];
-                j = bj.next;
-                if ju == i {
-                    continue;
-                }
-                let dj = t - bj.clock;
-                let mut r = [0.0; D];
-                let mut g = [0.0; D];
-                for k in 0..D {
-                    r[k] = ri[k] - (bj.r[k] + bj.v[k] * dj);
-                    g[k] = vi[k] - bj.v[k];
-                }
-                r[0] = nearest(r[0] - sx, l, half);
-                r[1] -= sy;
-                g[0] -= sv;
-                if D == 3 {
-                    r[2] = nearest(r[2], l, half);
-                }
-                if let Some(tau) = contact_time(&r, &g)
-                    && t + tau < best.time
-                {
-                    best = Candidate {
-                        time: t + tau,
-                        j: ju as u32,
-                        sj: self.stamp[ju],
-                    };
+        for &(c0, _) in range(0) {
+            for &(c1, ky) in range(1) {
+                if D == 2 {
+                    self.scan_cell(&near, c0 + c1, ky, &mut best);
+                } else {
+                    for &(c2, _) in range(2) {
+                        self.scan_cell(&near, c0 + c1 + c2, ky, &mut best);
+                    }
                 }
             }
         }
         best
+    }
+
+    /// Lowers `best` to i's earliest collision with the particles of one cell, seen in the
+    /// y image `ky`.
+    #[inline(always)]
+    fn scan_cell(&self, near: &Near<D>, cell: u32, ky: i8, best: &mut Candidate) {
+        let (t, l, half) = (self.t, self.l, 0.5 * self.l);
+        // The image's shift, once per cell: (Δ, L) and aL for a row across the boundary.
+        let ky = ky as f64;
+        let (sx, sy, sv) = (ky * near.offset, ky * l, ky * near.al);
+        let mut j = self.head[cell as usize];
+        while j != NONE {
+            let ju = j as usize;
+            let bj = &self.body[ju];
+            j = bj.next;
+            if ju == near.i {
+                continue;
+            }
+            let dj = t - bj.clock;
+            let mut r = [0.0; D];
+            let mut g = [0.0; D];
+            for k in 0..D {
+                r[k] = near.r[k] - (bj.r[k] + bj.v[k] * dj);
+                g[k] = near.v[k] - bj.v[k];
+            }
+            r[0] = nearest(r[0] - sx, l, half);
+            r[1] -= sy;
+            g[0] -= sv;
+            if D == 3 {
+                r[2] = nearest(r[2], l, half);
+            }
+            if let Some(tau) = contact_time(&r, &g)
+                && t + tau < best.time
+            {
+                *best = Candidate {
+                    time: t + tau,
+                    j: ju as u32,
+                    sj: self.stamp[ju],
+                };
+            }
+        }
     }
 
     /// Schedules the earlier of `candidate` and i's next crossing.
@@ -483,8 +460,7 @@ impl<const D: usize> CellMd<D> {
     fn predict(&mut self, i: usize) {
         let t = self.t;
         self.bring(i, t);
-        let (cells, len) = self.cells_around(i, None);
-        let best = self.scan(i, &cells[..len]);
+        let best = self.scan(i, None);
         self.schedule(i, best);
     }
 
@@ -497,8 +473,7 @@ impl<const D: usize> CellMd<D> {
             return;
         }
         let side = if up { 1 } else { -1 };
-        let (cells, len) = self.cells_around(i, Some((axis, side)));
-        let fresh = self.scan(i, &cells[..len]);
+        let fresh = self.scan(i, Some((axis, side)));
         let best = if fresh.time < kept.time { fresh } else { kept };
         self.schedule(i, best);
     }
@@ -789,6 +764,48 @@ impl<const D: usize> CellMd<D> {
     pub fn crossings(&self) -> u64 {
         self.crossings
     }
+}
+
+/// What a scan needs of the scanning particle, read once.
+struct Near<const D: usize> {
+    i: usize,
+    r: [f64; D],
+    v: [f64; D],
+    offset: f64,
+    al: f64,
+}
+
+impl<const D: usize> Near<D> {
+    #[inline(always)]
+    fn new(md: &CellMd<D>, i: usize) -> Near<D> {
+        Near {
+            i,
+            r: md.body[i].r,
+            v: md.body[i].v,
+            offset: md.offset(md.t),
+            al: md.p.shear_rate * md.l,
+        }
+    }
+}
+
+/// The per-axis neighbour lookups of `CellMd::axis_cells`.
+fn axis_cells<const D: usize>(nc: [usize; D]) -> [Vec<(u32, i8)>; D] {
+    let stride = |d: usize| nc[d + 1..].iter().product::<usize>() as u32;
+    std::array::from_fn(|d| {
+        let n = nc[d] as i64;
+        (-1..=n)
+            .map(|raw| {
+                let (w, k) = if raw >= n {
+                    (raw - n, 1)
+                } else if raw < 0 {
+                    (raw + n, -1)
+                } else {
+                    (raw, 0)
+                };
+                (w as u32 * stride(d), if d == 1 { k } else { 0 })
+            })
+            .collect()
+    })
 }
 
 /// x ∈ (−2L, 2L) reduced to [−L/2, L/2] by comparisons (f64::round is a libm call on
