@@ -383,18 +383,26 @@ impl<const D: usize> CellMd<D> {
                 _ => &self.axis_cells[d][at..at + 3],
             }
         };
-        let near = Near::new(self, i);
-        let mut best = NO_CANDIDATE;
+        // The cells first (cheap, no floating point), then one flat loop over them.
+        let mut cells = [(0u32, 0i8); 27];
+        let mut len = 0;
         for &(c0, _) in range(0) {
             for &(c1, ky) in range(1) {
                 if D == 2 {
-                    self.scan_cell(&near, c0 + c1, ky, &mut best);
+                    cells[len] = (c0 + c1, ky);
+                    len += 1;
                 } else {
                     for &(c2, _) in range(2) {
-                        self.scan_cell(&near, c0 + c1 + c2, ky, &mut best);
+                        cells[len] = (c0 + c1 + c2, ky);
+                        len += 1;
                     }
                 }
             }
+        }
+        let near = Near::new(self, i);
+        let mut best = NO_CANDIDATE;
+        for &(cell, ky) in &cells[..len] {
+            self.scan_cell(&near, cell, ky, &mut best);
         }
         best
     }
