@@ -31,8 +31,10 @@ use crate::rng::TrajectoryRng;
 /// Mean occupancy the cell size aims at, for d = 2 and 3. Small cells mean cheap
 /// neighbourhood scans but many crossings; measured on the `usf bench md` scenes (BENCHMARKS.md),
 /// 0.7–3 are within noise of each other in d = 2 and 0.4–0.7 best in d = 3.
-pub const CELL_OCCUPANCY: [f64; 2] = [1.5, 0.6];
+pub const CELL_OCCUPANCY: [f64; 2] = [0.6, 0.2];
 const NONE: u32 = u32::MAX;
+/// Cell indices stay below 2^30 (see `cells_per_side`): the top bits carry the y image.
+const CELL_MASK: u32 = (1 << 30) - 1;
 
 #[derive(Clone, Copy, Debug)]
 enum Kind {
@@ -138,7 +140,8 @@ pub fn cells_per_side(d: usize, l: f64, density: f64, sheared: bool) -> Option<[
     for (k, slot) in nc.iter_mut().enumerate().take(d) {
         let min = if k == 0 && sheared { 1.125 } else { 1.0 };
         let w = target.max(min);
-        let n = ((l / w).floor() as usize).min(1 << 20);
+        // At most 2^10 per side in d = 3 (2^15 in d = 2): indices fit in 30 bits.
+        let n = ((l / w).floor() as usize).min(1 << (30 / d));
         if n < 4 {
             return None;
         }
@@ -213,7 +216,15 @@ impl<const D: usize> CellMd<D> {
     /// Image offset Δ(t) = aLt mod L, from the reduced strain (no large products).
     fn offset(&self, t: f64) -> f64 {
         let s = self.strain(t);
-        self.l * (s - s.floor())
+        // s ∈ [−½, ½] but for round-off: comparisons, not f64::floor (a libm call).
+        let frac = if (0.0..1.0).contains(&s) {
+            s
+        } else if (-1.0..0.0).contains(&s) {
+            s + 1.0
+        } else {
+            s - s.floor()
+        };
+        self.l * frac
     }
 
     fn index(&self, c: &[u32; D]) -> usize {
@@ -383,17 +394,20 @@ impl<const D: usize> CellMd<D> {
                 _ => &self.axis_cells[d][at..at + 3],
             }
         };
-        // The cells first (cheap, no floating point), then one flat loop over them.
-        let mut cells = [(0u32, 0i8); 27];
+        // The cells first (cheap, no floating point), then one flat loop over them. Each
+        // entry packs the cell index with its y image + 1 in the top two bits: a plain u32
+        // array is cheap to initialize.
+        let mut cells = [0u32; 27];
         let mut len = 0;
         for &(c0, _) in range(0) {
             for &(c1, ky) in range(1) {
+                let image = ((ky + 1) as u32) << 30;
                 if D == 2 {
-                    cells[len] = (c0 + c1, ky);
+                    cells[len] = (c0 + c1) | image;
                     len += 1;
                 } else {
                     for &(c2, _) in range(2) {
-                        cells[len] = (c0 + c1 + c2, ky);
+                        cells[len] = (c0 + c1 + c2) | image;
                         len += 1;
                     }
                 }
@@ -401,8 +415,9 @@ impl<const D: usize> CellMd<D> {
         }
         let near = Near::new(self, i);
         let mut best = NO_CANDIDATE;
-        for &(cell, ky) in &cells[..len] {
-            self.scan_cell(&near, cell, ky, &mut best);
+        for &packed in &cells[..len] {
+            let ky = (packed >> 30) as i8 - 1;
+            self.scan_cell(&near, packed & CELL_MASK, ky, &mut best);
         }
         best
     }
