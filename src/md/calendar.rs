@@ -3,7 +3,7 @@
 //! Event-driven MD reschedules the event it just processed, and the new time usually lies
 //! far behind the front: in a heap that entry sinks through every level (≈ 360 instructions
 //! per update with 2000 particles, a fifth of all the engine's work). Here time is cut into
-//! buckets of a width tuned to hold about two events each; an update unlinks the item from
+//! buckets of a width tuned to hold about one event each; an update unlinks the item from
 //! its bucket and links it into another (O(1)), and the earliest event is found by scanning
 //! the current bucket only (G. Paul, J. Comput. Phys. 221, 615 (2007), in a simpler form:
 //! no sorted front bucket). Items beyond the calendar's horizon wait in an overflow list
@@ -17,7 +17,7 @@ const OVERFLOW: u32 = u32::MAX - 1;
 const NEVER: u32 = u32::MAX;
 
 /// Events per bucket the width aims at near the front of the queue.
-const PER_BUCKET: f64 = 2.0;
+const PER_BUCKET: f64 = 1.0;
 
 #[derive(Clone, Debug)]
 pub struct Calendar {
@@ -45,7 +45,7 @@ fn before(a: (f64, u32), b: (f64, u32)) -> bool {
 impl Calendar {
     /// `n` items, all at infinity.
     pub fn new(n: usize) -> Calendar {
-        let slots = (2 * n).next_power_of_two().max(16);
+        let slots = (4 * n).next_power_of_two().max(16);
         Calendar {
             time: vec![f64::INFINITY; n],
             bucket: vec![NEVER; n],
