@@ -103,6 +103,8 @@ pub struct CellMd<const D: usize> {
     queue: Calendar,
     kind: Vec<Kind>,
     candidate: Vec<Candidate>,
+    /// Per particle and axis: when it leaves its cell that way, and whether upwards.
+    exit: Vec<[(f64, bool); D]>,
     sums: [f64; 4],
     collisions: u64,
     events: u64,
@@ -189,6 +191,7 @@ impl<const D: usize> CellMd<D> {
             queue: Calendar::new(n + 1),
             kind: vec![Kind::Cross { axis: 0, up: true }; n],
             candidate: vec![NO_CANDIDATE; n],
+            exit: vec![[(f64::INFINITY, true); D]; n],
             sums: [0.0; 4],
             collisions: 0,
             events: 0,
@@ -340,43 +343,59 @@ impl<const D: usize> CellMd<D> {
         (r, g)
     }
 
-    /// When i (brought to the current time) leaves its cell, and through which face.
-    fn crossing(&self, i: usize) -> (f64, u8, bool) {
+    /// When i (brought to the current time) leaves its cell along `k`, and whether upwards.
+    #[inline]
+    fn axis_exit(&self, i: usize, k: usize) -> (f64, bool) {
         let (r, v) = (&self.body[i].r, &self.body[i].v);
-        let c = &self.cell[i];
-        let mut best = (f64::INFINITY, 0u8, true);
-        for k in 1..D {
-            let w = self.width[k];
-            let lo = c[k] as f64 * w;
+        let c = self.cell[i][k];
+        let w = self.width[k];
+        let (tau, up) = if k == 0 {
+            // ξ(τ) = ξ0 + B τ + A τ², the sheared coordinate under free flight.
+            let a = self.p.shear_rate;
+            let s = self.strain(self.t);
+            let xi = r[0] - s * r[1];
+            let u = wrap_near(xi - c as f64 * w, self.l).clamp(0.0, w);
+            parabola_exit(-a * v[1], v[0] - s * v[1] - a * r[1], u, w)
+        } else {
+            let lo = c as f64 * w;
             // For z the stored coordinate is wrapped into [0, L): measure from the cell.
             let u = if k == 2 {
                 wrap_near(r[k] - lo, self.l)
             } else {
                 r[k] - lo
             };
-            let (tau, up) = if v[k] > 0.0 {
+            if v[k] > 0.0 {
                 (((w - u) / v[k]).max(0.0), true)
             } else if v[k] < 0.0 {
                 ((u / -v[k]).max(0.0), false)
             } else {
                 (f64::INFINITY, true)
-            };
-            if tau < best.0 {
-                best = (tau, k as u8, up);
+            }
+        };
+        (self.t + tau, up)
+    }
+
+    /// Recomputes i's exit times along every axis (`None`) or along one: after a crossing
+    /// the flight is the same, so only the crossed axis has a new exit (a Lees–Edwards wrap
+    /// in y leaves ξ's motion unchanged too). Returns the earliest exit.
+    #[inline]
+    fn update_exits(&mut self, i: usize, axes: Option<usize>) -> (f64, u8, bool) {
+        match axes {
+            None => {
+                for k in 0..D {
+                    self.exit[i][k] = self.axis_exit(i, k);
+                }
+            }
+            Some(k) => self.exit[i][k] = self.axis_exit(i, k),
+        }
+        let e = &self.exit[i];
+        let mut best = (e[0].0, 0u8, e[0].1);
+        for (k, &(time, up)) in e.iter().enumerate().skip(1) {
+            if time < best.0 {
+                best = (time, k as u8, up);
             }
         }
-        // ξ(τ) = ξ0 + B τ + A τ², the sheared coordinate under free flight.
-        let a = self.p.shear_rate;
-        let s = self.strain(self.t);
-        let w = self.width[0];
-        let xi = r[0] - s * r[1];
-        let u = wrap_near(xi - c[0] as f64 * w, self.l).clamp(0.0, w);
-        let (qa, qb) = (-a * v[1], v[0] - s * v[1] - a * r[1]);
-        let (tau, up) = parabola_exit(qa, qb, u, w);
-        if tau < best.0 {
-            best = (tau, 0, up);
-        }
-        (self.t + best.0, best.1, best.2)
+        best
     }
 
     /// Earliest collision of i (brought to the current time) with the particles of its
@@ -464,8 +483,8 @@ impl<const D: usize> CellMd<D> {
     }
 
     /// Schedules the earlier of `candidate` and i's next crossing.
-    fn schedule(&mut self, i: usize, candidate: Candidate) {
-        let (cross, axis, up) = self.crossing(i);
+    fn schedule(&mut self, i: usize, candidate: Candidate, axes: Option<usize>) {
+        let (cross, axis, up) = self.update_exits(i, axes);
         self.candidate[i] = candidate;
         if candidate.time < cross {
             self.kind[i] = Kind::Pair {
@@ -484,7 +503,7 @@ impl<const D: usize> CellMd<D> {
         let t = self.t;
         self.bring(i, t);
         let best = self.scan(i, None);
-        self.schedule(i, best);
+        self.schedule(i, best, None);
     }
 
     /// After i crossed along `axis`: only the layer of cells it brought into its
@@ -498,7 +517,7 @@ impl<const D: usize> CellMd<D> {
         let side = if up { 1 } else { -1 };
         let fresh = self.scan(i, Some((axis, side)));
         let best = if fresh.time < kept.time { fresh } else { kept };
-        self.schedule(i, best);
+        self.schedule(i, best, Some(axis));
     }
 
     /// Bins every particle afresh (ξ changes with m), rebases the energy sums and
@@ -681,6 +700,9 @@ impl<const D: usize> CellMd<D> {
         self.body.iter_mut().for_each(|b| b.clock -= shift);
         self.last_collision.iter_mut().for_each(|c| *c -= shift);
         self.candidate.iter_mut().for_each(|c| c.time -= shift);
+        self.exit
+            .iter_mut()
+            .for_each(|e| e.iter_mut().for_each(|x| x.0 -= shift));
         self.queue.shift(shift, self.t);
     }
 
