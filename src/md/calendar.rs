@@ -140,33 +140,23 @@ impl Calendar {
     /// forward past empty buckets, which is why it needs `&mut`; call it only when every
     /// item that will be set later is due no earlier than the item it returns.
     pub fn top(&mut self) -> (usize, f64) {
+        if self.in_buckets == 0 && !self.jump_to_overflow() {
+            return (0, f64::INFINITY);
+        }
         let mask = self.heads.len() as i64 - 1;
+        // Some bucket within one turn is not empty (a wrap's redistribution only adds).
         loop {
-            if self.in_buckets == 0 {
-                if self.overflow == NONE {
-                    return (0, f64::INFINITY);
-                }
-                // Nothing within the horizon: jump to the earliest overflow item's bucket.
-                let mut k = i64::MAX;
-                let mut j = self.overflow;
-                while j != NONE {
-                    k = k.min(self.number(self.time[j as usize]));
-                    j = self.next[j as usize];
-                }
-                self.current = k;
-                self.redistribute();
-                continue;
-            }
             let mut j = self.heads[(self.current & mask) as usize];
             if j != NONE {
-                let mut best = (self.time[j as usize], j);
-                j = self.next[j as usize];
+                let (time, next) = (&self.time, &self.next);
+                let mut best = (time[j as usize], j);
+                j = next[j as usize];
                 while j != NONE {
-                    let e = (self.time[j as usize], j);
+                    let e = (time[j as usize], j);
                     if before(e, best) {
                         best = e;
                     }
-                    j = self.next[j as usize];
+                    j = next[j as usize];
                 }
                 return (best.1 as usize, best.0);
             }
@@ -175,6 +165,24 @@ impl Calendar {
                 self.redistribute();
             }
         }
+    }
+
+    /// With nothing within the horizon, moves the calendar to the earliest overflow item's
+    /// bucket; false if there is none.
+    #[cold]
+    fn jump_to_overflow(&mut self) -> bool {
+        if self.overflow == NONE {
+            return false;
+        }
+        let mut k = i64::MAX;
+        let mut j = self.overflow;
+        while j != NONE {
+            k = k.min(self.number(self.time[j as usize]));
+            j = self.next[j as usize];
+        }
+        self.current = k;
+        self.redistribute();
+        true
     }
 
     /// Moves the overflow items that the horizon now reaches into their buckets.
