@@ -29,8 +29,9 @@ use crate::model::{Diagnostics, Model, ModelError, check_forward};
 use crate::rng::TrajectoryRng;
 
 /// Mean occupancy the cell size aims at, for d = 2 and 3. Small cells mean cheap
-/// neighbourhood scans but many crossings; measured on the `usf bench md` scenes (BENCHMARKS.md),
-/// 0.7–3 are within noise of each other in d = 2 and 0.4–0.7 best in d = 3.
+/// neighbourhood scans but many crossings; measured on the `usf bench md` scenes (BENCHMARKS.md):
+/// 0.3–0.8 within noise of each other in d = 2, 0.12–0.2 best in d = 3 (cells of ≈ 2σ in the
+/// dilute gas, 17 events per collision), and the dense gas is held at cells of σ anyway.
 pub const CELL_OCCUPANCY: [f64; 2] = [0.6, 0.2];
 const NONE: u32 = u32::MAX;
 /// Cell indices stay below 2^30 (see `cells_per_side`): the top bits carry the y image.
