@@ -60,6 +60,8 @@ pub struct DsmcState<const D: usize> {
     t: f64,
     t_ref: f64,
     window_end: f64,
+    /// The strain a (window_end − t_ref) of the window.
+    window_shear: f64,
     /// Σ V_x², Σ V_x V_y, Σ V_y², Σ V_z² at the reference time.
     sums: [f64; 4],
     /// Bound on |V_i(t)| over the window without the anti-drag factor: the weights of the
@@ -75,6 +77,8 @@ pub struct DsmcState<const D: usize> {
     growth: f64,
     /// β_d σ^{d−1}/V: pair collision rate per unit relative speed.
     pair_rate: f64,
+    /// pair_rate (N − 1) e^{b (window length)}: the candidate rate per unit of Σ w_i.
+    rate_per_weight: f64,
     next_candidate: f64,
     collisions: u64,
     candidates: u64,
@@ -118,12 +122,14 @@ impl<const D: usize> DsmcState<D> {
             t: 0.0,
             t_ref: 0.0,
             window_end: 0.0,
+            window_shear: 0.0,
             sums: [0.0; 4],
             w: vec![0.0; n],
             wsum: 0.0,
             vmax: 0.0,
             growth: 1.0,
             pair_rate: beta / volume,
+            rate_per_weight: 0.0,
             next_candidate: 0.0,
             collisions: 0,
             candidates: 0,
@@ -175,7 +181,9 @@ impl<const D: usize> DsmcState<D> {
             8.0 * free_time
         };
         self.window_end = self.t + length;
+        self.window_shear = self.p.shear_rate * length;
         self.growth = (self.p.anti_drag * length).exp();
+        self.rate_per_weight = self.pair_rate * (self.v.len() as f64 - 1.0) * self.growth;
         let (mut wsum, mut vmax) = (0.0f64, 0.0f64);
         for i in 0..self.v.len() {
             let w = self.weight(&self.v[i]);
@@ -191,17 +199,18 @@ impl<const D: usize> DsmcState<D> {
     /// max(|V(t_ref)|, |V(window_end)|) of a velocity stored at t_ref (without anti-drag).
     #[inline]
     fn weight(&self, r: &[f64; D]) -> f64 {
-        let shift = self.p.shear_rate * (self.window_end - self.t_ref);
+        if self.window_shear == 0.0 {
+            return norm2(r).sqrt();
+        }
         let mut end = *r;
-        end[0] -= shift * r[1];
+        end[0] -= self.window_shear * r[1];
         norm2(r).max(norm2(&end)).sqrt()
     }
 
     /// Candidates come at the rate Σ_{i<j} pair_rate (w_i + w_j) G = pair_rate (N − 1) W G,
     /// the majorant of the true rate Σ_{i<j} pair_rate |g_ij|, since |g_ij| ≤ |V_i| + |V_j|.
     fn draw_candidate(&mut self) {
-        let n = self.v.len() as f64;
-        let rate = self.pair_rate * (n - 1.0) * self.wsum * self.growth;
+        let rate = self.rate_per_weight * self.wsum;
         let wait: f64 = Exp1.sample(&mut self.rng);
         self.next_candidate = self.t + wait / rate;
     }
@@ -210,14 +219,12 @@ impl<const D: usize> DsmcState<D> {
     #[inline]
     fn velocity(&self, i: usize) -> [f64; D] {
         let tau = self.t - self.t_ref;
-        let g = if self.p.anti_drag == 0.0 {
-            1.0
-        } else {
-            (self.p.anti_drag * tau).exp()
-        };
         let mut v = self.v[i];
         v[0] -= self.p.shear_rate * tau * v[1];
-        v.iter_mut().for_each(|c| *c *= g);
+        if self.p.anti_drag != 0.0 {
+            let g = (self.p.anti_drag * tau).exp();
+            v.iter_mut().for_each(|c| *c *= g);
+        }
         v
     }
 
@@ -225,15 +232,13 @@ impl<const D: usize> DsmcState<D> {
     #[inline]
     fn store(&mut self, i: usize, v: [f64; D]) {
         let tau = self.t - self.t_ref;
-        let ginv = if self.p.anti_drag == 0.0 {
-            1.0
-        } else {
-            (-self.p.anti_drag * tau).exp()
-        };
-        let mut r = v.map(|c| c * ginv);
+        let mut r = v;
+        if self.p.anti_drag != 0.0 {
+            let ginv = (-self.p.anti_drag * tau).exp();
+            r.iter_mut().for_each(|c| *c *= ginv);
+        }
         r[0] += self.p.shear_rate * tau * r[1];
-        add_sums(&mut self.sums, &self.v[i], -1.0);
-        add_sums(&mut self.sums, &r, 1.0);
+        update_sums(&mut self.sums, &self.v[i], &r);
         self.v[i] = r;
         let w = self.weight(&r);
         self.wsum += w - self.w[i];
@@ -272,11 +277,10 @@ impl<const D: usize> DsmcState<D> {
         if u * bound >= speed {
             return;
         }
-        let sigma = scattering_direction(&g, speed, &mut self.rng);
-        let gn: f64 = (0..D).map(|k| g[k] * sigma[k]).sum();
-        let kick = 0.5 * (1.0 + self.p.restitution) * gn;
-        let v1n: [f64; D] = std::array::from_fn(|k| v1[k] - kick * sigma[k]);
-        let v2n: [f64; D] = std::array::from_fn(|k| v2[k] + kick * sigma[k]);
+        let impulse = normal_impulse(&g, speed, &mut self.rng);
+        let f = 0.5 * (1.0 + self.p.restitution);
+        let v1n: [f64; D] = std::array::from_fn(|k| v1[k] - f * impulse[k]);
+        let v2n: [f64; D] = std::array::from_fn(|k| v2[k] + f * impulse[k]);
         self.store(i, v1n);
         self.store(j, v2n);
         self.collisions += 1;
@@ -309,6 +313,17 @@ fn norm2<const D: usize>(v: &[f64; D]) -> f64 {
     v.iter().map(|c| c * c).sum()
 }
 
+/// The sums with the velocity `old` replaced by `new`.
+#[inline]
+fn update_sums<const D: usize>(s: &mut [f64; 4], old: &[f64; D], new: &[f64; D]) {
+    s[0] += new[0] * new[0] - old[0] * old[0];
+    s[1] += new[0] * new[1] - old[0] * old[1];
+    s[2] += new[1] * new[1] - old[1] * old[1];
+    if D == 3 {
+        s[3] += new[2] * new[2] - old[2] * old[2];
+    }
+}
+
 #[inline]
 fn add_sums<const D: usize>(s: &mut [f64; 4], v: &[f64; D], sign: f64) {
     s[0] += sign * v[0] * v[0];
@@ -319,24 +334,24 @@ fn add_sums<const D: usize>(s: &mut [f64; 4], v: &[f64; D], sign: f64) {
     }
 }
 
-/// σ̂ on the hemisphere around ĝ with density ∝ ĝ·σ̂.
-fn scattering_direction<const D: usize>(g: &[f64; D], speed: f64, rng: &mut impl Rng) -> [f64; D] {
-    let gh: [f64; D] = std::array::from_fn(|k| g[k] / speed);
+/// The normal impulse (g·σ̂) σ̂ of a collision, with σ̂ on the hemisphere around ĝ drawn
+/// with density ∝ ĝ·σ̂. Built without normalizing σ̂ (one division in d = 3, none in d = 2).
+fn normal_impulse<const D: usize>(g: &[f64; D], speed: f64, rng: &mut impl Rng) -> [f64; D] {
     if D == 2 {
-        // sin θ uniform on (−1, 1).
+        // sin θ uniform on (−1, 1); with σ̂ = ĝ rotated by θ, (g·σ̂) σ̂ = cos θ · R_θ g.
         let s: f64 = 2.0 * rng.random::<f64>() - 1.0;
         let c = (1.0 - s * s).sqrt();
         std::array::from_fn(|k| {
             if k == 0 {
-                c * gh[0] - s * gh[1]
+                c * (c * g[0] - s * g[1])
             } else {
-                s * gh[0] + c * gh[1]
+                c * (s * g[0] + c * g[1])
             }
         })
     } else {
-        // σ̂ = (ĝ + û)/|ĝ + û| with û uniform on the sphere: the half angle θ of the rhombus
-        // has density sin 2θ on (0, π/2), which is the ∝ ĝ·σ̂ law. û by Marsaglia's method
-        // (no trigonometry).
+        // σ̂ ∥ h = g + |g| û with û uniform on the sphere: the half angle θ of the rhombus
+        // has density sin 2θ on (0, π/2), which is the ∝ ĝ·σ̂ law; then (g·σ̂) σ̂ = (g·h) h/|h|².
+        // û by Marsaglia's method (no trigonometry).
         let u = loop {
             // Two 32-bit uniforms from one draw: ample resolution for a direction.
             let x = rng.next_u64();
@@ -348,19 +363,15 @@ fn scattering_direction<const D: usize>(g: &[f64; D], speed: f64, rng: &mut impl
                 break [x1 * f, x2 * f, 1.0 - 2.0 * q];
             }
         };
-        let h: [f64; D] = std::array::from_fn(|k| gh[k] + u[k]);
-        let n = norm2(&h).sqrt();
-        if n < 1e-12 {
-            // û = −ĝ (probability zero): a grazing contact, any normal to ĝ will do.
-            let m = gh[0].hypot(gh[1]);
-            return std::array::from_fn(|k| match (k, m > 1e-9) {
-                (0, true) => -gh[1] / m,
-                (1, true) => gh[0] / m,
-                (0, false) => 1.0,
-                _ => 0.0,
-            });
+        let h: [f64; D] = std::array::from_fn(|k| g[k] + speed * u[k]);
+        let h2 = norm2(&h);
+        if h2 < 1e-24 * speed * speed {
+            // û = −ĝ (probability zero): a grazing contact, σ̂ ⊥ g, no impulse.
+            return [0.0; D];
         }
-        h.map(|c| c / n)
+        let gh: f64 = (0..D).map(|k| g[k] * h[k]).sum();
+        let f = gh / h2;
+        h.map(|c| c * f)
     }
 }
 
@@ -521,21 +532,34 @@ mod tests {
         assert!((direct - m.energy_per_particle()).abs() < 1e-12 * direct);
     }
 
+    /// The impulse is (g·σ̂) σ̂ with σ̂ a unit vector on g's hemisphere, and cos θ = ĝ·σ̂ has
+    /// the ∝ cos θ law: mean 2/3 in d = 3, π/4 in d = 2 (standard errors ≈ 0.0017 here).
     #[test]
-    fn scattering_is_forward_and_unit() {
-        let mut rng = seeded(5);
-        let g = [0.3, -1.2, 0.5];
-        let speed = norm2(&g).sqrt();
-        let mut mean_cos = 0.0;
-        for _ in 0..20000 {
-            let s = scattering_direction(&g, speed, &mut rng);
-            assert!((norm2(&s) - 1.0).abs() < 1e-12);
-            let c = (0..3).map(|k| s[k] * g[k]).sum::<f64>() / speed;
-            assert!(c >= 0.0);
-            mean_cos += c / 20000.0;
+    fn impulse_is_forward_with_the_cosine_law() {
+        fn check<const D: usize>(g: [f64; D], want: f64) {
+            let mut rng = seeded(5);
+            let speed = norm2(&g).sqrt();
+            let samples = 20000;
+            let mut mean_cos = 0.0;
+            for _ in 0..samples {
+                let p = normal_impulse(&g, speed, &mut rng);
+                let size = norm2(&p).sqrt();
+                let sigma = p.map(|c| c / size);
+                let c = (0..D).map(|k| sigma[k] * g[k]).sum::<f64>() / speed;
+                assert!(c >= 0.0);
+                // (g·σ̂) σ̂ has length g·σ̂ = |g| cos θ.
+                assert!(
+                    (size - speed * c).abs() < 1e-12 * speed,
+                    "{size} vs {}",
+                    speed * c
+                );
+                mean_cos += c / samples as f64;
+            }
+            println!("d = {D}: ⟨cos θ⟩ = {mean_cos:.4} (want {want:.4})");
+            assert!((mean_cos - want).abs() < 0.01, "{mean_cos}");
         }
-        // density ∝ cos θ on the hemisphere: ⟨cos θ⟩ = 2/3 in d = 3.
-        assert!((mean_cos - 2.0 / 3.0).abs() < 0.01, "{mean_cos}");
+        check([0.3, -1.2, 0.5], 2.0 / 3.0);
+        check([0.3, -1.2], PI / 4.0);
     }
 
     #[test]
