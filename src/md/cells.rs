@@ -935,49 +935,6 @@ fn parabola_exit(a: f64, b: f64, u: f64, w: f64) -> (f64, bool) {
     (tau, true)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::parabola_exit;
-
-    /// Against a fine march along the parabola: the first τ at which u(τ) leaves [0, w].
-    #[test]
-    fn parabola_exit_is_the_first_exit() {
-        let w = 2.0;
-        for &a in &[-0.3, -0.01, 0.0, 0.01, 0.3] {
-            for &b in &[-1.5, -0.2, 0.0, 0.2, 1.5] {
-                for &u in &[0.0, 0.3, 1.0, 1.9, 2.0] {
-                    let (tau, top) = parabola_exit(a, b, u, w);
-                    let at = |t: f64| u + b * t + a * t * t;
-                    let h = 1e-4;
-                    let mut t = 0.0;
-                    let march = loop {
-                        let x = at(t + h);
-                        if !(0.0..=w).contains(&x) {
-                            break Some((t + h, x > w));
-                        }
-                        t += h;
-                        if t > 100.0 {
-                            break None;
-                        }
-                    };
-                    match march {
-                        None => assert!(tau > 99.0, "a {a} b {b} u {u}: {tau}"),
-                        Some((tm, up)) => {
-                            assert!(
-                                (tau - tm).abs() <= 2.0 * h,
-                                "a {a} b {b} u {u}: {tau} vs {tm}"
-                            );
-                            if tm > 2.0 * h {
-                                assert_eq!(top, up, "a {a} b {b} u {u}");
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-}
-
 impl<const D: usize> Model for CellMd<D> {
     fn time(&self) -> f64 {
         self.base + self.t
@@ -1031,6 +988,49 @@ impl<const D: usize> Model for CellMd<D> {
                 ("overlaps".into(), self.overlaps),
                 ("tc_elastic".into(), self.tc_elastic),
             ],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parabola_exit;
+
+    /// Against a fine march along the parabola: the first τ at which u(τ) leaves [0, w].
+    #[test]
+    fn parabola_exit_is_the_first_exit() {
+        let w = 2.0;
+        for &a in &[-0.3, -0.01, 0.0, 0.01, 0.3] {
+            for &b in &[-1.5, -0.2, 0.0, 0.2, 1.5] {
+                for &u in &[0.0, 0.3, 1.0, 1.9, 2.0] {
+                    let (tau, top) = parabola_exit(a, b, u, w);
+                    let at = |t: f64| u + b * t + a * t * t;
+                    let h = 1e-4;
+                    let mut t = 0.0;
+                    let march = loop {
+                        let x = at(t + h);
+                        if !(0.0..=w).contains(&x) {
+                            break Some((t + h, x > w));
+                        }
+                        t += h;
+                        if t > 100.0 {
+                            break None;
+                        }
+                    };
+                    match march {
+                        None => assert!(tau > 99.0, "a {a} b {b} u {u}: {tau}"),
+                        Some((tm, up)) => {
+                            assert!(
+                                (tau - tm).abs() <= 2.0 * h,
+                                "a {a} b {b} u {u}: {tau} vs {tm}"
+                            );
+                            if tm > 2.0 * h {
+                                assert_eq!(top, up, "a {a} b {b} u {u}");
+                            }
+                        }
+                    }
+                }
+            }
         }
     }
 }
