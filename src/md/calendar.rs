@@ -21,11 +21,7 @@ const PER_BUCKET: f64 = 1.0;
 
 #[derive(Clone, Debug)]
 pub struct Calendar {
-    time: Vec<f64>,
-    /// The bucket slot of each item, or OVERFLOW / NEVER.
-    bucket: Vec<u32>,
-    next: Vec<u32>,
-    prev: Vec<u32>,
+    items: Vec<Item>,
     /// First item of each bucket slot; `heads.len()` is a power of 2.
     heads: Vec<u32>,
     overflow: u32,
@@ -35,6 +31,17 @@ pub struct Calendar {
     inv_width: f64,
     /// Items linked into the bucket slots (not the overflow or the never set).
     in_buckets: usize,
+}
+
+/// One item's key and its place in a bucket's doubly linked list, together: an update
+/// touches one record.
+#[derive(Clone, Copy, Debug)]
+struct Item {
+    time: f64,
+    next: u32,
+    prev: u32,
+    /// The bucket slot, or OVERFLOW / NEVER.
+    bucket: u32,
 }
 
 #[inline(always)]
@@ -47,10 +54,15 @@ impl Calendar {
     pub fn new(n: usize) -> Calendar {
         let slots = (4 * n).next_power_of_two().max(16);
         Calendar {
-            time: vec![f64::INFINITY; n],
-            bucket: vec![NEVER; n],
-            next: vec![NONE; n],
-            prev: vec![NONE; n],
+            items: vec![
+                Item {
+                    time: f64::INFINITY,
+                    next: NONE,
+                    prev: NONE,
+                    bucket: NEVER,
+                };
+                n
+            ],
             heads: vec![NONE; slots],
             overflow: NONE,
             current: 0,
@@ -62,7 +74,7 @@ impl Calendar {
 
     #[cfg(test)]
     fn time_of(&self, item: usize) -> f64 {
-        self.time[item]
+        self.items[item].time
     }
 
     /// Absolute bucket number of a finite time, never before the current bucket.
@@ -81,20 +93,20 @@ impl Calendar {
 
     #[inline(always)]
     fn unlink(&mut self, item: usize) {
-        let b = self.bucket[item];
+        let b = self.items[item].bucket;
         if b == NEVER {
             return;
         }
-        let (p, n) = (self.prev[item], self.next[item]);
+        let (p, n) = (self.items[item].prev, self.items[item].next);
         if p != NONE {
-            self.next[p as usize] = n;
+            self.items[p as usize].next = n;
         } else if b == OVERFLOW {
             self.overflow = n;
         } else {
             self.heads[b as usize] = n;
         }
         if n != NONE {
-            self.prev[n as usize] = p;
+            self.items[n as usize].prev = p;
         }
         if b != OVERFLOW {
             self.in_buckets -= 1;
@@ -103,28 +115,28 @@ impl Calendar {
 
     #[inline(always)]
     fn link(&mut self, item: usize) {
-        let time = self.time[item];
+        let time = self.items[item].time;
         if time == f64::INFINITY {
-            self.bucket[item] = NEVER;
+            self.items[item].bucket = NEVER;
             return;
         }
         let k = self.number(time);
         let mask = self.heads.len() as i64 - 1;
         let head = if k - self.current > mask {
-            self.bucket[item] = OVERFLOW;
+            self.items[item].bucket = OVERFLOW;
             &mut self.overflow
         } else {
             let slot = (k & mask) as usize;
-            self.bucket[item] = slot as u32;
+            self.items[item].bucket = slot as u32;
             self.in_buckets += 1;
             &mut self.heads[slot]
         };
         let h = *head;
         *head = item as u32;
-        self.next[item] = h;
-        self.prev[item] = NONE;
+        self.items[item].next = h;
+        self.items[item].prev = NONE;
         if h != NONE {
-            self.prev[h as usize] = item as u32;
+            self.items[h as usize].prev = item as u32;
         }
     }
 
@@ -132,7 +144,7 @@ impl Calendar {
     #[inline]
     pub fn set(&mut self, item: usize, time: f64) {
         self.unlink(item);
-        self.time[item] = time;
+        self.items[item].time = time;
         self.link(item);
     }
 
@@ -148,15 +160,15 @@ impl Calendar {
         loop {
             let mut j = self.heads[(self.current & mask) as usize];
             if j != NONE {
-                let (time, next) = (&self.time, &self.next);
-                let mut best = (time[j as usize], j);
-                j = next[j as usize];
+                let items = &self.items;
+                let mut best = (items[j as usize].time, j);
+                j = items[j as usize].next;
                 while j != NONE {
-                    let e = (time[j as usize], j);
-                    if before(e, best) {
-                        best = e;
+                    let it = &items[j as usize];
+                    if before((it.time, j), best) {
+                        best = (it.time, j);
                     }
-                    j = next[j as usize];
+                    j = it.next;
                 }
                 return (best.1 as usize, best.0);
             }
@@ -177,8 +189,8 @@ impl Calendar {
         let mut k = i64::MAX;
         let mut j = self.overflow;
         while j != NONE {
-            k = k.min(self.number(self.time[j as usize]));
-            j = self.next[j as usize];
+            k = k.min(self.number(self.items[j as usize].time));
+            j = self.items[j as usize].next;
         }
         self.current = k;
         self.redistribute();
@@ -191,8 +203,8 @@ impl Calendar {
         self.overflow = NONE;
         while j != NONE {
             let item = j as usize;
-            j = self.next[item];
-            self.bucket[item] = NEVER;
+            j = self.items[item].next;
+            self.items[item].bucket = NEVER;
             self.link(item);
         }
     }
@@ -201,9 +213,9 @@ impl Calendar {
     /// start at `now`, and files every item afresh (O(n)). Keys are kept as they are.
     pub fn rebuild(&mut self, now: f64) {
         let finite: Vec<f64> = self
-            .time
+            .items
             .iter()
-            .copied()
+            .map(|it| it.time)
             .filter(|t| t.is_finite())
             .collect();
         // Mean lead of the events over `now`: with n events of that mean lead due, about
@@ -220,15 +232,15 @@ impl Calendar {
         self.heads.iter_mut().for_each(|h| *h = NONE);
         self.overflow = NONE;
         self.in_buckets = 0;
-        for item in 0..self.time.len() {
-            self.bucket[item] = NEVER;
+        for item in 0..self.items.len() {
+            self.items[item].bucket = NEVER;
             self.link(item);
         }
     }
 
     /// Subtracts `dt` from every key, then rebuilds: the order is unchanged.
     pub fn shift(&mut self, dt: f64, now: f64) {
-        self.time.iter_mut().for_each(|t| *t -= dt);
+        self.items.iter_mut().for_each(|it| it.time -= dt);
         self.rebuild(now);
     }
 }
