@@ -212,16 +212,15 @@ impl Calendar {
     /// Re-tunes the bucket width to the present spread of the events, with the calendar's
     /// start at `now`, and files every item afresh (O(n)). Keys are kept as they are.
     pub fn rebuild(&mut self, now: f64) {
-        let finite: Vec<f64> = self
-            .items
-            .iter()
-            .map(|it| it.time)
-            .filter(|t| t.is_finite())
-            .collect();
         // Mean lead of the events over `now`: with n events of that mean lead due, about
         // n / lead of them fall per unit time at the front.
-        let lead = finite.iter().map(|t| (t - now).max(0.0)).sum::<f64>() / finite.len() as f64;
-        let width = PER_BUCKET * lead / finite.len() as f64;
+        let (sum, count) = self
+            .items
+            .iter()
+            .filter(|it| it.time.is_finite())
+            .fold((0.0, 0usize), |(s, c), it| (s + (it.time - now).max(0.0), c + 1));
+        let lead = sum / count as f64;
+        let width = PER_BUCKET * lead / count as f64;
         self.inv_width = if width.is_finite() && width > 0.0 {
             1.0 / width
         } else {
