@@ -16,6 +16,9 @@ const NONE: u32 = u32::MAX;
 const OVERFLOW: u32 = u32::MAX - 1;
 const NEVER: u32 = u32::MAX;
 
+/// Bucket numbers are capped here (2^62).
+const FAR: f64 = 4.611_686_018_427_388e18;
+
 /// Events per bucket the width aims at near the front of the queue.
 const PER_BUCKET: f64 = 1.0;
 
@@ -82,12 +85,13 @@ impl Calendar {
     fn number(&self, time: f64) -> i64 {
         // The cast truncates, a floor for the non-negative (and f64::floor is a libm call);
         // a time before the calendar's start is clamped to the current bucket anyway, and
-        // one beyond i64 saturates, which is still past the horizon.
+        // one absurdly far ahead is capped at 2^62, still past any horizon, so that moving
+        // the calendar forward can never overflow.
         let x = (time - self.origin) * self.inv_width;
         if x <= 0.0 {
             self.current
         } else {
-            (x as i64).max(self.current)
+            (x.min(FAR) as i64).max(self.current)
         }
     }
 
@@ -218,7 +222,9 @@ impl Calendar {
             .items
             .iter()
             .filter(|it| it.time.is_finite())
-            .fold((0.0, 0usize), |(s, c), it| (s + (it.time - now).max(0.0), c + 1));
+            .fold((0.0, 0usize), |(s, c), it| {
+                (s + (it.time - now).max(0.0), c + 1)
+            });
         let lead = sum / count as f64;
         let width = PER_BUCKET * lead / count as f64;
         self.inv_width = if width.is_finite() && width > 0.0 {
@@ -299,6 +305,30 @@ mod tests {
                 now = 0.0;
             }
         }
+    }
+
+    /// Times so far ahead that their bucket numbers would overflow are still ordered.
+    #[test]
+    fn absurdly_far_times_keep_their_order() {
+        let mut q = Calendar::new(4);
+        q.set(0, 1.0);
+        q.set(1, 2.0);
+        q.rebuild(0.0);
+        q.set(2, 1e300);
+        q.set(3, 1e301);
+        let mut order = Vec::new();
+        for _ in 0..4 {
+            let (i, t) = q.top();
+            order.push(i);
+            q.set(i, f64::INFINITY);
+            assert!(t.is_finite());
+        }
+        assert_eq!(order, [0, 1, 2, 3]);
+        assert_eq!(q.top().1, f64::INFINITY);
+        // And a near event set after the calendar jumped far ahead still comes first.
+        q.set(0, 1e300);
+        q.set(1, 1e299);
+        assert_eq!(q.top(), (1, 1e299));
     }
 
     #[test]
