@@ -5,6 +5,8 @@
 //!   tested at each re-prediction (O(N) per event); particles keep local clocks ("delayed
 //!   states"), so an event touches only its two particles. It is the oracle a fast cell-list
 //!   engine is checked against, and it already serves small scenes.
+//! - [`cells::CellMd`]: the fast engine, cell lists in sheared coordinates with one event per
+//!   particle in a calendar queue (`calendar`); `usf bench md` measures it (BENCHMARKS.md).
 //!
 //! Conventions (design.md): σ = m = 1; image offset Δ(t) = aLt mod L; crossing y = L gives
 //! y −= L, x −= Δ, v_x −= aL. Velocities are stored in the lab frame; the peculiar velocity
