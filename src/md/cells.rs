@@ -402,6 +402,7 @@ impl<const D: usize> CellMd<D> {
     /// Earliest collision of i (brought to the current time) with the particles of its
     /// neighbourhood (its own cell and the 3^d − 1 around it), or with `layer =
     /// Some((axis, side))` only of the cells at offset `side` (±1) along `axis`.
+    #[inline(always)]
     fn scan(&self, i: usize, layer: Option<(usize, i8)>) -> Candidate {
         let c = self.cell[i];
         let range = |d: usize| -> &[(u32, i8)] {
@@ -484,6 +485,7 @@ impl<const D: usize> CellMd<D> {
     }
 
     /// Schedules the earlier of `candidate` and i's next crossing.
+    #[inline(always)]
     fn schedule(&mut self, i: usize, candidate: Candidate, axes: Option<usize>) {
         let (cross, axis, up) = self.update_exits(i, axes);
         self.candidate[i] = candidate;
