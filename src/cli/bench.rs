@@ -42,7 +42,10 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         args.seconds
     );
     match args.model {
-        BenchModel::Langevin => bench_langevin(args.seconds, out),
+        BenchModel::Langevin => {
+            check_scene(args.scene.as_deref(), ["paper-2d"].into_iter())?;
+            bench_langevin(args.seconds, out)
+        }
         BenchModel::Dsmc => bench_dsmc(args.seconds, args.scene.as_deref(), out),
         BenchModel::Md => bench_md(args.seconds, args.scene.as_deref(), out),
     }

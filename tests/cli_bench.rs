@@ -1,0 +1,55 @@
+//! `usf bench` end to end: one JSON line per scene with the fields the issues ask for, one
+//! scene on request, and a clear refusal of a scene that does not exist. (Throughput is
+//! measured by the command itself, never asserted here.)
+
+use std::process::Command;
+
+fn usf(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_usf"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8(out.stdout).unwrap(),
+        String::from_utf8(out.stderr).unwrap(),
+    )
+}
+
+#[test]
+fn one_scene_gives_one_line_with_every_field() {
+    let (code, stdout, stderr) = usf(&["bench", "md", "--scene", "paper-2d", "--seconds", "0.05"]);
+    assert_eq!(code, 0, "{stderr}");
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(lines.len(), 1, "{stdout}");
+    let v: serde_json::Value = serde_json::from_str(lines[0]).unwrap();
+    println!("{v}");
+    for key in [
+        "scene",
+        "dim",
+        "particles",
+        "collisions",
+        "events",
+        "seconds",
+        "collisions_per_second",
+        "events_per_collision",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}: {v}");
+    }
+    assert_eq!(v["scene"], "paper-2d");
+    assert_eq!(v["dim"], 2);
+    assert!(v["collisions"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn an_unknown_scene_is_refused_with_the_list() {
+    for model in ["md", "dsmc", "langevin"] {
+        let (code, stdout, stderr) = usf(&["bench", model, "--scene", "nope", "--seconds", "0.05"]);
+        assert_eq!(code, 1, "{model}: {stdout}{stderr}");
+        assert!(stdout.is_empty(), "{model}: {stdout}");
+        assert!(
+            stderr.contains("no bench scene \"nope\"") && stderr.contains("paper-2d"),
+            "{model}: {stderr}"
+        );
+    }
+}
