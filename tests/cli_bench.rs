@@ -1,5 +1,6 @@
 //! `usf bench` end to end: one JSON line per scene with the fields the issues ask for, one
-//! scene on request, and a clear refusal of a scene that does not exist. (Throughput is
+//! scene on request, the median of several runs, and a clear refusal of a scene that does
+//! not exist. (Throughput is
 //! measured by the command itself, never asserted here.)
 
 use std::process::Command;
@@ -18,7 +19,16 @@ fn usf(args: &[&str]) -> (i32, String, String) {
 
 #[test]
 fn one_scene_gives_one_line_with_every_field() {
-    let (code, stdout, stderr) = usf(&["bench", "md", "--scene", "paper-2d", "--seconds", "0.05"]);
+    let (code, stdout, stderr) = usf(&[
+        "bench",
+        "md",
+        "--scene",
+        "paper-2d",
+        "--seconds",
+        "0.05",
+        "--runs",
+        "3",
+    ]);
     assert_eq!(code, 0, "{stderr}");
     let lines: Vec<&str> = stdout.lines().collect();
     assert_eq!(lines.len(), 1, "{stdout}");
@@ -39,6 +49,16 @@ fn one_scene_gives_one_line_with_every_field() {
     assert_eq!(v["scene"], "paper-2d");
     assert_eq!(v["dim"], 2);
     assert!(v["collisions"].as_u64().unwrap() > 0);
+    // The line is the median of the three runs, each listed.
+    let mut rates: Vec<f64> = v["runs_collisions_per_second"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r.as_f64().unwrap())
+        .collect();
+    assert_eq!(rates.len(), 3);
+    rates.sort_by(f64::total_cmp);
+    assert_eq!(v["collisions_per_second"].as_f64().unwrap(), rates[1]);
 }
 
 #[test]

@@ -26,6 +26,31 @@ pub struct BenchArgs {
     /// Run only the scene of this name (paper-2d, dilute-3d, sheared-3d, dense-3d).
     #[arg(long)]
     pub scene: Option<String>,
+    /// Runs per scene: the line reports the median one and lists every run's rate.
+    #[arg(long, default_value_t = 1)]
+    pub runs: usize,
+}
+
+/// What one timed run did: work (collisions or steps), events, seconds.
+#[derive(Clone, Copy, Debug)]
+struct Timed {
+    work: u64,
+    events: u64,
+    seconds: f64,
+}
+
+impl Timed {
+    fn rate(&self) -> f64 {
+        self.work as f64 / self.seconds
+    }
+}
+
+/// `runs` runs of `once`: the median run by rate, and every run's rate in run order.
+fn median_run(runs: usize, mut once: impl FnMut() -> Result<Timed>) -> Result<(Timed, Vec<f64>)> {
+    let mut all = (0..runs).map(|_| once()).collect::<Result<Vec<_>>>()?;
+    let rates: Vec<f64> = all.iter().map(Timed::rate).collect();
+    all.sort_by(|a, b| a.rate().total_cmp(&b.rate()));
+    Ok((all[(all.len() - 1) / 2], rates))
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -41,40 +66,48 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         "--seconds must be a positive number, got {}",
         args.seconds
     );
+    anyhow::ensure!(args.runs >= 1, "--runs must be at least 1");
     match args.model {
         BenchModel::Langevin => {
             check_scene(args.scene.as_deref(), ["paper-2d"].into_iter())?;
-            bench_langevin(args.seconds, out)
+            bench_langevin(args, out)
         }
-        BenchModel::Dsmc => bench_dsmc(args.seconds, args.scene.as_deref(), out),
-        BenchModel::Md => bench_md(args.seconds, args.scene.as_deref(), out),
+        BenchModel::Dsmc => bench_dsmc(args, out),
+        BenchModel::Md => bench_md(args, out),
     }
 }
 
-fn bench_langevin(seconds: f64, out: &mut impl Write) -> Result<()> {
+fn bench_langevin(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
     let params = LangevinParams::new(0.9, Dim::Two, 2000)?;
-    let mut m = Langevin::new(params, seeded(1));
-    let start = Instant::now();
-    let mut steps = 0u64;
     let mut checksum = 0.0;
-    while start.elapsed().as_secs_f64() < seconds {
-        for _ in 0..100_000 {
-            m.step(0.05);
-            checksum += m.epsilon();
+    let (run, rates) = median_run(args.runs, || {
+        let mut m = Langevin::new(params, seeded(1));
+        let start = Instant::now();
+        let mut steps = 0u64;
+        while start.elapsed().as_secs_f64() < args.seconds {
+            for _ in 0..100_000 {
+                m.step(0.05);
+                checksum += m.epsilon();
+            }
+            steps += 100_000;
         }
-        steps += 100_000;
-    }
-    let elapsed = start.elapsed().as_secs_f64();
+        Ok(Timed {
+            work: steps,
+            events: steps,
+            seconds: start.elapsed().as_secs_f64(),
+        })
+    })?;
     let line = serde_json::json!({
         "scene": "paper-2d", "model": "langevin", "dim": 2, "particles": 2000, "alpha": 0.9,
-        "steps": steps, "seconds": elapsed, "steps_per_second": steps as f64 / elapsed,
-        "checksum": checksum,
+        "steps": run.work, "seconds": run.seconds, "steps_per_second": run.rate(),
+        "runs_steps_per_second": rates, "checksum": checksum,
     });
     writeln!(out, "{line}")?;
     Ok(())
 }
 
-fn bench_dsmc(seconds: f64, only: Option<&str>, out: &mut impl Write) -> Result<()> {
+fn bench_dsmc(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
+    let only = args.scene.as_deref();
     let th = Prediction::new(0.9, Dim::Two)?;
     let a = 6.32e-3;
     let scenes = [
@@ -108,25 +141,30 @@ fn bench_dsmc(seconds: f64, only: Option<&str>, out: &mut impl Write) -> Result<
         if only.is_some_and(|o| o != name) {
             continue;
         }
-        let mut m = Dsmc::new(dim, p, seeded(2))?;
-        // Warm start outside the timing: one collision per particle.
-        let mean_free_time = 1.0 / (p.density * 2.0 * 1.77 * p.temperature.sqrt());
-        m.advance_to(mean_free_time)?;
-        let (c0, e0) = (m.diagnostics().collisions, m.candidates());
-        let start = Instant::now();
-        let mut t = m.time();
-        while start.elapsed().as_secs_f64() < seconds {
-            t += 10.0 * mean_free_time;
-            m.advance_to(t)?;
-        }
-        let elapsed = start.elapsed().as_secs_f64();
-        let collisions = m.diagnostics().collisions - c0;
-        let candidates = m.candidates() - e0;
+        let (run, rates) = median_run(args.runs, || {
+            let mut m = Dsmc::new(dim, p, seeded(2))?;
+            // Warm start outside the timing: one collision per particle.
+            let mean_free_time = 1.0 / (p.density * 2.0 * 1.77 * p.temperature.sqrt());
+            m.advance_to(mean_free_time)?;
+            let (c0, e0) = (m.diagnostics().collisions, m.candidates());
+            let start = Instant::now();
+            let mut t = m.time();
+            while start.elapsed().as_secs_f64() < args.seconds {
+                t += 10.0 * mean_free_time;
+                m.advance_to(t)?;
+            }
+            Ok(Timed {
+                work: m.diagnostics().collisions - c0,
+                events: m.candidates() - e0,
+                seconds: start.elapsed().as_secs_f64(),
+            })
+        })?;
         let line = serde_json::json!({
             "scene": name, "model": "dsmc", "dim": dim.get(), "particles": p.particles,
-            "collisions": collisions, "events": candidates, "seconds": elapsed,
-            "collisions_per_second": collisions as f64 / elapsed,
-            "events_per_collision": candidates as f64 / collisions as f64,
+            "collisions": run.work, "events": run.events, "seconds": run.seconds,
+            "collisions_per_second": run.rate(),
+            "events_per_collision": run.events as f64 / run.work as f64,
+            "runs_collisions_per_second": rates,
         });
         writeln!(out, "{line}")?;
     }
@@ -134,7 +172,8 @@ fn bench_dsmc(seconds: f64, only: Option<&str>, out: &mut impl Write) -> Result<
 }
 
 /// The MD scenes of the issue: the paper's, a dilute and a dense elastic gas, a sheared one.
-fn bench_md(seconds: f64, only: Option<&str>, out: &mut impl Write) -> Result<()> {
+fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
+    let only = args.scene.as_deref();
     let th = Prediction::new(0.9, Dim::Two)?;
     let a = 6.32e-3;
     let phi_to_n = |phi: f64| phi * 6.0 / std::f64::consts::PI;
@@ -194,31 +233,40 @@ fn bench_md(seconds: f64, only: Option<&str>, out: &mut impl Write) -> Result<()
         if only.is_some_and(|o| o != name) {
             continue;
         }
-        let mut m = Md::new(dim, p, seeded(3))?;
-        // Out of the timing: two collisions per particle, to leave the initial state.
-        let per_particle = |m: &Md| 2.0 * m.diagnostics().collisions as f64 / p.particles as f64;
-        let mut t = 0.0;
-        let free_time = 0.1 / (p.density.powf(1.0 / dim.f()) * p.temperature.sqrt());
-        while per_particle(&m) < 2.0 {
-            t += free_time;
-            m.advance_to(t)?;
-        }
-        let d0 = m.diagnostics();
-        let start = Instant::now();
-        while start.elapsed().as_secs_f64() < seconds {
-            t += free_time;
-            m.advance_to(t)?;
-        }
-        let elapsed = start.elapsed().as_secs_f64();
-        let d = m.diagnostics();
-        let collisions = d.collisions - d0.collisions;
-        let events = d.events - d0.events;
+        let mut engine = "";
+        let (run, rates) = median_run(args.runs, || {
+            let mut m = Md::new(dim, p, seeded(3))?;
+            engine = m.engine();
+            // Out of the timing: two collisions per particle, to leave the initial state.
+            let per_particle =
+                |m: &Md| 2.0 * m.diagnostics().collisions as f64 / p.particles as f64;
+            let mut t = 0.0;
+            let free_time = 0.1 / (p.density.powf(1.0 / dim.f()) * p.temperature.sqrt());
+            while per_particle(&m) < 2.0 {
+                t += free_time;
+                m.advance_to(t)?;
+            }
+            let d0 = m.diagnostics();
+            let start = Instant::now();
+            while start.elapsed().as_secs_f64() < args.seconds {
+                t += free_time;
+                m.advance_to(t)?;
+            }
+            let seconds = start.elapsed().as_secs_f64();
+            let d = m.diagnostics();
+            Ok(Timed {
+                work: d.collisions - d0.collisions,
+                events: d.events - d0.events,
+                seconds,
+            })
+        })?;
         let line = serde_json::json!({
-            "scene": name, "model": "md", "engine": m.engine(), "dim": dim.get(),
+            "scene": name, "model": "md", "engine": engine, "dim": dim.get(),
             "particles": p.particles, "density": p.density, "alpha": p.restitution,
-            "shear_rate": p.shear_rate, "collisions": collisions, "events": events,
-            "seconds": elapsed, "collisions_per_second": collisions as f64 / elapsed,
-            "events_per_collision": events as f64 / collisions as f64,
+            "shear_rate": p.shear_rate, "collisions": run.work, "events": run.events,
+            "seconds": run.seconds, "collisions_per_second": run.rate(),
+            "events_per_collision": run.events as f64 / run.work as f64,
+            "runs_collisions_per_second": rates,
         });
         writeln!(out, "{line}")?;
         out.flush()?;
