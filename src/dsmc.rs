@@ -269,15 +269,17 @@ impl<const D: usize> DsmcState<D> {
         let u = (x & 0xFFFF_FFFF) as f64 * (1.0 / 4_294_967_296.0);
         let (v1, v2) = (self.velocity(i), self.velocity(j));
         let g: [f64; D] = std::array::from_fn(|k| v1[k] - v2[k]);
-        let speed = norm2(&g).sqrt();
+        // Compared squared: the square root is needed only for an accepted pair in d = 3.
+        let speed2 = norm2(&g);
         let bound = (self.w[i] + self.w[j]) * self.growth;
-        if speed > bound {
+        if speed2 > bound * bound {
             self.violations += 1;
         }
-        if u * bound >= speed {
+        let threshold = u * bound;
+        if threshold * threshold >= speed2 {
             return;
         }
-        let impulse = normal_impulse(&g, speed, &mut self.rng);
+        let impulse = normal_impulse(&g, speed2, &mut self.rng);
         let f = 0.5 * (1.0 + self.p.restitution);
         let v1n: [f64; D] = std::array::from_fn(|k| v1[k] - f * impulse[k]);
         let v2n: [f64; D] = std::array::from_fn(|k| v2[k] + f * impulse[k]);
@@ -334,9 +336,10 @@ fn add_sums<const D: usize>(s: &mut [f64; 4], v: &[f64; D], sign: f64) {
     }
 }
 
-/// The normal impulse (g·σ̂) σ̂ of a collision, with σ̂ on the hemisphere around ĝ drawn
-/// with density ∝ ĝ·σ̂. Built without normalizing σ̂ (one division in d = 3, none in d = 2).
-fn normal_impulse<const D: usize>(g: &[f64; D], speed: f64, rng: &mut impl Rng) -> [f64; D] {
+/// The normal impulse (g·σ̂) σ̂ of a collision (`speed2` = |g|²), with σ̂ on the hemisphere
+/// around ĝ drawn with density ∝ ĝ·σ̂. Built without normalizing σ̂ (one division and one
+/// square root in d = 3, neither in d = 2).
+fn normal_impulse<const D: usize>(g: &[f64; D], speed2: f64, rng: &mut impl Rng) -> [f64; D] {
     if D == 2 {
         // sin θ uniform on (−1, 1); with σ̂ = ĝ rotated by θ, (g·σ̂) σ̂ = cos θ · R_θ g.
         let s: f64 = 2.0 * rng.random::<f64>() - 1.0;
@@ -363,9 +366,10 @@ fn normal_impulse<const D: usize>(g: &[f64; D], speed: f64, rng: &mut impl Rng) 
                 break [x1 * f, x2 * f, 1.0 - 2.0 * q];
             }
         };
+        let speed = speed2.sqrt();
         let h: [f64; D] = std::array::from_fn(|k| g[k] + speed * u[k]);
         let h2 = norm2(&h);
-        if h2 < 1e-24 * speed * speed {
+        if h2 < 1e-24 * speed2 {
             // û = −ĝ (probability zero): a grazing contact, σ̂ ⊥ g, no impulse.
             return [0.0; D];
         }
@@ -538,11 +542,12 @@ mod tests {
     fn impulse_is_forward_with_the_cosine_law() {
         fn check<const D: usize>(g: [f64; D], want: f64) {
             let mut rng = seeded(5);
-            let speed = norm2(&g).sqrt();
+            let speed2 = norm2(&g);
+            let speed = speed2.sqrt();
             let samples = 20000;
             let mut mean_cos = 0.0;
             for _ in 0..samples {
-                let p = normal_impulse(&g, speed, &mut rng);
+                let p = normal_impulse(&g, speed2, &mut rng);
                 let size = norm2(&p).sqrt();
                 let sigma = p.map(|c| c / size);
                 let c = (0..D).map(|k| sigma[k] * g[k]).sum::<f64>() / speed;
