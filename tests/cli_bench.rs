@@ -3,19 +3,8 @@
 //! not exist. (Throughput is
 //! measured by the command itself, never asserted here.)
 
-use std::process::Command;
-
-fn usf(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_usf"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8(out.stdout).unwrap(),
-        String::from_utf8(out.stderr).unwrap(),
-    )
-}
+mod common;
+use common::usf;
 
 #[test]
 fn one_scene_gives_one_line_with_every_field() {

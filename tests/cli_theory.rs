@@ -1,18 +1,7 @@
 //! `usf theory` end to end: the binary's output formats and its refusals of bad input.
 
-use std::process::Command;
-
-fn usf(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_usf"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8(out.stdout).unwrap(),
-        String::from_utf8(out.stderr).unwrap(),
-    )
-}
+mod common;
+use common::usf;
 
 #[test]
 fn json_for_spheres() {

@@ -22,7 +22,7 @@
 //! moved to each re-binning, so that a(t − t0) ≤ 1 and nothing cancels in 10⁹-collision runs.
 
 use super::calendar::Calendar;
-use super::contact::{contact_time, norm2};
+use super::contact::{contact_time, impact, norm2, restitution};
 use super::reference::MdParams;
 use super::setup::initial_state;
 use crate::model::{Diagnostics, Model, ModelError, check_forward};
@@ -614,27 +614,20 @@ impl<const D: usize> CellMd<D> {
         self.settle_work(t);
         self.add_sums(i, -1.0);
         self.add_sums(j, -1.0);
-        let dist = best.0.sqrt();
-        let nrm: [f64; D] = std::array::from_fn(|k| r[k] / dist);
-        let gn: f64 = (0..D).map(|k| g[k] * nrm[k]).sum();
-        let tc = self.p.tc;
-        let alpha =
-            if tc > 0.0 && (t - self.last_collision[i] < tc || t - self.last_collision[j] < tc) {
-                self.tc_elastic += 1;
-                1.0
-            } else {
-                self.p.restitution
-            };
+        let (l_i, l_j) = (self.last_collision[i], self.last_collision[j]);
+        let (alpha, made_elastic) = restitution(self.p.restitution, self.p.tc, t, l_i, l_j);
+        self.tc_elastic += made_elastic as u64;
         self.last_collision[i] = t;
         self.last_collision[j] = t;
-        let kick = 0.5 * (1.0 + alpha) * gn;
+        let hit = impact(&r, &g, alpha);
         self.bring(i, t);
         self.bring(j, t);
-        for (k, nk) in nrm.iter().enumerate() {
-            self.body[i].v[k] -= kick * nk;
-            self.body[j].v[k] += kick * nk;
+        for (k, nk) in hit.normal.iter().enumerate() {
+            self.body[i].v[k] -= hit.kick * nk;
+            self.body[j].v[k] += hit.kick * nk;
         }
-        self.dissipated += 0.25 * (1.0 - alpha * alpha) * gn * gn;
+        self.dissipated += hit.dissipated;
+        let nrm = hit.normal;
         let nz = if D == 3 { nrm[2] } else { 0.0 };
         let (nx, ny) = (nrm[0], nrm[1]);
         for (slot, v) in
@@ -642,14 +635,14 @@ impl<const D: usize> CellMd<D> {
                 .iter_mut()
                 .zip([nx * nx, ny * ny, nz * nz, nx * ny, nx * nz, ny * nz])
         {
-            *slot -= kick * v;
+            *slot -= hit.kick * v;
         }
         self.add_sums(i, 1.0);
         self.add_sums(j, 1.0);
         self.stamp[i] = self.stamp[i].wrapping_add(1);
         self.stamp[j] = self.stamp[j].wrapping_add(1);
         self.collisions += 1;
-        if dist < 1.0 - 1e-9 {
+        if hit.distance < 1.0 - 1e-9 {
             self.overlaps += 1;
         }
         let n = self.body.len() as u64;

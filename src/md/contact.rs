@@ -1,4 +1,4 @@
-//! The contact geometry both MD engines share.
+//! The contact geometry and the collision rule both MD engines share.
 
 /// Time until |r + g τ| = 1 (σ = 1) for an approaching pair, if they meet.
 #[inline]
@@ -20,4 +20,41 @@ pub fn contact_time<const D: usize>(r: &[f64; D], g: &[f64; D]) -> Option<f64> {
 #[inline]
 pub fn norm2<const D: usize>(v: &[f64; D]) -> f64 {
     v.iter().map(|c| c * c).sum()
+}
+
+/// A smooth inelastic collision at contact: i at r from j, approaching with g = v_i − v_j.
+#[derive(Clone, Copy, Debug)]
+pub struct Impact<const D: usize> {
+    /// Unit normal from j to i.
+    pub normal: [f64; D],
+    /// v_i −= kick n̂, v_j += kick n̂, with kick = ½(1 + α) g·n̂.
+    pub kick: f64,
+    /// Kinetic energy lost, ¼(1 − α²)(g·n̂)².
+    pub dissipated: f64,
+    /// |r|, σ = 1 but for round-off.
+    pub distance: f64,
+}
+
+#[inline]
+pub fn impact<const D: usize>(r: &[f64; D], g: &[f64; D], alpha: f64) -> Impact<D> {
+    let distance = norm2(r).sqrt();
+    let normal: [f64; D] = std::array::from_fn(|k| r[k] / distance);
+    let gn: f64 = (0..D).map(|k| g[k] * normal[k]).sum();
+    Impact {
+        normal,
+        kick: 0.5 * (1.0 + alpha) * gn,
+        dissipated: 0.25 * (1.0 - alpha * alpha) * gn * gn,
+        distance,
+    }
+}
+
+/// The restitution of a collision at time t under the TC model (t_c > 0): elastic if either
+/// particle collided less than t_c before (`true` then), α otherwise.
+#[inline]
+pub fn restitution(alpha: f64, tc: f64, t: f64, last_i: f64, last_j: f64) -> (f64, bool) {
+    if tc > 0.0 && (t - last_i < tc || t - last_j < tc) {
+        (1.0, true)
+    } else {
+        (alpha, false)
+    }
 }

@@ -5,7 +5,7 @@
 //! direction then contains every possible collision partner. A global rescan re-predicts
 //! everything at the horizon, or at once when a collision produces a speed above v_max.
 
-use super::contact::{contact_time, norm2};
+use super::contact::{contact_time, impact, norm2, restitution};
 use crate::model::{Diagnostics, Model, ModelError, check_forward};
 use crate::rng::TrajectoryRng;
 use std::cmp::Ordering;
@@ -281,27 +281,19 @@ impl<const D: usize> ReferenceMd<D> {
         self.add_sums(i, -1.0);
         self.add_sums(j, -1.0);
         let (r, g) = self.relative(i, j, t, image);
-        let dist = norm2(&r).sqrt();
-        let n: [f64; D] = std::array::from_fn(|k| r[k] / dist);
-        let gn: f64 = (0..D).map(|k| g[k] * n[k]).sum();
-        let tc = self.p.tc;
-        let alpha =
-            if tc > 0.0 && (t - self.last_collision[i] < tc || t - self.last_collision[j] < tc) {
-                self.tc_elastic += 1;
-                1.0
-            } else {
-                self.p.restitution
-            };
+        let (l_i, l_j) = (self.last_collision[i], self.last_collision[j]);
+        let (alpha, made_elastic) = restitution(self.p.restitution, self.p.tc, t, l_i, l_j);
+        self.tc_elastic += made_elastic as u64;
         self.last_collision[i] = t;
         self.last_collision[j] = t;
-        let kick = 0.5 * (1.0 + alpha) * gn;
+        let hit = impact(&r, &g, alpha);
         self.bring(i, t);
         self.bring(j, t);
-        for (k, nk) in n.iter().enumerate() {
-            self.vel[i][k] -= kick * nk;
-            self.vel[j][k] += kick * nk;
+        for (k, nk) in hit.normal.iter().enumerate() {
+            self.vel[i][k] -= hit.kick * nk;
+            self.vel[j][k] += hit.kick * nk;
         }
-        self.dissipated += 0.25 * (1.0 - alpha * alpha) * gn * gn;
+        self.dissipated += hit.dissipated;
         self.add_sums(i, 1.0);
         self.add_sums(j, 1.0);
         self.stamp[i] += 1;
