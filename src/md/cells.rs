@@ -752,6 +752,12 @@ impl<const D: usize> CellMd<D> {
         best.sqrt()
     }
 
+    /// Kinetic stress over density from the running sums (their origin is t0).
+    fn kinetic_stress(&self) -> [f64; 6] {
+        let (a, tau, n) = (self.p.shear_rate, self.t - self.t0, self.body.len() as f64);
+        super::peculiar::kinetic_stress(self.sums, a, tau, n)
+    }
+
     /// E/N recomputed from every particle (O(N)): the oracle of the O(1) sums.
     pub fn energy_direct(&self) -> f64 {
         super::peculiar::energy_per_particle(
@@ -958,26 +964,16 @@ impl<const D: usize> Model for CellMd<D> {
     }
 
     fn energy_per_particle(&self) -> f64 {
-        let (a, tau) = (self.p.shear_rate, self.t - self.t0);
-        let [cc, cv, vv, zz] = self.sums;
-        0.5 * (cc - 2.0 * a * tau * cv + a * a * tau * tau * vv + vv + zz) / self.body.len() as f64
+        let p = self.kinetic_stress();
+        0.5 * (p[0] + p[1] + p[2])
     }
 
     fn diagnostics(&self) -> Diagnostics {
-        let (a, tau) = (self.p.shear_rate, self.t - self.t0);
-        let [cc, cv, vv, zz] = self.sums;
         let n = self.body.len() as f64;
         Diagnostics {
             collisions: self.collisions,
             events: self.events,
-            pressure_over_density: [
-                (cc - 2.0 * a * tau * cv + a * a * tau * tau * vv) / n,
-                vv / n,
-                zz / n,
-                (cv - a * tau * vv) / n,
-                0.0,
-                0.0,
-            ],
+            pressure_over_density: self.kinetic_stress(),
             collisional_transfer: self.transfer.map(|x| x / n),
             guards: vec![
                 ("overlaps".into(), self.overlaps),

@@ -357,6 +357,11 @@ impl<const D: usize> ReferenceMd<D> {
         best.sqrt()
     }
 
+    /// Kinetic stress over density from the running sums (their origin is t = 0 here).
+    fn kinetic_stress(&self) -> [f64; 6] {
+        super::peculiar::kinetic_stress(self.sums, self.p.shear_rate, self.t, self.pos.len() as f64)
+    }
+
     /// E/N recomputed from every particle (O(N)): the oracle of the O(1) sums.
     pub fn energy_direct(&self) -> f64 {
         super::peculiar::energy_per_particle(
@@ -422,26 +427,15 @@ impl<const D: usize> Model for ReferenceMd<D> {
     }
 
     fn energy_per_particle(&self) -> f64 {
-        let (a, t) = (self.p.shear_rate, self.t);
-        let [cc, cv, vv, zz] = self.sums;
-        0.5 * (cc - 2.0 * a * t * cv + a * a * t * t * vv + vv + zz) / self.pos.len() as f64
+        let p = self.kinetic_stress();
+        0.5 * (p[0] + p[1] + p[2])
     }
 
     fn diagnostics(&self) -> Diagnostics {
-        let (a, t) = (self.p.shear_rate, self.t);
-        let [cc, cv, vv, zz] = self.sums;
-        let n = self.pos.len() as f64;
         Diagnostics {
             collisions: self.collisions,
             events: self.events,
-            pressure_over_density: [
-                (cc - 2.0 * a * t * cv + a * a * t * t * vv) / n,
-                vv / n,
-                zz / n,
-                (cv - a * t * vv) / n,
-                0.0,
-                0.0,
-            ],
+            pressure_over_density: self.kinetic_stress(),
             collisional_transfer: [0.0; 6],
             guards: vec![("tc_elastic".into(), self.tc_elastic)],
         }
