@@ -181,11 +181,11 @@ fn one_and_two_workers_give_byte_identical_summaries() {
 fn monitor_attaches_and_sees_progress() {
     let dir = scratch("monitor");
     let config = dir.join("c.toml");
-    // About ten seconds of DSMC on 2 workers.
+    // About ten seconds of DSMC on 2 workers (2.4e8 collisions at ≈ 1.2e7 per second each).
     std::fs::write(
         &config,
         "name = \"mon\"\nseed = 3\n[[scene]]\nmodel = \"dsmc\"\nparticles = 2000\nalpha = 0.9\n\
-         trajectories = 8\nwarmup = 10\nmeasure = 8000\n",
+         trajectories = 8\nwarmup = 10\nmeasure = 30000\n",
     )
     .unwrap();
     let mut child = usf()
@@ -217,12 +217,19 @@ fn monitor_attaches_and_sees_progress() {
         }
     }
     let first = first.expect("a snapshot with progress");
-    std::thread::sleep(Duration::from_millis(1500));
-    let second = once().expect("a second snapshot");
-    let (p1, p2) = (
-        first["progress"].as_f64().unwrap(),
-        second["progress"].as_f64().unwrap(),
-    );
+    let p1 = first["progress"].as_f64().unwrap();
+    // Snapshots come once a second: poll until one shows more progress.
+    let mut second = None;
+    for _ in 0..25 {
+        std::thread::sleep(Duration::from_millis(200));
+        let s = once().expect("a second snapshot while the run is still going");
+        if s["progress"].as_f64().unwrap() > p1 {
+            second = Some(s);
+            break;
+        }
+    }
+    let second = second.expect("a later snapshot with more progress");
+    let p2 = second["progress"].as_f64().unwrap();
     println!("monitor: progress {p1:.4} then {p2:.4}");
     assert!(p2 > p1);
     assert_eq!(second["scenes"][0]["trajectories"], 8);
@@ -287,11 +294,13 @@ fn worker_pids(name: &str) -> Vec<u32> {
 #[test]
 fn a_killed_workers_trajectory_is_rerun_and_counted_once() {
     let dir = scratch("kill");
+    // Trajectories of about a second each (1e7 collisions at ≈ 1.2e7 per second), so that
+    // the kill, 0.3 s after the first worker shows up, lands mid-trajectory.
     let config = dir.join("c.toml");
     std::fs::write(
         &config,
         "name = \"kill\"\nseed = 8\n[[scene]]\nmodel = \"dsmc\"\nparticles = 1000\nalpha = 0.9\n\
-         trajectories = 6\nwarmup = 10\nmeasure = 6000\n",
+         trajectories = 6\nwarmup = 10\nmeasure = 20000\n",
     )
     .unwrap();
     let calm = dir.join("calm");
