@@ -12,7 +12,7 @@
 //! - The scattering direction σ̂ has density ∝ (ĝ·σ̂) on the forward hemisphere.
 //! - Initial state: Maxwellian, zero total momentum, scaled to the exact temperature.
 
-use crate::model::{Diagnostics, Model, ModelError, check_forward, check_scene};
+use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward, check_scene};
 use crate::rng::TrajectoryRng;
 use crate::theory::Dim;
 use rand::{Rng, RngExt};
@@ -400,13 +400,7 @@ impl<const D: usize> Model for DsmcState<D> {
                 self.draw_candidate();
             }
         }
-        let e = self.energy_per_particle();
-        if !e.is_finite() {
-            return Err(ModelError::NonFinite {
-                time: self.t,
-                what: "energy".into(),
-            });
-        }
+        check_energy(self.t, self.energy_per_particle())?;
         if self.violations > 0 {
             return Err(ModelError::Failed(format!(
                 "{} candidate pairs exceeded the majorant: the collision rate was biased",

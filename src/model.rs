@@ -78,6 +78,19 @@ pub fn check_forward(now: f64, target: f64) -> Result<(), ModelError> {
     }
 }
 
+/// Checks that the energy a model reached at `time` is a number: a NaN or infinity is an
+/// error, never a sample.
+pub fn check_energy(time: f64, energy: f64) -> Result<(), ModelError> {
+    if energy.is_finite() {
+        Ok(())
+    } else {
+        Err(ModelError::NonFinite {
+            time,
+            what: "energy".into(),
+        })
+    }
+}
+
 /// Checks the parameters every particle model shares: at least two particles, α ∈ (0, 1],
 /// and each named number finite and > 0 (`positive`) or ≥ 0.
 pub fn check_scene(

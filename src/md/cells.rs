@@ -25,7 +25,7 @@ use super::calendar::Calendar;
 use super::contact::{contact_time, impact, norm2, restitution};
 use super::reference::MdParams;
 use super::setup::initial_state;
-use crate::model::{Diagnostics, Model, ModelError, check_forward};
+use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward};
 use crate::rng::TrajectoryRng;
 
 /// Mean occupancy the cell size aims at, for d = 2 and 3. Small cells mean cheap
@@ -953,13 +953,7 @@ impl<const D: usize> Model for CellMd<D> {
             }
         }
         self.t = (target - self.base).max(self.t);
-        let e = self.energy_per_particle();
-        if !e.is_finite() {
-            return Err(ModelError::NonFinite {
-                time: self.t,
-                what: "energy".into(),
-            });
-        }
+        check_energy(self.t, self.energy_per_particle())?;
         Ok(())
     }
 

@@ -6,7 +6,7 @@
 //! everything at the horizon, or at once when a collision produces a speed above v_max.
 
 use super::contact::{contact_time, impact, norm2, restitution};
-use crate::model::{Diagnostics, Model, ModelError, check_forward};
+use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward};
 use crate::rng::TrajectoryRng;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -362,30 +362,23 @@ impl<const D: usize> ReferenceMd<D> {
         super::peculiar::kinetic_stress(self.sums, self.p.shear_rate, self.t, self.pos.len() as f64)
     }
 
+    /// (position, velocity, clock) of every particle, as `md::peculiar` takes them.
+    fn particles(&self) -> impl Iterator<Item = (&[f64; D], &[f64; D], f64)> {
+        self.pos
+            .iter()
+            .zip(&self.vel)
+            .zip(&self.clock)
+            .map(|((r, v), &c)| (r, v, c))
+    }
+
     /// E/N recomputed from every particle (O(N)): the oracle of the O(1) sums.
     pub fn energy_direct(&self) -> f64 {
-        super::peculiar::energy_per_particle(
-            self.pos
-                .iter()
-                .zip(&self.vel)
-                .zip(&self.clock)
-                .map(|((r, v), &c)| (r, v, c)),
-            self.t,
-            self.p.shear_rate,
-        )
+        super::peculiar::energy_per_particle(self.particles(), self.t, self.p.shear_rate)
     }
 
     /// Total peculiar momentum per particle (zero but for round-off).
     pub fn peculiar_momentum(&self) -> [f64; D] {
-        super::peculiar::momentum_per_particle(
-            self.pos
-                .iter()
-                .zip(&self.vel)
-                .zip(&self.clock)
-                .map(|((r, v), &c)| (r, v, c)),
-            self.t,
-            self.p.shear_rate,
-        )
+        super::peculiar::momentum_per_particle(self.particles(), self.t, self.p.shear_rate)
     }
 
     pub fn dissipated(&self) -> f64 {
@@ -416,13 +409,7 @@ impl<const D: usize> Model for ReferenceMd<D> {
         check_forward(self.t, target)?;
         while self.step(target) {}
         self.t = target;
-        let e = self.energy_per_particle();
-        if !e.is_finite() {
-            return Err(ModelError::NonFinite {
-                time: self.t,
-                what: "energy".into(),
-            });
-        }
+        check_energy(self.t, self.energy_per_particle())?;
         Ok(())
     }
 
