@@ -62,3 +62,37 @@ fn an_unknown_scene_is_refused_with_the_list() {
         );
     }
 }
+
+#[test]
+fn a_fixed_number_of_collisions_is_the_same_work_every_time() {
+    for model in ["md", "dsmc"] {
+        let run = || {
+            let (code, stdout, stderr) = usf(&[
+                "bench",
+                model,
+                "--scene",
+                "paper-2d",
+                "--collisions",
+                "3000",
+            ]);
+            assert_eq!(code, 0, "{model}: {stderr}");
+            let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+            (
+                v["collisions"].as_u64().unwrap(),
+                v["events"].as_u64().unwrap(),
+            )
+        };
+        let (first, second) = (run(), run());
+        println!("{model}: {first:?} then {second:?}");
+        // At least the collisions asked for (the run ends on a whole advance step: a tenth
+        // of a free time in MD, ten in DSMC), and the same events each time.
+        assert!(first.0 >= 3000, "{model}: {first:?}");
+        assert_eq!(first, second, "{model}");
+    }
+    let (code, _, stderr) = usf(&["bench", "langevin", "--collisions", "10"]);
+    assert_eq!(code, 1);
+    assert!(
+        stderr.contains("--collisions applies to md and dsmc"),
+        "{stderr}"
+    );
+}

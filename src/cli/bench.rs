@@ -29,6 +29,20 @@ pub struct BenchArgs {
     /// Runs per scene: the line reports the median one and lists every run's rate.
     #[arg(long, default_value_t = 1)]
     pub runs: usize,
+    /// Stop after this many collisions (md, dsmc) instead of after `--seconds`: a fixed
+    /// amount of work, for instruction counts (callgrind) that compare exactly.
+    #[arg(long)]
+    pub collisions: Option<u64>,
+}
+
+impl BenchArgs {
+    /// Whether a timed run that has done `work` since `start` should go on.
+    fn more(&self, start: Instant, work: u64) -> bool {
+        match self.collisions {
+            Some(n) => work < n,
+            None => start.elapsed().as_secs_f64() < self.seconds,
+        }
+    }
 }
 
 /// What one timed run did: work (collisions or steps), events, seconds.
@@ -67,8 +81,16 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         args.seconds
     );
     anyhow::ensure!(args.runs >= 1, "--runs must be at least 1");
+    anyhow::ensure!(
+        args.collisions != Some(0),
+        "--collisions must be at least 1"
+    );
     match args.model {
         BenchModel::Langevin => {
+            anyhow::ensure!(
+                args.collisions.is_none(),
+                "--collisions applies to md and dsmc; the Langevin model has steps"
+            );
             check_scene(args.scene.as_deref(), ["paper-2d"].into_iter())?;
             bench_langevin(args, out)
         }
@@ -149,7 +171,7 @@ fn bench_dsmc(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
             let (c0, e0) = (m.diagnostics().collisions, m.candidates());
             let start = Instant::now();
             let mut t = m.time();
-            while start.elapsed().as_secs_f64() < args.seconds {
+            while args.more(start, m.diagnostics().collisions - c0) {
                 t += 10.0 * mean_free_time;
                 m.advance_to(t)?;
             }
@@ -248,7 +270,7 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
             }
             let d0 = m.diagnostics();
             let start = Instant::now();
-            while start.elapsed().as_secs_f64() < args.seconds {
+            while args.more(start, m.diagnostics().collisions - d0.collisions) {
                 t += free_time;
                 m.advance_to(t)?;
             }
