@@ -116,7 +116,10 @@ fn elastic_collision_frequency_is_enskog() {
             * omega
             * std::f64::consts::PI.sqrt();
         let mut rates = Vec::new();
-        for k in 0..8 {
+        // The error bar comes from the spread of the trajectories' rates: with 8 of them its
+        // own uncertainty (Student's t, 7 degrees of freedom) made a 3σ test fail for 2% of
+        // seed sets; 100 make it sharp (0.3% at 3σ).
+        for k in 0..100 {
             let p = scene(n_part, density, 1.0, 0.0, 1.0);
             let mut m: Box<dyn Model> = match d {
                 Dim::Two => Box::new(cells::<2>(p, (3, k))),

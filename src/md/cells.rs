@@ -18,6 +18,11 @@
 //! which is how pairs that become neighbours find each other. Positions are stored at
 //! particle-local clocks (delayed states), so an event costs O(1) work on the rest.
 //!
+//! Positions are stored in the image their cell sees: x such that ξ = x − s y lies in the
+//! particle's ξ cell (not reduced mod L), z in its z cell. x and z change by ±L only when the
+//! cell index wraps, so a scan knows each neighbour cell's image shift once per cell and
+//! never reduces a pair's separation mod L.
+//!
 //! Energy: as in the reference engine, but with the time origin t0 of C_i = V_x + a v_y (t_i − t0)
 //! moved to each re-binning, so that a(t − t0) ≤ 1 and nothing cancels in 10⁹-collision runs.
 
@@ -34,8 +39,6 @@ use crate::rng::TrajectoryRng;
 /// dilute gas, 17 events per collision), and the dense gas is held at cells of σ anyway.
 pub const CELL_OCCUPANCY: [f64; 2] = [0.6, 0.2];
 const NONE: u32 = u32::MAX;
-/// Cell indices stay below 2^30 (see `cells_per_side`): the top bits carry the y image.
-const CELL_MASK: u32 = (1 << 30) - 1;
 
 #[derive(Clone, Copy, Debug)]
 enum Kind {
@@ -97,9 +100,10 @@ pub struct CellMd<const D: usize> {
     nc: [usize; D],
     width: [f64; D],
     /// Per axis, for a neighbour coordinate c + o (stored at c + o + 1, o ∈ {−1, 0, 1}):
-    /// its wrapped value times the axis' stride in the cell index, and the y image it lies
-    /// in (−1, 0 or 1; always 0 off the y axis). Lookups instead of wrap arithmetic.
-    axis_cells: [Vec<(u32, i8)>; D],
+    /// its wrapped value times the axis' stride in the cell index, and the image it lies in
+    /// along that axis (k + 1 for k ∈ {−1, 0, 1}, in bits 2·axis of an image code).
+    /// Lookups instead of wrap arithmetic.
+    axis_cells: [Vec<(u32, u8)>; D],
     /// Items 0..N are the particles, item N the re-binning.
     queue: Calendar,
     kind: Vec<Kind>,
@@ -143,7 +147,7 @@ pub fn cells_per_side(d: usize, l: f64, density: f64, sheared: bool) -> Option<[
     for (k, slot) in nc.iter_mut().enumerate().take(d) {
         let min = if k == 0 && sheared { 1.125 } else { 1.0 };
         let w = target.max(min);
-        // At most 2^10 per side in d = 3 (2^15 in d = 2): indices fit in 30 bits.
+        // At most 2^10 per side in d = 3 (2^15 in d = 2): indices fit in a u32 with room.
         let n = ((l / w).floor() as usize).min(1 << (30 / d));
         if n < 4 {
             return None;
@@ -291,31 +295,26 @@ impl<const D: usize> CellMd<D> {
         }
     }
 
-    /// Free flight of i to time t; x and z wrap periodically, y is left to the crossings.
+    /// Free flight of i to time t; the crossings keep the coordinates in their cells' images.
+    #[inline(always)]
     fn bring(&mut self, i: usize, t: f64) {
-        let dt = t - self.body[i].clock;
-        let l = self.l;
         let b = &mut self.body[i];
-        let (r, v) = (&mut b.r, &b.v);
+        let dt = t - b.clock;
         for k in 0..D {
-            r[k] += v[k] * dt;
+            b.r[k] += b.v[k] * dt;
         }
-        // Flights between events are short against L: a comparison, not fmod (a libm call).
-        r[0] = wrap_box(r[0], l);
-        if D == 3 {
-            r[2] = wrap_box(r[2], l);
-        }
-        self.body[i].clock = t;
+        b.clock = t;
     }
 
-    /// The Lees–Edwards wrap of i across y = L (up) or y = 0 (down), at time t.
+    /// The Lees–Edwards wrap of i across y = L (up) or y = 0 (down), at time t: x moves by
+    /// s L, which is the offset Δ = aLt mod L up to a multiple of L and keeps ξ as it was.
     fn wrap_y(&mut self, i: usize, up: bool, t: f64) {
-        let (l, a, off) = (self.l, self.p.shear_rate, self.offset(t));
+        let (l, a, s) = (self.l, self.p.shear_rate, self.strain(t));
         let b = &mut self.body[i];
         let (r, v) = (&mut b.r, &mut b.v);
         let sign = if up { 1.0 } else { -1.0 };
         r[1] -= sign * l;
-        r[0] = (r[0] - sign * off).rem_euclid(l);
+        r[0] -= sign * s * l;
         v[0] -= sign * a * l;
     }
 
@@ -355,16 +354,10 @@ impl<const D: usize> CellMd<D> {
             let a = self.p.shear_rate;
             let s = self.strain(self.t);
             let xi = r[0] - s * r[1];
-            let u = wrap_near(xi - c as f64 * w, self.l).clamp(0.0, w);
+            let u = (xi - c as f64 * w).clamp(0.0, w);
             parabola_exit(-a * v[1], v[0] - s * v[1] - a * r[1], u, w)
         } else {
-            let lo = c as f64 * w;
-            // For z the stored coordinate is wrapped into [0, L): measure from the cell.
-            let u = if k == 2 {
-                wrap_near(r[k] - lo, self.l)
-            } else {
-                r[k] - lo
-            };
+            let u = r[k] - c as f64 * w;
             if v[k] > 0.0 {
                 (((w - u) / v[k]).max(0.0), true)
             } else if v[k] < 0.0 {
@@ -405,7 +398,7 @@ impl<const D: usize> CellMd<D> {
     #[inline(always)]
     fn scan(&self, i: usize, layer: Option<(usize, i8)>) -> Candidate {
         let c = self.cell[i];
-        let range = |d: usize| -> &[(u32, i8)] {
+        let range = |d: usize| -> &[(u32, u8)] {
             let at = c[d] as usize;
             match layer {
                 Some((axis, side)) if axis == d => {
@@ -415,46 +408,64 @@ impl<const D: usize> CellMd<D> {
                 _ => &self.axis_cells[d][at..at + 3],
             }
         };
-        // The cells first (cheap, no floating point), then one flat loop over them. Each
-        // entry packs the cell index with its y image + 1 in the top two bits: a plain u32
-        // array is cheap to initialize.
-        let mut cells = [0u32; 27];
+        // The occupied cells first (no floating point; most cells of a dilute gas are empty,
+        // and the branch-free append keeps their cost to a load and an add), then one flat
+        // loop over them: first particle and image code.
+        // Packed as first << 8 | code: one u64 array is cheap to initialize.
+        let mut found = [0u64; 27];
         let mut len = 0;
-        for &(c0, _) in range(0) {
-            for &(c1, ky) in range(1) {
-                let image = ((ky + 1) as u32) << 30;
+        let head = &self.head[..];
+        let mut note = |cell: u32, code: u8| {
+            debug_assert!((cell as usize) < head.len() && len < 27);
+            // SAFETY: the lookups hold wrapped coordinates times strides, so every cell
+            // index is below the cell count; at most 27 cells are noted.
+            unsafe {
+                let first = *head.get_unchecked(cell as usize);
+                *found.get_unchecked_mut(len) = (first as u64) << 8 | code as u64;
+                len += (first != NONE) as usize;
+            }
+        };
+        for &(c0, k0) in range(0) {
+            for &(c1, k1) in range(1) {
                 if D == 2 {
-                    cells[len] = (c0 + c1) | image;
-                    len += 1;
+                    note(c0 + c1, k0 | k1);
                 } else {
-                    for &(c2, _) in range(2) {
-                        cells[len] = (c0 + c1 + c2) | image;
-                        len += 1;
+                    for &(c2, k2) in range(2) {
+                        note(c0 + c1 + c2, k0 | k1 | k2);
                     }
                 }
             }
         }
         let near = Near::new(self, i);
         let mut best = NO_CANDIDATE;
-        for &packed in &cells[..len] {
-            let ky = (packed >> 30) as i8 - 1;
-            self.scan_cell(&near, packed & CELL_MASK, ky, &mut best);
+        for &packed in &found[..len] {
+            self.scan_cell(&near, (packed >> 8) as u32, packed as u8, &mut best);
         }
         best
     }
 
-    /// Lowers `best` to i's earliest collision with the particles of one cell, seen in the
-    /// y image `ky`.
+    /// Lowers `best` to i's earliest collision with the particles of one cell (from
+    /// `first` on), seen in the image `code` (bits 2k: the image along axis k, plus 1).
     #[inline(always)]
-    fn scan_cell(&self, near: &Near<D>, cell: u32, ky: i8, best: &mut Candidate) {
-        let (t, l, half) = (self.t, self.l, 0.5 * self.l);
-        // The image's shift, once per cell: (Δ, L) and aL for a row across the boundary.
-        let ky = ky as f64;
-        let (sx, sy, sv) = (ky * near.offset, ky * l, ky * near.al);
-        let mut j = self.head[cell as usize];
+    fn scan_cell(&self, near: &Near<D>, first: u32, code: u8, best: &mut Candidate) {
+        const UNIT: [f64; 4] = [-1.0, 0.0, 1.0, 0.0];
+        let (t, l) = (self.t, self.l);
+        // i seen from the image: shifted by minus the image's shift, once per cell.
+        let (kx, ky) = (UNIT[(code & 3) as usize], UNIT[((code >> 2) & 3) as usize]);
+        let mut ri = near.r;
+        let mut vi = near.v;
+        ri[0] -= kx * l + ky * near.sl;
+        ri[1] -= ky * l;
+        vi[0] -= ky * near.al;
+        if D == 3 {
+            ri[2] -= UNIT[((code >> 4) & 3) as usize] * l;
+        }
+        let mut j = first;
         while j != NONE {
             let ju = j as usize;
-            let bj = &self.body[ju];
+            debug_assert!(ju < self.body.len());
+            // SAFETY: the cell lists link particle indices only (`link`), all below N.
+            let bj = unsafe { self.body.get_unchecked(ju) };
             j = bj.next;
             if ju == near.i {
                 continue;
@@ -463,14 +474,8 @@ impl<const D: usize> CellMd<D> {
             let mut r = [0.0; D];
             let mut g = [0.0; D];
             for k in 0..D {
-                r[k] = near.r[k] - (bj.r[k] + bj.v[k] * dj);
-                g[k] = near.v[k] - bj.v[k];
-            }
-            r[0] = nearest(r[0] - sx, l, half);
-            r[1] -= sy;
-            g[0] -= sv;
-            if D == 3 {
-                r[2] = nearest(r[2], l, half);
+                r[k] = ri[k] - (bj.r[k] + bj.v[k] * dj);
+                g[k] = vi[k] - bj.v[k];
             }
             if let Some(tau) = contact_time(&r, &g)
                 && t + tau < best.time
@@ -540,6 +545,11 @@ impl<const D: usize> CellMd<D> {
             }
             let r = self.body[i].r;
             let xi = (r[0] - s * r[1]).rem_euclid(self.l);
+            self.body[i].r[0] = xi + s * r[1];
+            if D == 3 {
+                self.body[i].r[2] = r[2].rem_euclid(self.l);
+            }
+            let r = self.body[i].r;
             let coord = |k: usize, x: f64| -> u32 {
                 ((x / self.width[k]).floor().max(0.0) as usize).min(self.nc[k] - 1) as u32
             };
@@ -578,21 +588,27 @@ impl<const D: usize> CellMd<D> {
         self.unlink(i);
         let n = self.nc[axis] as u32;
         let c = &mut self.cell[i][axis];
-        if up {
+        let wrapped = if up {
             *c += 1;
-            if *c == n {
+            let w = *c == n;
+            if w {
                 *c = 0;
-                if axis == 1 {
-                    self.wrap_y(i, true, t);
-                }
             }
+            w
         } else if *c == 0 {
             *c = n - 1;
-            if axis == 1 {
-                self.wrap_y(i, false, t);
-            }
+            true
         } else {
             *c -= 1;
+            false
+        };
+        if wrapped {
+            // Into the image the new cell sees.
+            if axis == 1 {
+                self.wrap_y(i, up, t);
+            } else {
+                self.body[i].r[axis] -= if up { self.l } else { -self.l };
+            }
         }
         self.link(i);
         self.crossings += 1;
@@ -818,7 +834,8 @@ struct Near<const D: usize> {
     i: usize,
     r: [f64; D],
     v: [f64; D],
-    offset: f64,
+    /// The x shift s L and velocity shift aL of the images across y = L.
+    sl: f64,
     al: f64,
 }
 
@@ -829,27 +846,27 @@ impl<const D: usize> Near<D> {
             i,
             r: md.body[i].r,
             v: md.body[i].v,
-            offset: md.offset(md.t),
+            sl: md.strain(md.t) * md.l,
             al: md.p.shear_rate * md.l,
         }
     }
 }
 
 /// The per-axis neighbour lookups of `CellMd::axis_cells`.
-fn axis_cells<const D: usize>(nc: [usize; D]) -> [Vec<(u32, i8)>; D] {
+fn axis_cells<const D: usize>(nc: [usize; D]) -> [Vec<(u32, u8)>; D] {
     let stride = |d: usize| nc[d + 1..].iter().product::<usize>() as u32;
     std::array::from_fn(|d| {
         let n = nc[d] as i64;
         (-1..=n)
             .map(|raw| {
                 let (w, k) = if raw >= n {
-                    (raw - n, 1)
+                    (raw - n, 2u8)
                 } else if raw < 0 {
-                    (raw + n, -1)
+                    (raw + n, 0)
                 } else {
-                    (raw, 0)
+                    (raw, 1)
                 };
-                (w as u32 * stride(d), if d == 1 { k } else { 0 })
+                (w as u32 * stride(d), k << (2 * d))
             })
             .collect()
     })
@@ -871,30 +888,6 @@ fn nearest(mut x: f64, l: f64, half: f64) -> f64 {
         }
     }
     x
-}
-
-/// x reduced to [0, L), cheaply when it is at most one box away.
-#[inline(always)]
-fn wrap_box(x: f64, l: f64) -> f64 {
-    if x >= l {
-        let y = x - l;
-        if y < l { y } else { x.rem_euclid(l) }
-    } else if x < 0.0 {
-        let y = x + l;
-        // x + l can round up to l itself for a tiny negative x.
-        if y >= 0.0 && y < l {
-            y
-        } else {
-            x.rem_euclid(l)
-        }
-    } else {
-        x
-    }
-}
-
-#[inline]
-fn wrap_near(x: f64, l: f64) -> f64 {
-    nearest(x, l, 0.5 * l)
 }
 
 /// First exit of u(τ) = u + Bτ + Aτ² from [0, w], with u ∈ [0, w]: (τ, through the top).
