@@ -32,6 +32,7 @@ use super::reference::MdParams;
 use super::setup::initial_state;
 use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward};
 use crate::rng::TrajectoryRng;
+use std::mem::MaybeUninit;
 
 /// Mean occupancy the cell size aims at, for d = 2 and 3. Small cells mean cheap
 /// neighbourhood scans but many crossings; measured on the `usf bench md` scenes (BENCHMARKS.md):
@@ -411,17 +412,20 @@ impl<const D: usize> CellMd<D> {
         // The occupied cells first (no floating point; most cells of a dilute gas are empty,
         // and the branch-free append keeps their cost to a load and an add), then one flat
         // loop over them: first particle and image code.
-        // Packed as first << 8 | code: one u64 array is cheap to initialize.
-        let mut found = [0u64; 27];
+        // Packed as first << 8 | code, and left uninitialized beyond what is written: the
+        // scan reads only the `len` entries it noted.
+        let mut found = [const { MaybeUninit::<u64>::uninit() }; 27];
         let mut len = 0;
         let head = &self.head[..];
         let mut note = |cell: u32, code: u8| {
             debug_assert!((cell as usize) < head.len() && len < 27);
             // SAFETY: the lookups hold wrapped coordinates times strides, so every cell
-            // index is below the cell count; at most 27 cells are noted.
+            // index is below the cell count; at most 3^d ≤ 27 cells are noted.
             unsafe {
                 let first = *head.get_unchecked(cell as usize);
-                *found.get_unchecked_mut(len) = (first as u64) << 8 | code as u64;
+                found
+                    .get_unchecked_mut(len)
+                    .write((first as u64) << 8 | code as u64);
                 len += (first != NONE) as usize;
             }
         };
@@ -438,7 +442,10 @@ impl<const D: usize> CellMd<D> {
         }
         let near = Near::new(self, i);
         let mut best = NO_CANDIDATE;
-        for &packed in &found[..len] {
+        for entry in &found[..len] {
+            // SAFETY: entries 0..len were written by `note` (each write precedes the
+            // increment that takes it in).
+            let packed = unsafe { entry.assume_init() };
             self.scan_cell(&near, (packed >> 8) as u32, packed as u8, &mut best);
         }
         best
@@ -449,16 +456,20 @@ impl<const D: usize> CellMd<D> {
     #[inline(always)]
     fn scan_cell(&self, near: &Near<D>, first: u32, code: u8, best: &mut Candidate) {
         const UNIT: [f64; 4] = [-1.0, 0.0, 1.0, 0.0];
+        // Every axis in the image 0 (k + 1 = 1 in each pair of bits): no shift.
+        let home: u8 = if D == 2 { 0b0101 } else { 0b01_0101 };
         let (t, l) = (self.t, self.l);
         // i seen from the image: shifted by minus the image's shift, once per cell.
-        let (kx, ky) = (UNIT[(code & 3) as usize], UNIT[((code >> 2) & 3) as usize]);
         let mut ri = near.r;
         let mut vi = near.v;
-        ri[0] -= kx * l + ky * near.sl;
-        ri[1] -= ky * l;
-        vi[0] -= ky * near.al;
-        if D == 3 {
-            ri[2] -= UNIT[((code >> 4) & 3) as usize] * l;
+        if code != home {
+            let (kx, ky) = (UNIT[(code & 3) as usize], UNIT[((code >> 2) & 3) as usize]);
+            ri[0] -= kx * l + ky * near.sl;
+            ri[1] -= ky * l;
+            vi[0] -= ky * near.al;
+            if D == 3 {
+                ri[2] -= UNIT[((code >> 4) & 3) as usize] * l;
+            }
         }
         let mut j = first;
         while j != NONE {
