@@ -105,6 +105,10 @@ pub struct CellMd<const D: usize> {
     /// along that axis (k + 1 for k ∈ {−1, 0, 1}, in bits 2·axis of an image code).
     /// Lookups instead of wrap arithmetic.
     axis_cells: [Vec<(u32, u8)>; D],
+    /// For a cell away from every boundary: its neighbours' index offsets, all in the home
+    /// image; the whole neighbourhood, and per axis the layers at offset −1 and +1.
+    near_offsets: Vec<i32>,
+    layer_offsets: [[Vec<i32>; 2]; D],
     /// Items 0..N are the particles, item N the re-binning.
     queue: Calendar,
     kind: Vec<Kind>,
@@ -194,6 +198,13 @@ impl<const D: usize> CellMd<D> {
             nc,
             width,
             axis_cells: axis_cells(nc),
+            near_offsets: neighbour_offsets(nc, None),
+            layer_offsets: std::array::from_fn(|k| {
+                [
+                    neighbour_offsets(nc, Some((k, -1))),
+                    neighbour_offsets(nc, Some((k, 1))),
+                ]
+            }),
             queue: Calendar::new(n + 1),
             kind: vec![Kind::Cross { axis: 0, up: true }; n],
             candidate: vec![NO_CANDIDATE; n],
@@ -416,6 +427,10 @@ impl<const D: usize> CellMd<D> {
         // scan reads only the `len` entries it noted.
         let mut found = [const { MaybeUninit::<u64>::uninit() }; 27];
         let mut len = 0;
+        let home: u8 = if D == 2 { 0b0101 } else { 0b01_0101 };
+        // In d = 2 the lookups are as cheap as the test (three cells a layer).
+        let interior = D == 3 && (0..D).all(|d| c[d].wrapping_sub(1) < self.nc[d] as u32 - 2);
+        let base = self.index(&c) as i32;
         let head = &self.head[..];
         let mut note = |cell: u32, code: u8| {
             debug_assert!((cell as usize) < head.len() && len < 27);
@@ -429,13 +444,24 @@ impl<const D: usize> CellMd<D> {
                 len += (first != NONE) as usize;
             }
         };
-        for &(c0, k0) in range(0) {
-            for &(c1, k1) in range(1) {
-                if D == 2 {
-                    note(c0 + c1, k0 | k1);
-                } else {
-                    for &(c2, k2) in range(2) {
-                        note(c0 + c1 + c2, k0 | k1 | k2);
+        if interior {
+            // No wraps anywhere in the neighbourhood: fixed offsets, the home image.
+            let offsets = match layer {
+                None => &self.near_offsets,
+                Some((axis, side)) => &self.layer_offsets[axis][(side > 0) as usize],
+            };
+            for &o in offsets {
+                note((base + o) as u32, home);
+            }
+        } else {
+            for &(c0, k0) in range(0) {
+                for &(c1, k1) in range(1) {
+                    if D == 2 {
+                        note(c0 + c1, k0 | k1);
+                    } else {
+                        for &(c2, k2) in range(2) {
+                            note(c0 + c1 + c2, k0 | k1 | k2);
+                        }
                     }
                 }
             }
@@ -861,6 +887,24 @@ impl<const D: usize> Near<D> {
             al: md.p.shear_rate * md.l,
         }
     }
+}
+
+/// Index offsets of the neighbour cells of a cell away from the boundaries: the whole
+/// 3^d neighbourhood (`None`) or its layer at offset `side` along `axis`.
+fn neighbour_offsets<const D: usize>(nc: [usize; D], layer: Option<(usize, i8)>) -> Vec<i32> {
+    let mut out = vec![0i32];
+    for d in 0..D {
+        let stride = nc[d + 1..].iter().product::<usize>() as i32;
+        let steps: &[i32] = match layer {
+            Some((axis, side)) if axis == d => &[side as i32],
+            _ => &[-1, 0, 1],
+        };
+        out = out
+            .iter()
+            .flat_map(|&o| steps.iter().map(move |&k| o + k * stride))
+            .collect();
+    }
+    out
 }
 
 /// The per-axis neighbour lookups of `CellMd::axis_cells`.
