@@ -241,16 +241,22 @@ fn shear_flow_reaches_grad_shear_rate_with_linear_profile_and_uniform_density() 
     let t0 = theory::steady_temperature(a, density, th.a_s_grad).unwrap();
     let n_part = 2000;
     let slabs = 8;
+    // Per trajectory: its mean temperature, and per slab the density relative to uniform and
+    // the mean peculiar V_x in thermal speeds (a linear lab profile v_x = a y makes it vanish).
+    // The slow shear modes of the sheared gas make one trajectory's slab means wander by a
+    // few hundredths of v_th, so the error bars come from the spread between trajectories.
+    let trajectories = 16;
     let mut temps = Vec::new();
-    let mut counts = vec![0u64; slabs];
-    let mut vx = vec![0.0; slabs];
-    let mut samples_total = 0;
-    for k in 0..4 {
+    let mut density_dev = vec![Vec::new(); slabs];
+    let mut velocity = vec![Vec::new(); slabs];
+    for k in 0..trajectories {
         let mut m = cells::<2>(scene(n_part, density, alpha, a, t0), (6, k));
         // 20 collisions per particle of warm-up (several relaxation times 1/ζ̄0), then sample.
         run_collisions(&mut m, 10 * n_part as u64, 20.0);
         let mut sum = 0.0;
         let samples = 200;
+        let mut counts = vec![0u64; slabs];
+        let mut vx = vec![0.0; slabs];
         for _ in 0..samples {
             let t = m.time() + 10.0;
             m.advance_to(t).unwrap();
@@ -260,40 +266,48 @@ fn shear_flow_reaches_grad_shear_rate_with_linear_profile_and_uniform_density() 
                 vx[s] += v;
             }
         }
-        samples_total += samples;
         temps.push(sum);
+        let mean_count = counts.iter().sum::<u64>() as f64 / slabs as f64;
+        for s in 0..slabs {
+            density_dev[s].push(counts[s] as f64 / mean_count - 1.0);
+            velocity[s].push(vx[s] / counts[s] as f64 / t0.sqrt());
+        }
     }
     let temperature = temps.iter().sum::<f64>() / temps.len() as f64; // T = E/N in d = 2
     let a_s = a / (density * (2.0 * temperature).sqrt());
     println!(
-        "MD USF d=2 α={alpha}: a_s = {a_s:.4} (Grad {:.4}, {:+.2}%; NS {:.4}), T per trajectory {temps:?}",
+        "MD USF d=2 α={alpha}: a_s = {a_s:.4} (Grad {:.4}, {:+.2}%; NS {:.4}), T over {trajectories} trajectories {temperature:.5}",
         th.a_s_grad,
         100.0 * (a_s / th.a_s_grad - 1.0),
         th.a_s_ns
     );
     assert!((a_s / th.a_s_grad - 1.0).abs() < 0.05);
-    // Profiles over 8 slabs: density relative to uniform, and the mean peculiar V_x in units
-    // of the thermal speed (a linear lab profile v_x = a y makes it vanish). Samples of one
-    // trajectory are correlated, so the bound is a fraction, not a multiple of Poisson noise.
-    let mean_count = counts.iter().sum::<u64>() as f64 / slabs as f64;
-    let v_th = temperature.sqrt();
-    let worst_density = counts
-        .iter()
-        .map(|&c| (c as f64 / mean_count - 1.0).abs())
-        .fold(0.0, f64::max);
-    let worst_velocity = counts
-        .iter()
-        .zip(&vx)
-        .map(|(&c, &v)| (v / c as f64 / v_th).abs())
-        .fold(0.0, f64::max);
+    // Mean and standard error over the trajectories, slab by slab: the worst slab in
+    // standard errors (8 slabs, Student's t with 15 degrees of freedom: |t| > 4.5 in any of
+    // them has probability 0.3%), and in absolute terms.
+    let mean_err = |x: &[f64]| {
+        let n = x.len() as f64;
+        let m = x.iter().sum::<f64>() / n;
+        let var = x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (n - 1.0);
+        (m, (var / n).sqrt())
+    };
+    let worst = |per_slab: &[Vec<f64>]| {
+        per_slab
+            .iter()
+            .map(|x| mean_err(x))
+            .fold((0.0f64, 0.0f64), |(t, abs), (m, e)| {
+                (t.max((m / e).abs()), abs.max(m.abs()))
+            })
+    };
+    let (density_t, density_abs) = worst(&density_dev);
+    let (velocity_t, velocity_abs) = worst(&velocity);
     println!(
-        "profiles over {slabs} slabs, {samples_total} snapshots: density within {:.2}% of uniform, mean peculiar V_x within {:.3} v_th of zero (shear across a slab: {:.2} v_th)",
-        100.0 * worst_density,
-        worst_velocity,
-        a * (n_part as f64 / density).sqrt() / slabs as f64 / v_th
+        "profiles over {slabs} slabs, {trajectories} trajectories of 200 snapshots: density within {:.2}% of uniform ({density_t:.1} standard errors), mean peculiar V_x within {velocity_abs:.4} v_th of zero ({velocity_t:.1} standard errors; the shear across a slab is {:.2} v_th)",
+        100.0 * density_abs,
+        a * (n_part as f64 / density).sqrt() / slabs as f64 / t0.sqrt()
     );
-    assert!(worst_density < 0.05);
-    assert!(worst_velocity < 0.05);
+    assert!(density_t < 4.5, "density profile not uniform");
+    assert!(velocity_t < 4.5, "velocity profile not linear");
 }
 
 #[test]
