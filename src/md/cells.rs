@@ -36,9 +36,10 @@ use std::mem::MaybeUninit;
 
 /// Mean occupancy the cell size aims at, for d = 2 and 3. Small cells mean cheap
 /// neighbourhood scans but many crossings; measured on the `usf bench md` scenes (BENCHMARKS.md):
-/// 0.3–0.8 within noise of each other in d = 2, 0.12–0.2 best in d = 3 (cells of ≈ 2σ in the
-/// dilute gas, 17 events per collision), and the dense gas is held at cells of σ anyway.
-pub const CELL_OCCUPANCY: [f64; 2] = [0.6, 0.2];
+/// in d = 2 0.8 (cells of 6.3σ in the paper's gas, 8.1 events per collision; 0.6 and 1.0 are
+/// 2–4% slower), 0.2–0.3 in d = 3 (cells of ≈ 2σ in the dilute gas, 17 events per collision),
+/// and the dense gas is held at cells of σ anyway.
+pub const CELL_OCCUPANCY: [f64; 2] = [0.8, 0.2];
 const NONE: u32 = u32::MAX;
 
 #[derive(Clone, Copy, Debug)]
