@@ -655,16 +655,18 @@ impl<const D: usize> CellMd<D> {
 
     fn collide(&mut self, i: usize, j: usize) {
         let t = self.t;
-        // The partner's image: the nearest one at contact.
-        let mut best = (f64::INFINITY, 0.0);
-        for ky in [0.0, 1.0, -1.0] {
-            let (r, _) = self.relative(i, j, t, ky);
-            let d2 = norm2(&r);
-            if d2 < best.0 {
-                best = (d2, ky);
-            }
-        }
-        let (r, g) = self.relative(i, j, t, best.1);
+        // The partner's image in y: the one within L/2 (at contact |Δy| ≤ σ ≪ L/2); x and z
+        // are then reduced to the nearest image by `relative`.
+        let y = |k: usize| self.body[k].r[1] + self.body[k].v[1] * (t - self.body[k].clock);
+        let dy = y(i) - y(j);
+        let ky = if dy > 0.5 * self.l {
+            1.0
+        } else if dy < -0.5 * self.l {
+            -1.0
+        } else {
+            0.0
+        };
+        let (r, g) = self.relative(i, j, t, ky);
         self.settle_work(t);
         self.add_sums(i, -1.0);
         self.add_sums(j, -1.0);
