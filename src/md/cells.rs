@@ -110,6 +110,10 @@ pub struct CellMd<const D: usize> {
     /// image; the whole neighbourhood, and per axis the layers at offset −1 and +1.
     near_offsets: Vec<i32>,
     layer_offsets: [[Vec<i32>; 2]; D],
+    /// For two particles in interior cells at neighbour offset number q (in `near_offsets`
+    /// order) from each other: which of the first one's neighbour cells the second shares,
+    /// and the offsets (from the first one's cell) of the second one's other neighbours.
+    joint: Vec<Joint>,
     /// Items 0..N are the particles, item N the re-binning.
     queue: Calendar,
     kind: Vec<Kind>,
@@ -200,6 +204,7 @@ impl<const D: usize> CellMd<D> {
             width,
             axis_cells: axis_cells(nc),
             near_offsets: neighbour_offsets(nc, None),
+            joint: joint_neighbourhoods(nc),
             layer_offsets: std::array::from_fn(|k| {
                 [
                     neighbour_offsets(nc, Some((k, -1))),
@@ -430,7 +435,7 @@ impl<const D: usize> CellMd<D> {
         let mut len = 0;
         let home: u8 = if D == 2 { 0b0101 } else { 0b01_0101 };
         // In d = 2 the lookups are as cheap as the test (three cells a layer).
-        let interior = D == 3 && (0..D).all(|d| c[d].wrapping_sub(1) < self.nc[d] as u32 - 2);
+        let interior = D == 3 && self.interior(&c);
         let base = self.index(&c) as i32;
         let head = &self.head[..];
         let mut note = |cell: u32, code: u8| {
@@ -485,7 +490,7 @@ impl<const D: usize> CellMd<D> {
         const UNIT: [f64; 4] = [-1.0, 0.0, 1.0, 0.0];
         // Every axis in the image 0 (k + 1 = 1 in each pair of bits): no shift.
         let home: u8 = if D == 2 { 0b0101 } else { 0b01_0101 };
-        let (t, l) = (self.t, self.l);
+        let l = self.l;
         // i seen from the image: shifted by minus the image's shift, once per cell.
         let mut ri = near.r;
         let mut vi = near.v;
@@ -501,30 +506,100 @@ impl<const D: usize> CellMd<D> {
         let mut j = first;
         while j != NONE {
             let ju = j as usize;
-            debug_assert!(ju < self.body.len());
-            // SAFETY: the cell lists link particle indices only (`link`), all below N.
-            let bj = unsafe { self.body.get_unchecked(ju) };
+            let bj = self.body_at(ju);
             j = bj.next;
-            if ju == near.i {
-                continue;
-            }
-            let dj = t - bj.clock;
-            let mut r = [0.0; D];
-            let mut g = [0.0; D];
-            for k in 0..D {
-                r[k] = ri[k] - (bj.r[k] + bj.v[k] * dj);
-                g[k] = vi[k] - bj.v[k];
-            }
-            if let Some(tau) = contact_time(&r, &g)
-                && t + tau < best.time
-            {
-                *best = Candidate {
-                    time: t + tau,
-                    j: ju as u32,
-                    sj: self.stamp[ju],
-                };
+            if ju != near.i {
+                self.consider(&ri, &vi, bj, ju, best);
             }
         }
+    }
+
+    /// A particle from a cell list.
+    #[inline(always)]
+    fn body_at(&self, j: usize) -> &Body<D> {
+        debug_assert!(j < self.body.len());
+        // SAFETY: the cell lists link particle indices only (`link`), all below N.
+        unsafe { self.body.get_unchecked(j) }
+    }
+
+    /// Lowers `best` to the contact of a particle at (ri, vi) now with particle j.
+    #[inline(always)]
+    fn consider(&self, ri: &[f64; D], vi: &[f64; D], bj: &Body<D>, j: usize, best: &mut Candidate) {
+        let t = self.t;
+        let dj = t - bj.clock;
+        let mut r = [0.0; D];
+        let mut g = [0.0; D];
+        for k in 0..D {
+            r[k] = ri[k] - (bj.r[k] + bj.v[k] * dj);
+            g[k] = vi[k] - bj.v[k];
+        }
+        if let Some(tau) = contact_time(&r, &g)
+            && t + tau < best.time
+        {
+            *best = Candidate {
+                time: t + tau,
+                j: j as u32,
+                sj: self.stamp[j],
+            };
+        }
+    }
+
+    /// Whether a cell is away from every boundary (its whole neighbourhood in the home image).
+    #[inline(always)]
+    fn interior(&self, c: &[u32; D]) -> bool {
+        (0..D).all(|d| c[d].wrapping_sub(1) < self.nc[d] as u32 - 2)
+    }
+
+    /// The full predictions of i and j, which just collided: in d = 2, one pass over the
+    /// union of their neighbourhoods when both cells are interior (they are neighbours: in
+    /// contact), so the cells they share are visited and their particles read once for both.
+    /// (In d = 3 the two passes of `predict` were faster: dense-3d lost 10% of its rate
+    /// with one pass, though it ran 5% fewer instructions.)
+    fn predict_both(&mut self, i: usize, j: usize) {
+        let (ci, cj) = (self.cell[i], self.cell[j]);
+        let step = |d: usize| cj[d] as i64 - ci[d] as i64;
+        if D == 3
+            || !(self.interior(&ci) && self.interior(&cj))
+            || (0..D).any(|d| step(d).abs() > 1)
+        {
+            self.predict(i);
+            self.predict(j);
+            return;
+        }
+        let t = self.t;
+        self.bring(i, t);
+        self.bring(j, t);
+        let q = (0..D).fold(0, |q, d| 3 * q + (step(d) + 1) as usize);
+        let joint = &self.joint[q];
+        let base = self.index(&ci) as i32;
+        let (ni, nj) = (Near::new(self, i), Near::new(self, j));
+        let (mut best_i, mut best_j) = (NO_CANDIDATE, NO_CANDIDATE);
+        for (p, &o) in self.near_offsets.iter().enumerate() {
+            let mut k = self.head[(base + o) as usize];
+            let both = joint.shared >> p & 1 != 0;
+            while k != NONE {
+                let ku = k as usize;
+                let bk = self.body_at(ku);
+                k = bk.next;
+                if ku != i {
+                    self.consider(&ni.r, &ni.v, bk, ku, &mut best_i);
+                }
+                if both && ku != j {
+                    self.consider(&nj.r, &nj.v, bk, ku, &mut best_j);
+                }
+            }
+        }
+        for &o in &joint.extra {
+            let mut k = self.head[(base + o) as usize];
+            while k != NONE {
+                let ku = k as usize;
+                let bk = self.body_at(ku);
+                k = bk.next;
+                self.consider(&nj.r, &nj.v, bk, ku, &mut best_j);
+            }
+        }
+        self.schedule(i, best_i, None);
+        self.schedule(j, best_j, None);
     }
 
     /// Schedules the earlier of `candidate` and i's next crossing.
@@ -705,8 +780,7 @@ impl<const D: usize> CellMd<D> {
         if self.collisions - self.watch.1 >= WATCH_COLLISIONS_PER_PARTICLE * n {
             self.watch_collapse();
         }
-        self.predict(i);
-        self.predict(j);
+        self.predict_both(i, j);
     }
 
     /// Compares the collision rate of the window that just ended with the Boltzmann rate
@@ -908,6 +982,41 @@ fn neighbour_offsets<const D: usize>(nc: [usize; D], layer: Option<(usize, i8)>)
             .collect();
     }
     out
+}
+
+/// See `CellMd::joint`.
+#[derive(Clone, Debug)]
+struct Joint {
+    /// Bit p: the p-th neighbour cell of the first particle neighbours the second one too.
+    shared: u32,
+    extra: Vec<i32>,
+}
+
+/// The `Joint` tables for the 3^d neighbour steps, from the offsets as vectors (as index
+/// differences, two steps along an axis of 4 cells could alias a step along another).
+fn joint_neighbourhoods<const D: usize>(nc: [usize; D]) -> Vec<Joint> {
+    let stride = |d: usize| nc[d + 1..].iter().product::<usize>() as i32;
+    let vectors: Vec<[i32; D]> = (0..3usize.pow(D as u32))
+        .map(|k| std::array::from_fn(|d| (k / 3usize.pow((D - 1 - d) as u32) % 3) as i32 - 1))
+        .collect();
+    let linear = |v: &[i32; D]| (0..D).map(|d| v[d] * stride(d)).sum::<i32>();
+    let near = |a: &[i32; D], b: &[i32; D]| (0..D).all(|d| (a[d] - b[d]).abs() <= 1);
+    vectors
+        .iter()
+        .map(|step| Joint {
+            shared: vectors
+                .iter()
+                .enumerate()
+                .filter(|(_, o)| near(o, step))
+                .fold(0, |m, (p, _)| m | 1 << p),
+            extra: vectors
+                .iter()
+                .map(|o| std::array::from_fn(|d| step[d] + o[d]))
+                .filter(|o: &[i32; D]| !near(o, &[0; D]))
+                .map(|o| linear(&o))
+                .collect(),
+        })
+        .collect()
 }
 
 /// The per-axis neighbour lookups of `CellMd::axis_cells`.
