@@ -112,7 +112,8 @@ pub struct CellMd<const D: usize> {
     layer_offsets: [[Vec<i32>; 2]; D],
     /// For two particles in interior cells at neighbour offset number q (in `near_offsets`
     /// order) from each other: which of the first one's neighbour cells the second shares,
-    /// and the offsets (from the first one's cell) of the second one's other neighbours.
+    /// and the offsets (from the first one's cell) of the second one's other neighbours
+    /// (used in d = 2, see `predict_both`).
     joint: Vec<Joint>,
     /// Items 0..N are the particles, item N the re-binning.
     queue: Calendar,
@@ -433,7 +434,7 @@ impl<const D: usize> CellMd<D> {
         // scan reads only the `len` entries it noted.
         let mut found = [const { MaybeUninit::<u64>::uninit() }; 27];
         let mut len = 0;
-        let home: u8 = if D == 2 { 0b0101 } else { 0b01_0101 };
+        let home = home_code::<D>();
         // In d = 2 the lookups are as cheap as the test (three cells a layer).
         let interior = D == 3 && self.interior(&c);
         let base = self.index(&c) as i32;
@@ -488,13 +489,11 @@ impl<const D: usize> CellMd<D> {
     #[inline(always)]
     fn scan_cell(&self, near: &Near<D>, first: u32, code: u8, best: &mut Candidate) {
         const UNIT: [f64; 4] = [-1.0, 0.0, 1.0, 0.0];
-        // Every axis in the image 0 (k + 1 = 1 in each pair of bits): no shift.
-        let home: u8 = if D == 2 { 0b0101 } else { 0b01_0101 };
         let l = self.l;
         // i seen from the image: shifted by minus the image's shift, once per cell.
         let mut ri = near.r;
         let mut vi = near.v;
-        if code != home {
+        if code != home_code::<D>() {
             let (kx, ky) = (UNIT[(code & 3) as usize], UNIT[((code >> 2) & 3) as usize]);
             ri[0] -= kx * l + ky * near.sl;
             ri[1] -= ky * l;
@@ -553,8 +552,8 @@ impl<const D: usize> CellMd<D> {
     /// The full predictions of i and j, which just collided: in d = 2, one pass over the
     /// union of their neighbourhoods when both cells are interior (they are neighbours: in
     /// contact), so the cells they share are visited and their particles read once for both.
-    /// (In d = 3 the two passes of `predict` were faster: dense-3d lost 10% of its rate
-    /// with one pass, though it ran 5% fewer instructions.)
+    /// (In d = 3 the two passes of `predict` are faster: dense-3d lost 10–14% of its rate
+    /// with one pass, though it ran 2–5% fewer instructions.)
     fn predict_both(&mut self, i: usize, j: usize) {
         let (ci, cj) = (self.cell[i], self.cell[j]);
         let step = |d: usize| cj[d] as i64 - ci[d] as i64;
@@ -943,6 +942,12 @@ impl<const D: usize> CellMd<D> {
     }
 }
 
+/// The image code of a cell in the home image along every axis (k + 1 = 1 in each pair of
+/// bits): no shift.
+const fn home_code<const D: usize>() -> u8 {
+    if D == 2 { 0b0101 } else { 0b01_0101 }
+}
+
 /// What a scan needs of the scanning particle, read once.
 struct Near<const D: usize> {
     i: usize,
@@ -966,22 +971,29 @@ impl<const D: usize> Near<D> {
     }
 }
 
+/// The 3^d neighbour steps as vectors, the first axis slowest: the order of every table
+/// indexed by neighbour number (`near_offsets`, `Joint::shared`).
+fn neighbour_steps<const D: usize>() -> Vec<[i32; D]> {
+    (0..3usize.pow(D as u32))
+        .map(|k| std::array::from_fn(|d| (k / 3usize.pow((D - 1 - d) as u32) % 3) as i32 - 1))
+        .collect()
+}
+
+/// A step as a difference of cell indices (valid between cells away from the boundaries).
+fn linear_offset<const D: usize>(nc: [usize; D], step: &[i32; D]) -> i32 {
+    (0..D)
+        .map(|d| step[d] * nc[d + 1..].iter().product::<usize>() as i32)
+        .sum()
+}
+
 /// Index offsets of the neighbour cells of a cell away from the boundaries: the whole
 /// 3^d neighbourhood (`None`) or its layer at offset `side` along `axis`.
 fn neighbour_offsets<const D: usize>(nc: [usize; D], layer: Option<(usize, i8)>) -> Vec<i32> {
-    let mut out = vec![0i32];
-    for d in 0..D {
-        let stride = nc[d + 1..].iter().product::<usize>() as i32;
-        let steps: &[i32] = match layer {
-            Some((axis, side)) if axis == d => &[side as i32],
-            _ => &[-1, 0, 1],
-        };
-        out = out
-            .iter()
-            .flat_map(|&o| steps.iter().map(move |&k| o + k * stride))
-            .collect();
-    }
-    out
+    neighbour_steps::<D>()
+        .iter()
+        .filter(|o| layer.is_none_or(|(axis, side)| o[axis] == side as i32))
+        .map(|o| linear_offset(nc, o))
+        .collect()
 }
 
 /// See `CellMd::joint`.
@@ -992,28 +1004,24 @@ struct Joint {
     extra: Vec<i32>,
 }
 
-/// The `Joint` tables for the 3^d neighbour steps, from the offsets as vectors (as index
-/// differences, two steps along an axis of 4 cells could alias a step along another).
+/// The `Joint` tables for the 3^d neighbour steps, worked out on the steps as vectors (as
+/// index differences, two steps along an axis of 4 cells could alias a step along another).
 fn joint_neighbourhoods<const D: usize>(nc: [usize; D]) -> Vec<Joint> {
-    let stride = |d: usize| nc[d + 1..].iter().product::<usize>() as i32;
-    let vectors: Vec<[i32; D]> = (0..3usize.pow(D as u32))
-        .map(|k| std::array::from_fn(|d| (k / 3usize.pow((D - 1 - d) as u32) % 3) as i32 - 1))
-        .collect();
-    let linear = |v: &[i32; D]| (0..D).map(|d| v[d] * stride(d)).sum::<i32>();
+    let steps = neighbour_steps::<D>();
     let near = |a: &[i32; D], b: &[i32; D]| (0..D).all(|d| (a[d] - b[d]).abs() <= 1);
-    vectors
+    steps
         .iter()
         .map(|step| Joint {
-            shared: vectors
+            shared: steps
                 .iter()
                 .enumerate()
                 .filter(|(_, o)| near(o, step))
                 .fold(0, |m, (p, _)| m | 1 << p),
-            extra: vectors
+            extra: steps
                 .iter()
                 .map(|o| std::array::from_fn(|d| step[d] + o[d]))
                 .filter(|o: &[i32; D]| !near(o, &[0; D]))
-                .map(|o| linear(&o))
+                .map(|o| linear_offset(nc, &o))
                 .collect(),
         })
         .collect()
