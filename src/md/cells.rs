@@ -479,9 +479,30 @@ impl<const D: usize> CellMd<D> {
             // SAFETY: entries 0..len were written by `note` (each write precedes the
             // increment that takes it in).
             let packed = unsafe { entry.assume_init() };
-            self.scan_cell(&near, (packed >> 8) as u32, packed as u8, &mut best);
+            let first = (packed >> 8) as u32;
+            if interior {
+                // Every cell in the home image: no shift to look at.
+                self.walk(near.i, &near.r, &near.v, first, &mut best);
+            } else {
+                self.scan_cell(&near, first, packed as u8, &mut best);
+            }
         }
         best
+    }
+
+    /// Lowers `best` to the earliest contact of a particle at (ri, vi) now (particle `skip`
+    /// itself, if it is in the list) with the particles of a cell list from `first` on.
+    #[inline(always)]
+    fn walk(&self, skip: usize, ri: &[f64; D], vi: &[f64; D], first: u32, best: &mut Candidate) {
+        let mut j = first;
+        while j != NONE {
+            let ju = j as usize;
+            let bj = self.body_at(ju);
+            j = bj.next;
+            if ju != skip {
+                self.consider(ri, vi, bj, ju, best);
+            }
+        }
     }
 
     /// Lowers `best` to i's earliest collision with the particles of one cell (from
@@ -502,15 +523,7 @@ impl<const D: usize> CellMd<D> {
                 ri[2] -= UNIT[((code >> 4) & 3) as usize] * l;
             }
         }
-        let mut j = first;
-        while j != NONE {
-            let ju = j as usize;
-            let bj = self.body_at(ju);
-            j = bj.next;
-            if ju != near.i {
-                self.consider(&ri, &vi, bj, ju, best);
-            }
-        }
+        self.walk(near.i, &ri, &vi, first, best);
     }
 
     /// A particle from a cell list.
