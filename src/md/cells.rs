@@ -27,7 +27,7 @@
 //! moved to each re-binning, so that a(t − t0) ≤ 1 and nothing cancels in 10⁹-collision runs.
 
 use super::calendar::Calendar;
-use super::contact::{contact_time, impact, norm2, restitution};
+use super::contact::{TcModel, contact_time, impact, norm2};
 use super::reference::MdParams;
 use super::setup::initial_state;
 use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward};
@@ -128,10 +128,8 @@ pub struct CellMd<const D: usize> {
     rebins: u64,
     overlaps: u64,
     dissipated: f64,
-    /// Time of each particle's last collision (TC model).
-    last_collision: Vec<f64>,
-    /// Collisions made elastic by the TC model.
-    tc_elastic: u64,
+    /// The TC model's clocks and count.
+    tc: TcModel,
     /// Σ −k n⊗n over collisions (xx, yy, zz, xy, xz, yz): the collisional transfer.
     transfer: [f64; 6],
     /// −a ∫ Σ V_x v_y dt up to `work_time`: the streaming part of the shear work.
@@ -223,8 +221,7 @@ impl<const D: usize> CellMd<D> {
             rebins: 0,
             overlaps: 0,
             dissipated: 0.0,
-            last_collision: vec![f64::NEG_INFINITY; n],
-            tc_elastic: 0,
+            tc: TcModel::new(p.restitution, p.tc, n),
             transfer: [0.0; 6],
             streaming_work: 0.0,
             work_time: 0.0,
@@ -437,7 +434,6 @@ impl<const D: usize> CellMd<D> {
         let home = home_code::<D>();
         // In d = 2 the lookups are as cheap as the test (three cells a layer).
         let interior = D == 3 && self.interior(&c);
-        let base = self.index(&c) as i32;
         let head = &self.head[..];
         let mut note = |cell: u32, code: u8| {
             debug_assert!((cell as usize) < head.len() && len < 27);
@@ -453,6 +449,7 @@ impl<const D: usize> CellMd<D> {
         };
         if interior {
             // No wraps anywhere in the neighbourhood: fixed offsets, the home image.
+            let base = self.index(&c) as i32;
             let offsets = match layer {
                 None => &self.near_offsets,
                 Some((axis, side)) => &self.layer_offsets[axis][(side > 0) as usize],
@@ -757,11 +754,7 @@ impl<const D: usize> CellMd<D> {
         self.settle_work(t);
         self.add_sums(i, -1.0);
         self.add_sums(j, -1.0);
-        let (l_i, l_j) = (self.last_collision[i], self.last_collision[j]);
-        let (alpha, made_elastic) = restitution(self.p.restitution, self.p.tc, t, l_i, l_j);
-        self.tc_elastic += made_elastic as u64;
-        self.last_collision[i] = t;
-        self.last_collision[j] = t;
+        let alpha = self.tc.collide(i, j, t);
         let hit = impact(&r, &g, alpha);
         self.bring(i, t);
         self.bring(j, t);
@@ -836,7 +829,7 @@ impl<const D: usize> CellMd<D> {
             self.m = 0.0;
         }
         self.body.iter_mut().for_each(|b| b.clock -= shift);
-        self.last_collision.iter_mut().for_each(|c| *c -= shift);
+        self.tc.shift(shift);
         self.candidate.iter_mut().for_each(|c| c.time -= shift);
         self.exit
             .iter_mut()
@@ -1152,7 +1145,7 @@ impl<const D: usize> Model for CellMd<D> {
             collisional_transfer: self.transfer.map(|x| x / n),
             guards: vec![
                 ("overlaps".into(), self.overlaps),
-                ("tc_elastic".into(), self.tc_elastic),
+                ("tc_elastic".into(), self.tc.elastic()),
             ],
         }
     }

@@ -48,13 +48,44 @@ pub fn impact<const D: usize>(r: &[f64; D], g: &[f64; D], alpha: f64) -> Impact<
     }
 }
 
-/// The restitution of a collision at time t under the TC model (t_c > 0): elastic if either
-/// particle collided less than t_c before (`true` then), α otherwise.
-#[inline]
-pub fn restitution(alpha: f64, tc: f64, t: f64, last_i: f64, last_j: f64) -> (f64, bool) {
-    if tc > 0.0 && (t - last_i < tc || t - last_j < tc) {
-        (1.0, true)
-    } else {
-        (alpha, false)
+/// The TC model (t_c > 0): a collision within t_c of either particle's previous one is
+/// elastic. Keeps each particle's last collision time and counts the collisions it made
+/// elastic; with t_c = 0 every collision has the restitution α.
+#[derive(Clone, Debug)]
+pub struct TcModel {
+    alpha: f64,
+    tc: f64,
+    last: Vec<f64>,
+    elastic: u64,
+}
+
+impl TcModel {
+    pub fn new(alpha: f64, tc: f64, particles: usize) -> TcModel {
+        TcModel {
+            alpha,
+            tc,
+            last: vec![f64::NEG_INFINITY; particles],
+            elastic: 0,
+        }
+    }
+
+    /// The restitution of the collision of i and j at time t, which it records.
+    #[inline]
+    pub fn collide(&mut self, i: usize, j: usize, t: f64) -> f64 {
+        let recent = self.tc > 0.0 && (t - self.last[i] < self.tc || t - self.last[j] < self.tc);
+        self.elastic += recent as u64;
+        self.last[i] = t;
+        self.last[j] = t;
+        if recent { 1.0 } else { self.alpha }
+    }
+
+    /// Moves the time origin forward by `dt`.
+    pub fn shift(&mut self, dt: f64) {
+        self.last.iter_mut().for_each(|c| *c -= dt);
+    }
+
+    /// Collisions made elastic so far.
+    pub fn elastic(&self) -> u64 {
+        self.elastic
     }
 }

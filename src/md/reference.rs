@@ -5,7 +5,7 @@
 //! direction then contains every possible collision partner. A global rescan re-predicts
 //! everything at the horizon, or at once when a collision produces a speed above v_max.
 
-use super::contact::{contact_time, impact, norm2, restitution};
+use super::contact::{TcModel, contact_time, impact, norm2};
 use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward};
 use crate::rng::TrajectoryRng;
 use std::cmp::Ordering;
@@ -83,10 +83,8 @@ pub struct ReferenceMd<const D: usize> {
     events: u64,
     /// Energy dissipated in collisions, (1−α²)/4 (g·σ̂)² each.
     dissipated: f64,
-    /// Time of each particle's last collision (TC model).
-    last_collision: Vec<f64>,
-    /// Collisions made elastic by the TC model.
-    tc_elastic: u64,
+    /// The TC model's clocks and count.
+    tc: TcModel,
 }
 
 impl<const D: usize> ReferenceMd<D> {
@@ -111,8 +109,7 @@ impl<const D: usize> ReferenceMd<D> {
             collisions: 0,
             events: 0,
             dissipated: 0.0,
-            last_collision: vec![f64::NEG_INFINITY; n],
-            tc_elastic: 0,
+            tc: TcModel::new(p.restitution, p.tc, n),
         };
         md.recompute_sums();
         md.rescan();
@@ -281,11 +278,7 @@ impl<const D: usize> ReferenceMd<D> {
         self.add_sums(i, -1.0);
         self.add_sums(j, -1.0);
         let (r, g) = self.relative(i, j, t, image);
-        let (l_i, l_j) = (self.last_collision[i], self.last_collision[j]);
-        let (alpha, made_elastic) = restitution(self.p.restitution, self.p.tc, t, l_i, l_j);
-        self.tc_elastic += made_elastic as u64;
-        self.last_collision[i] = t;
-        self.last_collision[j] = t;
+        let alpha = self.tc.collide(i, j, t);
         let hit = impact(&r, &g, alpha);
         self.bring(i, t);
         self.bring(j, t);
@@ -424,7 +417,7 @@ impl<const D: usize> Model for ReferenceMd<D> {
             events: self.events,
             pressure_over_density: self.kinetic_stress(),
             collisional_transfer: [0.0; 6],
-            guards: vec![("tc_elastic".into(), self.tc_elastic)],
+            guards: vec![("tc_elastic".into(), self.tc.elastic())],
         }
     }
 }
