@@ -256,12 +256,13 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
     })
 }
 
-/// FNV-1a over the canonical JSON of (seed, scenes): names a run's physics, so partials
-/// of different configurations are never merged.
+/// FNV-1a over the postcard bytes of (seed, scenes): names a run's physics, so partials
+/// of different configurations are never merged. Binary, so that two scenes whose floats
+/// differ in the last bit hash apart and a scene read back from a partial hashes the same.
 pub fn config_hash(seed: u64, scenes: &[Scene]) -> u64 {
-    let text = serde_json::to_string(&(seed, scenes)).expect("scenes serialize");
-    text.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    let bytes = postcard::to_stdvec(&(seed, scenes)).expect("scenes serialize");
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3)
     })
 }
 
@@ -330,5 +331,9 @@ mod tests {
         let h = config_hash(1, &s);
         assert_eq!(h, config_hash(1, &s));
         assert_ne!(h, config_hash(2, &s));
+        // One unit in the last place of one float is another physics.
+        let mut t = s.clone();
+        t[0].shear_rate = f64::from_bits(t[0].shear_rate.to_bits() + 1);
+        assert_ne!(h, config_hash(1, &t));
     }
 }

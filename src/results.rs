@@ -430,7 +430,12 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             (Some(corr), Some(hist))
         }
         Err(why) => {
-            flags.push(format!("no_estimates: {why}"));
+            let cause = rec
+                .failed
+                .values()
+                .find_map(|e| e.error.as_deref())
+                .map_or(String::new(), |e| format!(" (first failure: {e})"));
+            flags.push(format!("scene_failed: no_estimates: {why}{cause}"));
             for k in [
                 "N_eps2",
                 "decay_rate",
@@ -443,6 +448,7 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             (None, None)
         }
     };
+    obj.insert("failed".into(), json!(corr.is_none()));
     obj.insert("flags".into(), json!(flags));
     obj.insert("failures".into(), json!(failures));
     SceneResult {

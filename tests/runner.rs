@@ -1,8 +1,11 @@
 //! The ensemble runner end to end, through the `usf` binary: coordinator, worker processes,
 //! iceoryx2 transport, aggregator, results. The Langevin model is the known answer.
 
+mod common;
+
+use common::scratch;
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 use std::time::Duration;
 
@@ -10,14 +13,6 @@ const K: f64 = 3.0;
 
 fn usf() -> Command {
     Command::new(env!("CARGO_BIN_EXE_usf"))
-}
-
-/// A fresh scratch directory per test.
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("usf-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
 }
 
 fn run(config: &Path, out: &Path, workers: usize) -> Output {

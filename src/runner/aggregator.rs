@@ -42,6 +42,12 @@ pub enum Accepted {
         trajectory: u64,
         failed: bool,
     },
+    /// The record contradicts what its trajectory must be (wrong sampling grid, a gap, a
+    /// non-finite sample, a short count). What arrived of the trajectory is discarded; the
+    /// coordinator stops its worker and treats the trajectory as one whose worker died.
+    Rejected {
+        reason: String,
+    },
 }
 
 /// Transport figures, for timing.json.
@@ -129,40 +135,30 @@ impl Aggregator {
             collisions: 0,
         });
         if open.worker != b.worker || b.sequence != open.next_sequence {
-            bail!(
-                "{} trajectory {}: record {} from worker {} where record {} from worker {} was due (lost or duplicated data)",
-                s.scene.label(),
-                b.trajectory,
-                b.sequence,
-                b.worker,
-                open.next_sequence,
-                open.worker
+            let reason = format!(
+                "record {} from worker {} where record {} from worker {} was due (lost or duplicated data)",
+                b.sequence, b.worker, open.next_sequence, open.worker
             );
+            return Ok(s.reject(b.trajectory, reason));
         }
         open.next_sequence += 1;
         self.traffic.blocks += 1;
         self.traffic.bytes += std::mem::size_of::<Block>() as u64;
         match b.kind {
             KIND_SAMPLES => {
-                if b.first_sample != open.next_sample || b.interval != s.interval {
-                    bail!(
-                        "{} trajectory {}: block starts at sample {} (expected {}) with interval {} (expected {})",
-                        s.scene.label(),
-                        b.trajectory,
-                        b.first_sample,
-                        open.next_sample,
-                        b.interval,
-                        s.interval
+                if b.first_sample != open.next_sample
+                    || b.interval.to_bits() != s.interval.to_bits()
+                {
+                    let reason = format!(
+                        "block starts at sample {} (expected {}) with interval {:e} (expected {:e})",
+                        b.first_sample, open.next_sample, b.interval, s.interval
                     );
+                    return Ok(s.reject(b.trajectory, reason));
+                }
+                if let Some(e) = b.samples().find(|e| !e.is_finite()) {
+                    return Ok(s.reject(b.trajectory, format!("non-finite energy sample {e}")));
                 }
                 for e in b.samples() {
-                    if !e.is_finite() {
-                        bail!(
-                            "{} trajectory {}: non-finite energy sample {e}",
-                            s.scene.label(),
-                            b.trajectory
-                        );
-                    }
                     open.stats.push(e);
                     open.histogram.push(e);
                 }
@@ -181,13 +177,11 @@ impl Aggregator {
                 }
                 let failed = end.error.is_some();
                 if !failed && end.samples != open.next_sample {
-                    bail!(
-                        "{} trajectory {}: {} samples announced, {} received",
-                        s.scene.label(),
-                        b.trajectory,
-                        end.samples,
-                        open.next_sample
+                    let reason = format!(
+                        "{} samples announced, {} received",
+                        end.samples, open.next_sample
                     );
+                    return Ok(s.reject(b.trajectory, reason));
                 }
                 if failed {
                     s.record.failed.insert(b.trajectory, end);
@@ -209,6 +203,26 @@ impl Aggregator {
                 })
             }
             other => bail!("unknown record kind {other} from worker {}", b.worker),
+        }
+    }
+
+    /// Records trajectory `trajectory` of `scene` as failed without an end record of its own
+    /// (its worker died too often, or kept sending what could not be accepted).
+    pub fn fail(&mut self, scene: u32, trajectory: u64, reason: String) {
+        if let Some(s) = self.scenes.get_mut(scene as usize) {
+            s.open.remove(&trajectory);
+            s.record.failed.insert(
+                trajectory,
+                TrajectoryEnd {
+                    scene,
+                    trajectory,
+                    error: Some(format!(
+                        "{}: trajectory {trajectory}: {reason}",
+                        s.scene.label()
+                    )),
+                    ..TrajectoryEnd::default()
+                },
+            );
         }
     }
 
@@ -254,6 +268,15 @@ impl Aggregator {
     }
 }
 
+impl SceneState {
+    fn reject(&mut self, trajectory: u64, reason: String) -> Accepted {
+        self.open.remove(&trajectory);
+        Accepted::Rejected {
+            reason: format!("{} trajectory {trajectory}: {reason}", self.scene.label()),
+        }
+    }
+}
+
 /// One scene's line in a snapshot.
 #[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct SceneProgress {
@@ -268,4 +291,56 @@ pub struct SceneProgress {
     pub collisions: u64,
     #[serde(rename = "N_eps2")]
     pub n_eps2: Option<Estimate>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::RunConfig;
+
+    fn scenes() -> Vec<Scene> {
+        RunConfig::from_toml(
+            "name = \"t\"\nseed = 1\n[[scene]]\nmodel = \"langevin\"\nalpha = 0.75",
+        )
+        .unwrap()
+        .scenes()
+        .unwrap()
+    }
+
+    fn block(scene: &Scene, interval: f64) -> Block {
+        let mut b = Block::EMPTY;
+        b.kind = KIND_SAMPLES;
+        b.interval = interval;
+        b.push(scene.energy_reference());
+        b
+    }
+
+    /// A record that contradicts its trajectory rejects that trajectory, not the run; the
+    /// interval is compared bit for bit (one ULP off is another sampling grid).
+    #[test]
+    fn a_wrong_interval_rejects_the_trajectory_only() {
+        let s = scenes();
+        let mut agg = Aggregator::new(&s);
+        let good = s[0].plan().interval;
+        let off = f64::from_bits(good.to_bits() - 1);
+        let got = agg.accept(&block(&s[0], off), Some((0, 0))).unwrap();
+        let Accepted::Rejected { reason } = got else {
+            panic!("accepted a block one ULP off: {got:?}");
+        };
+        assert!(reason.contains("interval"), "{reason}");
+        // The trajectory starts afresh from its rerun, and the scene is unharmed.
+        assert_eq!(
+            agg.accept(&block(&s[0], good), Some((0, 0))).unwrap(),
+            Accepted::Samples
+        );
+        agg.fail(0, 1, "gave up".into());
+        let p = agg.into_partial("t", 1, 0);
+        assert!(
+            p.records[0].failed[&1]
+                .error
+                .as_ref()
+                .unwrap()
+                .contains("gave up")
+        );
+    }
 }

@@ -54,9 +54,11 @@ struct Slot {
     job: Option<Job>,
     ack: Option<SignalNotifier>,
     alive: bool,
+    /// Why the coordinator stopped this worker, if it did.
+    trouble: Option<String>,
 }
 
-fn spawn(exe: &Path, run: &str, index: u32, setup: &str) -> Result<Slot> {
+fn spawn(exe: &Path, run: &str, index: u32, setup: &[u8]) -> Result<Slot> {
     let mut child = Command::new(exe)
         .args(["worker", "--run", run, "--index", &index.to_string()])
         .stdin(Stdio::piped())
@@ -65,7 +67,9 @@ fn spawn(exe: &Path, run: &str, index: u32, setup: &str) -> Result<Slot> {
         .spawn()
         .with_context(|| format!("cannot start worker {}", exe.display()))?;
     let mut stdin = child.stdin.take().expect("piped");
-    writeln!(stdin, "{setup}").context("cannot hand the setup to a worker")?;
+    stdin
+        .write_all(setup)
+        .context("cannot hand the setup to a worker")?;
     Ok(Slot {
         index,
         child,
@@ -73,6 +77,7 @@ fn spawn(exe: &Path, run: &str, index: u32, setup: &str) -> Result<Slot> {
         job: None,
         ack: None,
         alive: true,
+        trouble: None,
     })
 }
 
@@ -80,11 +85,10 @@ fn spawn(exe: &Path, run: &str, index: u32, setup: &str) -> Result<Slot> {
 fn assign(slot: &mut Slot, queue: &mut VecDeque<Job>) {
     match queue.pop_front() {
         Some(job) => {
-            let line = serde_json::to_string(&job).expect("job serializes");
             // A broken pipe means the worker is dead: its exit is noticed and the job
             // requeued from `slot.job`.
             if let Some(s) = slot.stdin.as_mut() {
-                let _ = writeln!(s, "{line}").and_then(|_| s.flush());
+                let _ = super::write_frame(s, &job);
             }
             slot.job = Some(job);
         }
@@ -135,7 +139,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         pid: std::process::id(),
         results: out_dir.display().to_string(),
     })?;
-    let setup = serde_json::to_string(&Setup {
+    let setup = super::encode_frame(&Setup {
         seed: cfg.seed,
         scenes: scenes.clone(),
     })?;
@@ -157,52 +161,76 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         loop {
             while let Some(sample) = receiver.try_receive()? {
                 let b: &Block = sample.payload();
-                let slot = slots.iter_mut().find(|s| s.index == b.worker && s.alive);
-                let expected = slot
-                    .as_ref()
-                    .and_then(|s| s.job)
-                    .map(|j| (j.scene, j.trajectory));
-                if let Accepted::End { .. } = agg.accept(b, expected)? {
-                    let slot = slot.expect("accepted records have a live sender");
-                    acknowledge(&bus, slot)?;
-                    slot.job = None;
-                    finished += 1;
-                    assign(slot, &mut queue);
+                let Some(slot) = slots.iter_mut().find(|s| s.index == b.worker) else {
+                    bail!(
+                        "a record from worker {}, which this run never started",
+                        b.worker
+                    );
+                };
+                // Records still queued from a worker that died or was stopped: its
+                // trajectory was discarded and is being rerun.
+                if !slot.alive || slot.trouble.is_some() {
+                    continue;
                 }
-            }
-            let mut respawn = 0;
-            for slot in slots.iter_mut().filter(|s| s.alive) {
-                if let Some(status) = slot.child.try_wait()? {
-                    slot.alive = false;
-                    if let Some(job) = slot.job.take() {
-                        // Whatever it sent is in (the stream was drained above); start
-                        // its trajectory afresh from the seed.
-                        agg.discard(job.scene, job.trajectory);
-                        let n = attempts.entry(job).or_insert(1);
-                        *n += 1;
-                        if *n > MAX_ATTEMPTS {
-                            bail!(
-                                "worker {} died ({status}) running {} trajectory {}, for the {}th time: giving up",
-                                slot.index,
-                                scenes[job.scene as usize].label(),
-                                job.trajectory,
-                                MAX_ATTEMPTS
-                            );
-                        }
-                        eprintln!(
-                            "usf: worker {} died ({status}) running {} trajectory {}; rerunning it",
-                            slot.index,
-                            scenes[job.scene as usize].label(),
-                            job.trajectory
-                        );
-                        queue.push_front(job);
-                        respawn += 1;
-                    } else if !status.success() {
-                        eprintln!("usf: worker {} exited with {status}", slot.index);
+                let expected = slot.job.map(|j| (j.scene, j.trajectory));
+                match agg.accept(b, expected)? {
+                    Accepted::Samples => {}
+                    Accepted::End { .. } => {
+                        acknowledge(&bus, slot)?;
+                        slot.job = None;
+                        finished += 1;
+                        assign(slot, &mut queue);
+                    }
+                    Accepted::Rejected { reason } => {
+                        // Its stream can no longer be trusted: stop it; the exit below
+                        // treats its trajectory like that of a worker that died.
+                        let _ = slot.child.kill();
+                        slot.stdin = None;
+                        slot.trouble = Some(reason);
                     }
                 }
             }
-            for _ in 0..respawn {
+            for slot in slots.iter_mut().filter(|s| s.alive) {
+                let Some(status) = slot.child.try_wait()? else {
+                    continue;
+                };
+                slot.alive = false;
+                let Some(job) = slot.job.take() else {
+                    if !status.success() {
+                        eprintln!("usf: worker {} exited with {status}", slot.index);
+                    }
+                    continue;
+                };
+                // Whatever it sent is in (the stream was drained above); start its
+                // trajectory afresh from the seed, or give up on that trajectory alone.
+                agg.discard(job.scene, job.trajectory);
+                let label = scenes[job.scene as usize].label();
+                let why = slot
+                    .trouble
+                    .take()
+                    .unwrap_or_else(|| format!("its worker died ({status})"));
+                let n = attempts.entry(job).or_insert(1);
+                *n += 1;
+                if *n > MAX_ATTEMPTS {
+                    eprintln!(
+                        "usf: {label} trajectory {}: {why}, for the {MAX_ATTEMPTS}th time: recorded as failed",
+                        job.trajectory
+                    );
+                    agg.fail(
+                        job.scene,
+                        job.trajectory,
+                        format!("not completed in {MAX_ATTEMPTS} attempts; the last: {why}"),
+                    );
+                    finished += 1;
+                } else {
+                    eprintln!(
+                        "usf: {label} trajectory {}: {why}; rerunning it",
+                        job.trajectory
+                    );
+                    queue.push_front(job);
+                }
+            }
+            while !queue.is_empty() && slots.iter().filter(|s| s.alive).count() < workers {
                 let mut slot = spawn(&exe, &run_id, next_index, &setup)?;
                 next_index += 1;
                 assign(&mut slot, &mut queue);
@@ -286,6 +314,22 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         serde_json::to_string_pretty(&timing)? + "\n",
     )?;
     print_table(&out_dir, &scene_results);
+    let failed: Vec<String> = partial
+        .scenes
+        .iter()
+        .zip(&scene_results)
+        .filter(|(_, r)| r.summary["failed"] == true)
+        .map(|(s, _)| s.label())
+        .collect();
+    if !failed.is_empty() {
+        bail!(
+            "{} of {} scenes failed ({}): see `failures` and `flags` in {}; the other scenes' results are complete",
+            failed.len(),
+            scene_results.len(),
+            failed.join(", "),
+            out_dir.join("summary.json").display()
+        );
+    }
     Ok(())
 }
 

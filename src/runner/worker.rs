@@ -1,5 +1,5 @@
-//! A worker process: reads its setup and then (scene, trajectory) jobs, one JSON line each,
-//! from stdin; runs each trajectory; streams its samples in shared-memory blocks; ends each
+//! A worker process: reads its setup and then (scene, trajectory) jobs, one postcard frame
+//! each, from stdin; runs each trajectory; streams its samples in shared-memory blocks; ends each
 //! trajectory with an end record and waits for the aggregator's acknowledgement before it
 //! takes the next job (or exits), so that nothing it sent can be lost at shutdown.
 
@@ -11,7 +11,6 @@ use crate::trajectory::{self, SampleSink};
 use anyhow::{Context, Result, bail};
 use iceoryx2::prelude::ipc;
 use iceoryx2::sample_mut::SampleMut;
-use std::io::BufRead;
 use std::time::{Duration, Instant};
 
 /// A block is sent when full or when it has waited this long (live progress).
@@ -124,13 +123,11 @@ pub fn main(run: &str, worker: u32) -> Result<()> {
     // Listen for acknowledgements before sending anything that needs one.
     let acks = bus.signal_listener(&super::ack_service(worker))?;
     let stream = bus.stream_sender::<Block>(super::SAMPLES)?;
-    let mut lines = std::io::stdin().lock().lines();
-    let setup: Setup = match lines.next() {
-        Some(line) => serde_json::from_str(&line?).context("bad setup line")?,
-        None => return Ok(()),
+    let mut input = std::io::stdin().lock();
+    let Some(setup) = super::read_frame::<Setup>(&mut input).context("bad setup frame")? else {
+        return Ok(());
     };
-    for line in lines {
-        let job: Job = serde_json::from_str(&line?).context("bad job line")?;
+    while let Some(job) = super::read_frame::<Job>(&mut input).context("bad job frame")? {
         let scene = setup
             .scenes
             .get(job.scene as usize)

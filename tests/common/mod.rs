@@ -3,6 +3,7 @@
 use std::process::Command;
 
 /// Runs `usf ARGS…`: (exit code, stdout, stderr).
+#[allow(dead_code)] // not every test binary that shares this module uses it
 pub fn usf(args: &[&str]) -> (i32, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_usf"))
         .args(args)
@@ -13,4 +14,13 @@ pub fn usf(args: &[&str]) -> (i32, String, String) {
         String::from_utf8(out.stdout).unwrap(),
         String::from_utf8(out.stderr).unwrap(),
     )
+}
+
+/// A fresh scratch directory per test process and name.
+#[allow(dead_code)] // not every test binary that shares this module uses it
+pub fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("usf-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
 }
