@@ -154,6 +154,15 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
         bail!("particles must be at least 2, got {particles}");
     }
     let density = positive("density", spec.density.unwrap_or(PAPER_DENSITY))?;
+    // MD collides χ times more often than the dilute gas of the same density (Enskog), which
+    // lowers its steady temperature by χ² at a given shear: the predicted temperature (that
+    // sets the sampling grid) is the dilute one at density χ n. At n = 0.02 (d = 2) that is
+    // −4.8%, most of MD's offset from Grad's dilute prediction. DSMC is the dilute gas.
+    let collision_density = if model == ModelKind::Md {
+        density * theory::contact_value(dim, density)
+    } else {
+        density
+    };
     let (shear_rate, reference_temperature) = match (spec.shear_rate, spec.steady_temperature) {
         (Some(_), Some(_)) => bail!("give shear_rate or steady_temperature, not both"),
         (_, Some(t)) => {
@@ -162,7 +171,7 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
                 bail!("an elastic gas has no steady sheared state: steady_temperature needs α < 1");
             }
             (
-                crate::scene::Scene::shear_for_temperature(dim, alpha, density, t),
+                crate::scene::Scene::shear_for_temperature(dim, alpha, collision_density, t),
                 t,
             )
         }
@@ -181,7 +190,7 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
                 );
             }
             let t = if a > 0.0 {
-                theory::steady_temperature(a, density, prediction.a_s_grad)?
+                theory::steady_temperature(a, collision_density, prediction.a_s_grad)?
             } else {
                 spec.initial_temperature.unwrap_or(1.0)
             };

@@ -227,6 +227,23 @@ pub fn reduced_shear_rate(alpha: f64, d: Dim, eta_bar: f64) -> f64 {
     (d.f() * cooling_rate_bar(alpha, d) / (4.0 * eta_bar)).sqrt()
 }
 
+/// The contact value χ of the pair correlation of hard disks (Henderson,
+/// (1 − 7φ/16)/(1 − φ)²) or spheres (Carnahan–Starling, (1 − φ/2)/(1 − φ)³) at number
+/// density `density` (σ = 1): the Enskog factor by which a dense gas collides more often
+/// than a Boltzmann one. At the paper's n = 0.02 in d = 2, χ = 1.025.
+pub fn contact_value(d: Dim, density: f64) -> f64 {
+    match d {
+        Dim::Two => {
+            let phi = PI / 4.0 * density;
+            (1.0 - 7.0 * phi / 16.0) / (1.0 - phi).powi(2)
+        }
+        Dim::Three => {
+            let phi = PI / 6.0 * density;
+            (1.0 - phi / 2.0) / (1.0 - phi).powi(3)
+        }
+    }
+}
+
 /// Steady granular temperature of a scene given in the paper's units (T(0) = 1, σ = m = 1):
 /// a_s = aλ/v0 with v0 = (2T)^{1/2}, so T = (aλ/a_s)²/2, λ = 1/(n σ^{d−1}).
 pub fn steady_temperature(
@@ -453,6 +470,8 @@ mod tests {
     fn steady_temperature_of_paper_scene() {
         // a = 6.32e-3, n = 0.02, α = 0.9: a_s (Grad) = 0.817852 → T = (a λ / a_s)²/2.
         let p = Prediction::new(0.9, Dim::Two).unwrap();
+        assert!((contact_value(Dim::Two, 0.02) - 1.025_07).abs() < 1e-5);
+        assert!((contact_value(Dim::Three, 0.0) - 1.0).abs() < 1e-15);
         let t = steady_temperature(6.32e-3, 0.02, p.a_s_grad).unwrap();
         let v0 = (2.0 * t).sqrt();
         assert!((6.32e-3 * 50.0 / v0 - p.a_s_grad).abs() < 1e-14);
