@@ -8,7 +8,7 @@
 //! - CSV files of C*(s) and of the energy distribution per scene.
 
 use crate::scene::{ModelKind, Scene};
-use crate::stats::{DecayFit, Ensemble, Estimate, SeriesStats, WindowRule, fit_decay};
+use crate::stats::{Ensemble, Estimate, ExpectedRates, SeriesStats, WindowRule, fit_decay};
 use crate::trajectory::TrajectoryEnd;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
@@ -169,6 +169,68 @@ impl Partial {
     }
 }
 
+/// Statistics of one trajectory as they are built sample by sample: the aggregator's view
+/// of a trajectory in flight, and the whole of it for an in-process run.
+pub struct TrajectoryAccumulator {
+    stats: crate::stats::BlockedSeries,
+    histogram: Histogram,
+}
+
+impl TrajectoryAccumulator {
+    pub fn new(scene: &Scene) -> TrajectoryAccumulator {
+        let (blocks, len) = scene.batches();
+        TrajectoryAccumulator {
+            stats: crate::stats::BlockedSeries::new(
+                scene.energy_reference(),
+                scene.lags,
+                blocks,
+                len,
+            ),
+            histogram: Histogram::new(scene.energy_reference(), scene.particles),
+        }
+    }
+
+    pub fn push(&mut self, energy: f64) {
+        self.stats.push(energy);
+        self.histogram.push(energy);
+    }
+
+    pub fn finish(self, end: TrajectoryEnd) -> TrajectoryRecord {
+        TrajectoryRecord {
+            units: self.stats.finish(),
+            histogram: self.histogram,
+            end,
+        }
+    }
+}
+
+impl crate::trajectory::SampleSink for TrajectoryAccumulator {
+    fn push(&mut self, energy: f64, _collisions: u64) -> Result<()> {
+        TrajectoryAccumulator::push(self, energy);
+        Ok(())
+    }
+}
+
+/// Trajectories `range` of `scene` run in this process, one after the other: the same
+/// records the ensemble runner collects (tests, estimator studies).
+pub fn run_in_process(
+    scene: &Scene,
+    master_seed: u64,
+    range: std::ops::Range<u64>,
+) -> Result<SceneRecord> {
+    let mut rec = SceneRecord::default();
+    for k in range {
+        let mut acc = TrajectoryAccumulator::new(scene);
+        let end = crate::trajectory::run(scene, master_seed, k, &mut acc)?;
+        if end.error.is_some() {
+            rec.failed.insert(k, end);
+        } else {
+            rec.done.insert(k, acc.finish(end));
+        }
+    }
+    Ok(rec)
+}
+
 /// Value and jackknife error of f(column means) over rows (trajectories).
 fn jackknife(rows: &[Vec<f64>], f: impl Fn(&[f64]) -> f64) -> Estimate {
     let m = rows.len();
@@ -293,52 +355,7 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             _ => scene.plan().interval * (2.0 * temperature).sqrt() / scene.mean_free_path(),
         };
         let e = Ensemble::new(&units, scene.particles, interval_s).map_err(|e| e.to_string())?;
-        // The default window starts past the rounded top (C* < e^-1.5). Where C* is too
-        // noisy there, fall back to earlier starts, and say so: the top may bias γ low.
-        let rules = [1.5f64, 1.0, 0.5].map(|depth| WindowRule {
-            start_below: (-depth).exp(),
-            ..WindowRule::default()
-        });
-        let mut fit = fit_decay(&e, rules[0]);
-        for (k, rule) in rules.iter().enumerate().skip(1) {
-            if fit.is_ok() {
-                break;
-            }
-            if let Ok(f) = fit_decay(&e, *rule) {
-                flags.push(format!(
-                    "early_fit_window: C* too noisy below e^-1.5; fitted from C* < e^-{}, where the rounded top may bias the decay rate",
-                    [1.5, 1.0, 0.5][k]
-                ));
-                fit = Ok(f);
-            }
-        }
-        let decay = match &fit {
-            Ok(DecayFit {
-                rate,
-                window,
-                points,
-                chi2_per_dof,
-                nonlinear,
-            }) => {
-                if *points < 5 {
-                    flags.push(format!("short_fit_window: only {points} points"));
-                }
-                // The Gauss–Newton fit of C* itself replaces the log-linear one where it
-                // has the smaller error bar; both are reported.
-                let (best, method) = match nonlinear {
-                    Some(g) if g.error < rate.error => (*g, "gauss_newton"),
-                    _ => (*rate, "log_linear"),
-                };
-                json!({"value": best.value, "error": best.error, "method": method,
-                       "window": window, "points": points, "chi2_per_dof": chi2_per_dof,
-                       "log_linear": est(*rate),
-                       "gauss_newton": nonlinear.map(est)})
-            }
-            Err(err) => {
-                flags.push(format!("decay_fit_failed: {err}"));
-                Value::Null
-            }
-        };
+        let decay = decay_rate(&e, scene.expected_decay_rates(), &mut flags);
         // Energy by unit (trajectory or batch; units have equal length but for the last
         // batch's few extra samples), stresses by trajectory.
         let energies: Vec<Vec<f64>> = units
@@ -456,6 +473,46 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         correlation_csv: corr,
         histogram_csv: hist,
     }
+}
+
+/// The decay rate of C*(s): the single-exponential fit of the tail on the window the theory's
+/// rates place (`stats::fit_decay` says why), always by the log-linear least squares — the
+/// Gauss–Newton fit of C* on the same window is reported beside it, never chosen by its
+/// error bar (a choice by the smaller error would select on the noise again). Every reason
+/// to doubt the result becomes a flag.
+fn decay_rate(e: &Ensemble, expected: ExpectedRates, flags: &mut Vec<String>) -> Value {
+    let f = match fit_decay(e, WindowRule::default(), expected) {
+        Ok(f) => f,
+        Err(err) => {
+            flags.push(format!("decay_fit_failed: {err}"));
+            return Value::Null;
+        }
+    };
+    if f.points < 5 {
+        flags.push(format!("short_fit_window: only {} points", f.points));
+    }
+    if f.recentred {
+        flags.push(format!(
+            "fit_window_recentred: the fitted rate is more than 30% and 3σ from the theory's; the window was placed by the fitted rate {:.4}",
+            f.scale_rate
+        ));
+    }
+    // A short window is no reason to distrust γ (its jackknife error says how well it is
+    // known); one shorter than half a correlation time rests on the curvature of a few lags.
+    let span = (f.window[1] - f.window[0]) * f.scale_rate;
+    if f.noise_limited && span < 0.5 {
+        flags.push(format!(
+            "noisy_fit_window: C* reaches its noise floor at s = {:.3}, {span:.2} correlation times into the window: the rate rests on a short stretch",
+            f.window[1]
+        ));
+    }
+    json!({"value": f.rate.value, "error": f.rate.error, "method": "log_linear",
+           "window": f.window, "points": f.points,
+           "window_scale_rate": f.scale_rate, "recentred": f.recentred,
+           "noise_limited": f.noise_limited,
+           "chi2_per_dof": f.chi2_per_dof,
+           "log_linear": est(f.rate),
+           "gauss_newton": f.nonlinear.map(est)})
 }
 
 /// Writes summary.json, the CSVs and the partial into `dir`.

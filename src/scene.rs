@@ -15,6 +15,7 @@ use crate::langevin::{Langevin, LangevinParams};
 use crate::md::{Md, MdParams};
 use crate::model::{Model, ModelError};
 use crate::rng::StreamId;
+use crate::stats::ExpectedRates;
 use crate::theory::{Dim, Prediction};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -129,6 +130,25 @@ impl Scene {
 
     pub fn prediction(&self) -> Prediction {
         Prediction::new(self.alpha, self.dim).expect("validated at resolution")
+    }
+
+    /// The decay rate of C*(s) the theory expects (per unit s): where a fit window is placed.
+    /// ζ̄0 for the Langevin model (its exact slow rate); for a sheared gas the slowest rate
+    /// of the linearized moment equations (closer to MD and DSMC than ζ̄0); the homogeneous
+    /// cooling state's ζ̄0/2 without shear.
+    /// The fast rate is the pressure tensor's relaxation |λ̄4| (Eq. 3.12), which rounds the
+    /// top of C*.
+    pub fn expected_decay_rates(&self) -> ExpectedRates {
+        let p = self.prediction();
+        let slow = match self.model {
+            ModelKind::Langevin => p.zeta0_bar,
+            _ if self.shear_rate > 0.0 => p.moment_rate,
+            _ => p.hcs_decay_rate,
+        };
+        ExpectedRates {
+            slow,
+            fast: Some(-p.lambda4_bar),
+        }
     }
 
     /// A short human label: "md d=2 N=2000 α=0.9".

@@ -243,9 +243,11 @@ pub struct Ensemble {
     pub n_eps2: Estimate,
     pub skewness: Estimate,
     pub excess_kurtosis: Estimate,
-    /// C*(k · interval) for k = 0..lags.
+    /// C*(k · interval) for k = 0..lags, bias-corrected.
     pub correlation: Vec<Estimate>,
-    /// Leave-one-out correlations, kept to propagate errors through the fit.
+    /// C* of all units before the bias correction, and leave-one-out, kept to propagate
+    /// errors (and the bias correction) through the fit.
+    full_correlation: Vec<f64>,
     jackknife_correlation: Vec<Vec<f64>>,
 }
 
@@ -302,15 +304,12 @@ impl Ensemble {
                 rest.estimate(reference, n)
             })
             .collect();
-        let m = units.len() as f64;
+        // Bias-corrected: every estimate here is a smooth function of means whose leading
+        // bias is O(1/units) (the ensemble mean subtracted from the samples lowers ⟨ε²⟩ and
+        // the tail of C* by the variance of that mean); the jackknife removes that term.
         let jack = |f: &dyn Fn(&Point) -> f64, value: f64| {
             let vals: Vec<f64> = leave_out.iter().map(f).collect();
-            let mean = vals.iter().sum::<f64>() / m;
-            let var = (m - 1.0) / m * vals.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
-            Estimate {
-                value,
-                error: var.sqrt(),
-            }
+            jackknife_of(value, &vals)
         };
         let correlation = (0..=lags)
             .map(|k| jack(&|p: &Point| p.correlation[k], full.correlation[k]))
@@ -324,29 +323,55 @@ impl Ensemble {
             skewness: jack(&|p| p.skewness, full.skewness),
             excess_kurtosis: jack(&|p| p.excess_kurtosis, full.excess_kurtosis),
             correlation,
+            full_correlation: full.correlation,
             jackknife_correlation: leave_out.into_iter().map(|p| p.correlation).collect(),
         })
     }
 }
 
-/// Where to fit: between the rounded top and the noise floor.
+/// Where to fit, in units of the correlation time 1/γ_p that the caller expects (the theory's
+/// rate of the scene). The window is fixed before the data are looked at, except for its
+/// end, which stops short of the noise floor.
+///
+/// Why a prior scale and not the data's own C*: a window whose end is found point by point
+/// on the noisy C* (stop where C* falls below a level or its relative error exceeds one)
+/// selects on the noise — a stretch that fluctuates upward lengthens the window and flattens
+/// the fit, and on 41 seeds of an exact Langevin scene that bias reached −0.45σ on average
+/// and −3σ on the seeds with long windows. A window set by 1/γ_p depends on no fluctuation,
+/// and the noise floor is judged on the jackknife error against the *smooth* curve
+/// C*(s_start) e^{−γ_p (s − s_start)}, not against the measured value. The prior sets only
+/// where to look: if the fitted rate is more than `recentre` and 3 error bars away from it
+/// (a theory far off), the window is recentred once on the fitted rate, and the fit says so.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct WindowRule {
-    /// The window starts at the first lag where C* falls below this (past the rounded top
-    /// that the coloured noise causes; e^{−1.5} leaves < 1% of the fast part at α = 0.7).
-    pub start_below: f64,
-    /// ... and ends before C* falls below this,
-    pub end_below: f64,
-    /// ... or before the relative error of C* exceeds this (the noise floor).
+    /// The window starts at s = fast_clear/(κ_p − γ_p), where the fast mode that rounds the
+    /// top (rate κ_p, the pressure tensor's relaxation) has fallen to e^{−fast_clear} of the
+    /// slow one. On the exact Langevin C*, a window [1.5, 4]/γ_p biases γ by −1.5% at
+    /// α = 0.6 (half the error bar of a long run); this start with fast_clear = 3 by −0.9% at
+    /// most for α ≥ 0.5 (−0.5% at 0.8, < 0.05% from 0.9 up). fast_clear = 4 cuts that to
+    /// −0.3% but starts so late at α ≤ 0.7 (2/γ_p) that the error bar doubles;
+    pub fast_clear: f64,
+    /// ... but not before s = start/γ_p (C* ≈ e^{−start}): near α = 1 the modes are far
+    /// apart, and the earliest lags carry little information on γ.
+    pub start: f64,
+    /// ... and spans `span`/γ_p,
+    pub span: f64,
+    /// ... or earlier, before the first lag whose jackknife error exceeds this fraction of
+    /// the smooth curve (the noise floor).
     pub max_relative_error: f64,
+    /// Relative distance between the fitted and the prior rate beyond which the window is
+    /// recentred on the fitted rate.
+    pub recentre: f64,
 }
 
 impl Default for WindowRule {
     fn default() -> Self {
         WindowRule {
-            start_below: (-1.5f64).exp(),
-            end_below: (-4.0f64).exp(),
-            max_relative_error: 0.2,
+            start: 0.5,
+            fast_clear: 3.0,
+            span: 2.5,
+            max_relative_error: 0.25,
+            recentre: 0.3,
         }
     }
 }
@@ -354,34 +379,118 @@ impl Default for WindowRule {
 /// The decay rate of C*(s) and how it was obtained.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DecayFit {
+    /// γ with its jackknife error; the value is jackknife bias-corrected (the subtraction of
+    /// the ensemble mean lowers the tail of C* by O(1/(γ M T)) with M units of length T).
     pub rate: Estimate,
     /// [s_start, s_end] of the window, in the unit of the sample interval.
     pub window: [f64; 2],
     pub points: usize,
-    /// χ² per degree of freedom of the weighted fit (correlated points: only a guide).
+    /// The scale 1/γ_p the window was set from.
+    pub scale_rate: f64,
+    /// The window was recentred on the fitted rate (the prior was far off).
+    pub recentred: bool,
+    /// The window ended before its full span, at the noise floor.
+    pub noise_limited: bool,
+    /// χ² per degree of freedom of the weighted fit. It *ignores* the correlations between
+    /// lags (neighbouring lags are almost fully correlated), so it is a guide to the shape,
+    /// not a test: values far below 1 are the rule. A χ² with the jackknife covariance of
+    /// ln C* on thinned lags was tried and rejected (it refused a quarter of the fits of
+    /// exact single-exponential data at 40 × 400 correlation times); the error bar of γ
+    /// itself comes from the jackknife, which needs no such model.
     pub chi2_per_dof: f64,
     /// The same window fitted by Gauss–Newton on C* itself (not its logarithm), with its
-    /// jackknife error; `None` if it did not converge.
+    /// jackknife error, bias-corrected likewise; `None` if it did not converge.
     pub nonlinear: Option<Estimate>,
 }
 
-/// Weighted least squares of ln C*(s) = c − γ s on the window; error by jackknife.
-pub fn fit_decay(ens: &Ensemble, rule: WindowRule) -> Result<DecayFit, StatsError> {
+/// The rates the theory expects for C*(s): the slow γ_p that is measured, and the fast κ_p
+/// that rounds the top (`None` where no such mode is known).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExpectedRates {
+    pub slow: f64,
+    pub fast: Option<f64>,
+}
+
+/// The decay rate γ of C*(s) by weighted least squares of ln C*(s) = c − γ s (faer) on the
+/// window that `rule` places for the `expected` rates; errors by jackknife over units.
+pub fn fit_decay(
+    ens: &Ensemble,
+    rule: WindowRule,
+    expected: ExpectedRates,
+) -> Result<DecayFit, StatsError> {
+    if !(expected.slow.is_finite() && expected.slow > 0.0) {
+        return Err(StatsError::NoWindow(format!(
+            "needs a positive expected rate to place the window, got {}",
+            expected.slow
+        )));
+    }
+    let fit = fit_window(ens, rule, expected)?;
+    // Recentre only where the data show the theory off, beyond noise: a recentring on a
+    // 2σ fluctuation would make the window follow the noise again.
+    let off = fit.rate.value / expected.slow - 1.0;
+    let significant = (fit.rate.value - expected.slow).abs() > 3.0 * fit.rate.error;
+    if off.abs() <= rule.recentre
+        || !significant
+        || fit.rate.value.is_nan()
+        || fit.rate.value <= 0.0
+    {
+        return Ok(fit);
+    }
+    let recentred = ExpectedRates {
+        slow: fit.rate.value,
+        ..expected
+    };
+    let mut again = fit_window(ens, rule, recentred)?;
+    again.recentred = true;
+    Ok(again)
+}
+
+/// Value, bias-corrected value and error of a statistic from its full-sample value and its
+/// leave-one-out values.
+fn jackknife_of(full: f64, loo: &[f64]) -> Estimate {
+    let m = loo.len() as f64;
+    let mean = loo.iter().sum::<f64>() / m;
+    let var = (m - 1.0) / m * loo.iter().map(|r| (r - mean).powi(2)).sum::<f64>();
+    Estimate {
+        value: m * full - (m - 1.0) * mean,
+        error: var.sqrt(),
+    }
+}
+
+fn fit_window(
+    ens: &Ensemble,
+    rule: WindowRule,
+    expected: ExpectedRates,
+) -> Result<DecayFit, StatsError> {
     let c = &ens.correlation;
-    let start = c
-        .iter()
-        .position(|e| e.value < rule.start_below)
-        .ok_or_else(|| {
-            StatsError::NoWindow(format!(
-                "never falls below {:.3}: measure longer lags",
-                rule.start_below
-            ))
-        })?;
+    let dt = ens.interval;
+    let last = c.len() - 1;
+    let scale = expected.slow;
+    let s_start = match expected.fast {
+        Some(fast) if fast > scale => (rule.start / scale).max(rule.fast_clear / (fast - scale)),
+        _ => rule.start / scale,
+    };
+    let s_end = s_start + rule.span / scale;
+    let start = (s_start / dt).ceil() as usize;
+    let nominal_end = ((s_end / dt).floor() as usize).min(last);
+    if start + 2 > nominal_end {
+        return Err(StatsError::NoWindow(format!(
+            "is needed from s = {s_start:.3} to {s_end:.3} (for an expected rate {scale:.4}), but the lags end at s = {:.3} with sample interval {dt:.4}: raise max_lag or sample more often",
+            last as f64 * dt
+        )));
+    }
+    let top = c[start].value;
+    if top.is_nan() || top <= 0.0 {
+        return Err(StatsError::NoWindow(format!(
+            "is not positive at the window's start s = {:.3}: far too noisy",
+            start as f64 * dt
+        )));
+    }
+    let smooth = |k: usize| top * (-scale * (k - start) as f64 * dt).exp();
     let mut end = start;
-    while end + 1 < c.len() {
+    while end < nominal_end {
         let e = c[end + 1];
-        if e.value < rule.end_below || e.value <= 0.0 || e.error > rule.max_relative_error * e.value
-        {
+        if e.value <= 0.0 || e.error > rule.max_relative_error * smooth(end + 1) {
             break;
         }
         end += 1;
@@ -389,74 +498,65 @@ pub fn fit_decay(ens: &Ensemble, rule: WindowRule) -> Result<DecayFit, StatsErro
     let points = end - start + 1;
     if points < 3 {
         return Err(StatsError::NoWindow(format!(
-            "has only {points} usable points between {:.3} and the noise floor",
-            rule.start_below
+            "has only {points} points above the noise floor from s = {:.3}: measure longer or more trajectories",
+            start as f64 * dt
         )));
     }
-    let s: Vec<f64> = (start..=end).map(|k| k as f64 * ens.interval).collect();
-    let solve_with =
-        |weights: &[f64], corr: &dyn Fn(usize) -> f64| -> Result<(f64, f64, f64), StatsError> {
-            let a = Mat::from_fn(points, 2, |i, j| {
-                weights[i] * if j == 0 { 1.0 } else { -s[i] }
-            });
-            let b = Mat::from_fn(points, 1, |i, _| {
-                let v = corr(start + i);
-                weights[i] * if v > 0.0 { v.ln() } else { f64::NAN }
-            });
-            let x = a.qr().solve_lstsq(&b);
-            let (c0, gamma) = (x[(0, 0)], x[(1, 0)]);
-            if !(gamma.is_finite() && c0.is_finite()) {
-                return Err(StatsError::Fit(
-                    "non-finite solution (a non-positive C* in the window)".into(),
-                ));
-            }
-            let chi2 = (0..points)
-                .map(|i| (b[(i, 0)] - weights[i] * (c0 - gamma * s[i])).powi(2))
-                .sum::<f64>();
-            Ok((gamma, c0, chi2))
-        };
-    // σ(ln C*) = σ(C*)/C*. Weights built from the measured C* favour points that fluctuate
-    // upwards and flatten the fit; so a first unweighted pass gives a smooth C*, and the
-    // weights use it instead.
-    let (gamma0, c00, _) = solve_with(&vec![1.0; points], &|k| c[k].value)?;
-    let weights: Vec<f64> = (0..points)
-        .map(|i| (c00 - gamma0 * s[i]).exp() / c[start + i].error.max(1e-300))
+    let s: Vec<f64> = (start..=end).map(|k| k as f64 * dt).collect();
+    // σ(ln C*) = σ(C*)/C*, with the smooth curve for C*: weights from the measured C* would
+    // favour points that fluctuate upwards.
+    let weights: Vec<f64> = (start..=end)
+        .map(|k| smooth(k) / c[k].error.max(1e-300))
         .collect();
-    let solve = |corr: &dyn Fn(usize) -> f64| solve_with(&weights, corr).map(|(g, _, x)| (g, x));
-    let (gamma, chi2) = solve(&|k| c[k].value)?;
-    let m = ens.jackknife_correlation.len() as f64;
-    let mut rates = Vec::with_capacity(ens.jackknife_correlation.len());
+    let a = Mat::from_fn(points, 2, |i, j| {
+        weights[i] * if j == 0 { 1.0 } else { -s[i] }
+    });
+    let qr = a.qr();
+    let solve = |corr: &dyn Fn(usize) -> f64| -> Result<(f64, f64), StatsError> {
+        let b = Mat::from_fn(points, 1, |i, _| {
+            let v = corr(start + i);
+            weights[i] * if v > 0.0 { v.ln() } else { f64::NAN }
+        });
+        let x = qr.solve_lstsq(&b);
+        let (c0, gamma) = (x[(0, 0)], x[(1, 0)]);
+        if !(gamma.is_finite() && c0.is_finite()) {
+            return Err(StatsError::Fit(
+                "non-finite solution (a non-positive C* in the window of a leave-one-out sample: too few or too short units)".into(),
+            ));
+        }
+        Ok((gamma, c0))
+    };
+    let full = &ens.full_correlation;
+    let (gamma, c0) = solve(&|k| full[k])?;
+    let chi2 = (0..points)
+        .map(|i| (weights[i] * (full[start + i].ln() - (c0 - gamma * s[i]))).powi(2))
+        .sum::<f64>();
+    let mut loo = Vec::with_capacity(ens.jackknife_correlation.len());
     for jc in &ens.jackknife_correlation {
-        rates.push(solve(&|k| jc[k])?.0);
+        loo.push(solve(&|k| jc[k])?.0);
     }
-    let mean = rates.iter().sum::<f64>() / m;
-    let var = (m - 1.0) / m * rates.iter().map(|r| (r - mean).powi(2)).sum::<f64>();
+    let rate = jackknife_of(gamma, &loo);
     let sigma: Vec<f64> = (start..=end).map(|k| c[k].error.max(1e-300)).collect();
     let nonlinear = (|| {
         let gn = |corr: &dyn Fn(usize) -> f64| {
             let y: Vec<f64> = (start..=end).map(corr).collect();
-            gauss_newton(&s, &y, &sigma, (c00.exp(), gamma))
+            gauss_newton(&s, &y, &sigma, (c0.exp(), gamma))
         };
-        let value = gn(&|k| c[k].value)?;
-        let rates: Vec<f64> = ens
+        let value = gn(&|k| full[k])?;
+        let loo: Vec<f64> = ens
             .jackknife_correlation
             .iter()
             .map(|jc| gn(&|k| jc[k]))
             .collect::<Option<_>>()?;
-        let mean = rates.iter().sum::<f64>() / m;
-        let var = (m - 1.0) / m * rates.iter().map(|r| (r - mean).powi(2)).sum::<f64>();
-        Some(Estimate {
-            value,
-            error: var.sqrt(),
-        })
+        Some(jackknife_of(value, &loo))
     })();
     Ok(DecayFit {
-        rate: Estimate {
-            value: gamma,
-            error: var.sqrt(),
-        },
+        rate,
         window: [s[0], s[points - 1]],
         points,
+        scale_rate: scale,
+        recentred: false,
+        noise_limited: end < nominal_end,
         chi2_per_dof: chi2 / (points as f64 - 2.0),
         nonlinear,
     })

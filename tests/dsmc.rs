@@ -4,7 +4,7 @@
 use usf::dsmc::{Dsmc, DsmcParams};
 use usf::model::Model;
 use usf::rng::StreamId;
-use usf::stats::{Ensemble, SeriesStats, WindowRule, fit_decay};
+use usf::stats::{Ensemble, ExpectedRates, SeriesStats, WindowRule, fit_decay};
 use usf::theory::{self, Dim, Prediction};
 
 /// Tolerance in standard errors for statistical assertions.
@@ -123,7 +123,11 @@ fn homogeneous_cooling_state_fluctuations() {
             tau / 20.0,
             100,
         );
-        let fit = fit_decay(&e, WindowRule::default()).unwrap();
+        let expected = ExpectedRates {
+            slow: th.hcs_decay_rate,
+            fast: Some(-th.lambda4_bar),
+        };
+        let fit = fit_decay(&e, WindowRule::default(), expected).unwrap();
         println!(
             "HCS d=2 α={alpha}: N<eps^2> = {:.4} ± {:.4} (4 a33 = {:.4}, {:+.1}%); decay {:.4} ± {:.4} (ζ̄0/2 = {:.4}, {:+.1}%)",
             e.n_eps2.value,

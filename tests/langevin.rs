@@ -3,7 +3,7 @@
 
 use usf::langevin::{Langevin, LangevinParams};
 use usf::rng::StreamId;
-use usf::stats::{Ensemble, SeriesStats, WindowRule, fit_decay};
+use usf::stats::{Ensemble, ExpectedRates, SeriesStats, WindowRule, fit_decay};
 use usf::theory::{Dim, Prediction};
 
 /// Tolerance in standard errors for every statistical assertion here.
@@ -41,7 +41,11 @@ fn langevin_recovers_variance_and_decay_rate() {
     for alpha in [0.9, 0.7] {
         let theory = Prediction::new(alpha, Dim::Two).unwrap();
         let e = ensemble(alpha, 64, 2000.0, 0.1, 250, 20261213);
-        let fit = fit_decay(&e, WindowRule::default()).unwrap();
+        let expected = ExpectedRates {
+            slow: theory.zeta0_bar,
+            fast: Some(-theory.lambda4_bar),
+        };
+        let fit = fit_decay(&e, WindowRule::default(), expected).unwrap();
         println!(
             "α={alpha}: N<eps^2> = {:.4} ± {:.4} (exact {:.4}, {:.1}σ); γ = {:.4} ± {:.4} over s∈[{:.1},{:.1}] (ζ̄0 = {:.4}, {:.1}σ), χ²/dof {:.2}",
             e.n_eps2.value,

@@ -3,9 +3,9 @@
 //! sees records, not processes: the coordinator feeds it and asks for snapshots.
 
 use super::protocol::{Block, FORMAT_VERSION, KIND_END, KIND_SAMPLES};
-use crate::results::{Histogram, Partial, SceneRecord, TrajectoryRecord};
+use crate::results::{Partial, SceneRecord, TrajectoryAccumulator};
 use crate::scene::Scene;
-use crate::stats::{BlockedSeries, Ensemble, Estimate, SeriesStats};
+use crate::stats::{Ensemble, Estimate, SeriesStats};
 use crate::trajectory::TrajectoryEnd;
 use anyhow::{Result, bail};
 use serde::Serialize;
@@ -14,8 +14,7 @@ use std::collections::BTreeMap;
 /// A trajectory whose blocks are arriving.
 struct Open {
     worker: u32,
-    stats: BlockedSeries,
-    histogram: Histogram,
+    acc: TrajectoryAccumulator,
     next_sequence: u64,
     next_sample: u64,
     collisions: u64,
@@ -125,11 +124,7 @@ impl Aggregator {
         }
         let open = s.open.entry(b.trajectory).or_insert_with(|| Open {
             worker: b.worker,
-            stats: {
-                let (blocks, len) = s.scene.batches();
-                BlockedSeries::new(s.scene.energy_reference(), s.scene.lags, blocks, len)
-            },
-            histogram: Histogram::new(s.scene.energy_reference(), s.scene.particles),
+            acc: TrajectoryAccumulator::new(&s.scene),
             next_sequence: 0,
             next_sample: 0,
             collisions: 0,
@@ -159,8 +154,7 @@ impl Aggregator {
                     return Ok(s.reject(b.trajectory, format!("non-finite energy sample {e}")));
                 }
                 for e in b.samples() {
-                    open.stats.push(e);
-                    open.histogram.push(e);
+                    open.acc.push(e);
                 }
                 open.next_sample += b.len as u64;
                 open.collisions = b.collisions;
@@ -186,14 +180,7 @@ impl Aggregator {
                 if failed {
                     s.record.failed.insert(b.trajectory, end);
                 } else {
-                    s.record.done.insert(
-                        b.trajectory,
-                        TrajectoryRecord {
-                            units: open.stats.finish(),
-                            histogram: open.histogram,
-                            end,
-                        },
-                    );
+                    s.record.done.insert(b.trajectory, open.acc.finish(end));
                 }
                 Ok(Accepted::End {
                     worker: b.worker,
