@@ -220,13 +220,23 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
     } else {
         1.0
     };
-    let warmup = spec.warmup.unwrap_or(50.0);
+    let nu = collisions_per_unit_s(dim);
+    // The warm-up must outlast the relaxation of the initial state: 10 relaxation times of
+    // the energy leave e^-10 of the initial offset (the predicted steady temperature is a
+    // few percent off), and never fewer than 50 collisions per particle (the velocity
+    // distribution's own relaxation). At α = 0.99 in the paper's scene that is ~1000.
+    let relaxation = crate::scene::expected_slow_rate(model, shear_rate, &prediction);
+    let warmup_default = if relaxation > 0.0 {
+        (10.0 / relaxation * nu).max(50.0)
+    } else {
+        50.0
+    };
+    let warmup = spec.warmup.unwrap_or(warmup_default);
     if !(warmup.is_finite() && warmup >= 0.0) {
         bail!("warmup must be a finite number ≥ 0 collisions per particle, got {warmup}");
     }
     let sample_every = positive("sample_every", spec.sample_every.unwrap_or(tau / 20.0))?;
     let max_lag = positive("max_lag", spec.max_lag.unwrap_or(6.0 * tau))?;
-    let nu = collisions_per_unit_s(dim);
     let measure = positive("measure", spec.measure.unwrap_or(400.0 * tau * nu).max(0.0))?;
     let measure_s = measure / nu;
     if measure_s < 2.0 * max_lag {

@@ -17,7 +17,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
-pub const PARTIAL_VERSION: u32 = 2;
+pub const PARTIAL_VERSION: u32 = 3;
 /// Histogram of z = √N (E/E_ref − 1): bins of 0.2 over ±12, wide enough for the few-percent
 /// offset between the predicted and the measured steady energy.
 const BINS: usize = 120;
@@ -74,6 +74,9 @@ impl Histogram {
 pub struct TrajectoryRecord {
     /// The trajectory's statistics: one unit, or its batches (see `Scene::batches`).
     pub units: Vec<SeriesStats>,
+    /// Mean energy per particle over the first and the second half of the samples: a
+    /// trajectory still relaxing when sampling began shows a difference.
+    pub half_means: [f64; 2],
     pub histogram: Histogram,
     pub end: TrajectoryEnd,
 }
@@ -174,6 +177,11 @@ impl Partial {
 pub struct TrajectoryAccumulator {
     stats: crate::stats::BlockedSeries,
     histogram: Histogram,
+    reference: f64,
+    /// Samples in the first half.
+    half: u64,
+    seen: u64,
+    half_sums: [f64; 2],
 }
 
 impl TrajectoryAccumulator {
@@ -187,16 +195,28 @@ impl TrajectoryAccumulator {
                 len,
             ),
             histogram: Histogram::new(scene.energy_reference(), scene.particles),
+            reference: scene.energy_reference(),
+            half: scene.plan().samples / 2,
+            seen: 0,
+            half_sums: [0.0; 2],
         }
     }
 
     pub fn push(&mut self, energy: f64) {
         self.stats.push(energy);
         self.histogram.push(energy);
+        self.half_sums[usize::from(self.seen >= self.half)] += energy - self.reference;
+        self.seen += 1;
     }
 
     pub fn finish(self, end: TrajectoryEnd) -> TrajectoryRecord {
+        let first = self.half.min(self.seen).max(1) as f64;
+        let second = self.seen.saturating_sub(self.half).max(1) as f64;
         TrajectoryRecord {
+            half_means: [
+                self.reference + self.half_sums[0] / first,
+                self.reference + self.half_sums[1] / second,
+            ],
             units: self.stats.finish(),
             histogram: self.histogram,
             end,
@@ -428,7 +448,24 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
                 hist.below + hist.above
             ));
         }
+        let stationarity = half_difference(rec);
+        // With fewer than 8 trajectories the spread is too uncertain for a 4σ test.
+        if let Some(d) = stationarity
+            && rec.done.len() >= 8
+            && d.sigmas_from(0.0) > STATIONARITY_SIGMAS
+        {
+            flags.push(format!(
+                "not_stationary: the mean energy of the second half of the measurement differs from the first by {:+.3}% ± {:.3}% ({:.1}σ): the warm-up was too short or the state drifts",
+                100.0 * d.value,
+                100.0 * d.error,
+                d.value / d.error
+            ));
+        }
         let values = json!({
+            "stationarity": stationarity.map(|d| json!({
+                "half_difference": est(d),
+                "sigmas": d.value / d.error,
+            })),
             "sample_interval_s": interval_s,
             "N_eps2": est(e.n_eps2),
             "decay_rate": decay,
@@ -473,6 +510,30 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         correlation_csv: corr,
         histogram_csv: hist,
     }
+}
+
+/// Beyond this many standard errors the two halves of the measurement disagree (a false
+/// alarm in 16 000 healthy scenes).
+const STATIONARITY_SIGMAS: f64 = 4.0;
+
+/// (second-half mean energy − first-half mean)/mean over the finished trajectories, with its
+/// standard error from their spread; `None` with fewer than 2.
+fn half_difference(rec: &SceneRecord) -> Option<Estimate> {
+    let d: Vec<f64> = rec
+        .done
+        .values()
+        .map(|t| (t.half_means[1] - t.half_means[0]) / (0.5 * (t.half_means[0] + t.half_means[1])))
+        .collect();
+    let m = d.len() as f64;
+    if d.len() < 2 {
+        return None;
+    }
+    let mean = d.iter().sum::<f64>() / m;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (m - 1.0);
+    Some(Estimate {
+        value: mean,
+        error: (var / m).sqrt(),
+    })
 }
 
 /// The decay rate of C*(s): the single-exponential fit of the tail on the window the theory's

@@ -85,6 +85,16 @@ pub fn collisions_per_unit_s(dim: Dim) -> f64 {
     2f64.powi(dim.get() as i32 - 1) * (PI / 2.0).sqrt()
 }
 
+/// The slow decay rate of C*(s) the theory expects, per unit s (see
+/// [`Scene::expected_decay_rates`]); 0 where the energy does not relax (α = 1).
+pub fn expected_slow_rate(model: ModelKind, shear_rate: f64, p: &Prediction) -> f64 {
+    match model {
+        ModelKind::Langevin => p.zeta0_bar,
+        _ if shear_rate > 0.0 => p.moment_rate,
+        _ => p.hcs_decay_rate,
+    }
+}
+
 impl Scene {
     /// Mean free path λ = 1/(n σ^{d−1}).
     pub fn mean_free_path(&self) -> f64 {
@@ -140,13 +150,8 @@ impl Scene {
     /// top of C*.
     pub fn expected_decay_rates(&self) -> ExpectedRates {
         let p = self.prediction();
-        let slow = match self.model {
-            ModelKind::Langevin => p.zeta0_bar,
-            _ if self.shear_rate > 0.0 => p.moment_rate,
-            _ => p.hcs_decay_rate,
-        };
         ExpectedRates {
-            slow,
+            slow: expected_slow_rate(self.model, self.shear_rate, &p),
             fast: Some(-p.lambda4_bar),
         }
     }

@@ -5,9 +5,9 @@
 //!
 //! The criteria (the estimator issue's): z mean within ±0.2, standard deviation in [0.8, 1.2],
 //! no |z| > 4. With n seeds the mean is uncertain by 1/√n, so 50 seeds would test ±0.2 at
-//! only 1.4σ; `cargo test --release --test coverage` runs 200 seeds per case (±0.2 is 2.8σ,
-//! about a minute). The long version, whose output is committed as `results/coverage.txt`,
-//! runs 400 seeds over more cases:
+//! only 1.4σ; `cargo test --release --test coverage` runs 400 seeds per case (±0.2 is 4σ,
+//! under two minutes). The long version, whose output is committed as
+//! `results/coverage.txt`, runs the same seeds over more cases:
 //!
 //!     cargo test --release --test coverage -- --ignored --nocapture > results/coverage.txt
 
@@ -132,16 +132,19 @@ fn check(case: Case, zs: &[Zs; 3], asserted: &[&str]) {
     }
 }
 
+/// With n seeds the z mean is uncertain by 1/√n: 400 test ±0.2 at 4σ.
+const SEEDS: u32 = 400;
+
 const ALL: [&str; 3] = ["N<eps^2>", "decay rate", "skewness"];
 /// Where the decay rate misses the criteria (printed, not asserted; see `CASES`).
 const NOT_GAMMA: [&str; 2] = ["N<eps^2>", "skewness"];
 
-/// Long trajectories (100 correlation times), where every criterion holds; short ones (14,
-/// the length `configs/quick.toml` used) in numbers that make a decay fit possible; α = 0.6.
-/// The decay rate misses the mean criterion in the last three, measured with 200 seeds:
-/// 400 × 14τ at α = 0.95 gives z mean −0.25 (bias −0.8 ± 0.4%, the rest the correlation of
-/// the error bar with the value at 5.7% relative error), and at α = 0.6, where the fast mode
-/// is close to the slow one and the window starts late (3.1/ζ̄0), 16% of the fits fail.
+/// Long trajectories (100 correlation times) and short ones (14, the length
+/// `configs/quick.toml` used) in numbers that make a decay fit possible: every criterion
+/// holds (with 400 seeds the decay rate's z mean is −0.15 ± 0.05 for the short ones: a bias
+/// of −0.3 ± 0.3% and the correlation of the error bar with the value). α = 0.6, where the
+/// fast mode is close to the slow one and the window starts late (2.3/ζ̄0), misses for the
+/// decay rate: z mean −0.26 and one |z| of 5.3 in 400 seeds, at 14% relative error.
 const CASES: [(Case, &[&str]); 5] = [
     (
         Case {
@@ -193,7 +196,7 @@ const CASES: [(Case, &[&str]); 5] = [
 #[test]
 fn error_bars_cover_at_the_run_lengths_of_the_shipped_configs() {
     for (case, asserted) in CASES {
-        check(case, &coverage(case, 200), asserted);
+        check(case, &coverage(case, SEEDS), asserted);
     }
 }
 
@@ -230,7 +233,7 @@ fn error_bars_cover_over_many_seeds_and_run_lengths() {
     }
     let mut failed = Vec::new();
     for case in cases {
-        let zs = coverage(case, 400);
+        let zs = coverage(case, SEEDS);
         for (name, z) in ["N<eps^2>", "decay rate", "skewness"].iter().zip(&zs) {
             let (mean, sd, worst) = z.summary();
             if z.missing > 0 || mean.abs() > 0.2 || !(0.8..=1.2).contains(&sd) || worst > 4.0 {
