@@ -46,6 +46,9 @@ pub struct SceneSpec {
     pub sample_every: Option<f64>,
     pub max_lag: Option<f64>,
     pub tc_guard: Option<f64>,
+    pub target_error: Option<f64>,
+    pub target_rate_error: Option<f64>,
+    pub max_trajectories: Option<u64>,
 }
 
 impl SceneSpec {
@@ -75,6 +78,9 @@ impl SceneSpec {
             sample_every: self.sample_every.or(d.sample_every),
             max_lag: self.max_lag.or(d.max_lag),
             tc_guard: self.tc_guard.or(d.tc_guard),
+            target_error: self.target_error.or(d.target_error),
+            target_rate_error: self.target_rate_error.or(d.target_rate_error),
+            max_trajectories: self.max_trajectories.or(d.max_trajectories),
         }
     }
 }
@@ -252,6 +258,7 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
     if tc_guard > 0.0 && model != ModelKind::Md {
         bail!("tc_guard (the TC model against inelastic collapse) applies to model = \"md\" only");
     }
+    let target = resolve_target(spec, trajectories)?;
     let lags = (max_lag / sample_every).ceil() as usize;
     if lags > 100_000 {
         bail!("max_lag / sample_every = {lags} lags: raise sample_every or lower max_lag");
@@ -272,7 +279,45 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
         sample_every,
         lags,
         tc_guard,
+        target,
     })
+}
+
+/// Rounds are as large as `trajectories`; without `max_trajectories`, at most 50 of them.
+const DEFAULT_MAX_ROUNDS: u64 = 50;
+
+fn resolve_target(spec: &SceneSpec, trajectories: u64) -> Result<Option<crate::scene::Target>> {
+    let relative = |what: &str, v: Option<f64>| -> Result<Option<f64>> {
+        match v {
+            Some(e) if !(e.is_finite() && e > 0.0 && e < 1.0) => {
+                bail!("{what} is a relative error bar, between 0 and 1 (0.02 for 2%), got {e}")
+            }
+            other => Ok(other),
+        }
+    };
+    let n_eps2 = relative("target_error", spec.target_error)?;
+    let rate = relative("target_rate_error", spec.target_rate_error)?;
+    if n_eps2.is_none() && rate.is_none() {
+        if spec.max_trajectories.is_some() {
+            bail!(
+                "max_trajectories caps the rounds of target_error or target_rate_error: give one of them"
+            );
+        }
+        return Ok(None);
+    }
+    let max_trajectories = spec
+        .max_trajectories
+        .unwrap_or(DEFAULT_MAX_ROUNDS * trajectories);
+    if max_trajectories < trajectories {
+        bail!(
+            "max_trajectories = {max_trajectories} is below one round of trajectories = {trajectories}"
+        );
+    }
+    Ok(Some(crate::scene::Target {
+        n_eps2,
+        rate,
+        max_trajectories,
+    }))
 }
 
 /// FNV-1a over the postcard bytes of (seed, scenes): names a run's physics, so partials

@@ -301,7 +301,9 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             rec.failed.len() + rec.done.len()
         ));
     }
-    if (rec.done.len() as u64) < scene.trajectories {
+    // A scene with a target runs a variable number of trajectories: its failures are
+    // flagged above, and whether it reached the target below.
+    if scene.target.is_none() && (rec.done.len() as u64) < scene.trajectories {
         flags.push(format!(
             "incomplete: {} of {} trajectories finished",
             rec.done.len(),
@@ -502,6 +504,22 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             (None, None)
         }
     };
+    if let Some(t) = scene.target {
+        let reached = reached(&t, obj);
+        let ran = (rec.done.len() + rec.failed.len()) as u64;
+        if !reached {
+            flags.push(format!(
+                "target_not_reached: the accuracy asked for was not reached within max_trajectories = {}",
+                t.max_trajectories
+            ));
+        }
+        obj.insert(
+            "target".into(),
+            json!({"N_eps2_relative_error": t.n_eps2, "rate_relative_error": t.rate,
+                   "max_trajectories": t.max_trajectories, "round": scene.trajectories,
+                   "rounds": ran.div_ceil(scene.trajectories), "reached": reached}),
+        );
+    }
     obj.insert("failed".into(), json!(corr.is_none()));
     obj.insert("flags".into(), json!(flags));
     obj.insert("failures".into(), json!(failures));
@@ -510,6 +528,29 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         correlation_csv: corr,
         histogram_csv: hist,
     }
+}
+
+/// Whether a scene's finished trajectories reach its target accuracy: the relative error
+/// bars of N⟨ε²⟩ and of the decay rate, of the estimates the summary would report.
+pub fn target_reached(scene: &Scene, rec: &SceneRecord) -> bool {
+    match scene.target {
+        Some(t) => {
+            let r = scene_result(scene, rec).summary;
+            reached(&t, r.as_object().expect("object"))
+        }
+        None => true,
+    }
+}
+
+fn reached(t: &crate::scene::Target, summary: &serde_json::Map<String, Value>) -> bool {
+    let relative = |v: Option<&Value>| -> Option<f64> {
+        let v = v?;
+        Some(v["error"].as_f64()? / v["value"].as_f64()?.abs())
+    };
+    let ok = |want: Option<f64>, key: &str| {
+        want.is_none_or(|w| relative(summary.get(key)).is_some_and(|e| e <= w))
+    };
+    ok(t.n_eps2, "N_eps2") && ok(t.rate, "decay_rate")
 }
 
 /// Beyond this many standard errors the two halves of the measurement disagree (a false

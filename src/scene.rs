@@ -69,6 +69,20 @@ pub struct Scene {
     pub lags: usize,
     /// MD only: TC-model time t_c in s (0: off).
     pub tc_guard: f64,
+    /// Run rounds of `trajectories` until these accuracies are reached; `None`: exactly
+    /// `trajectories`.
+    pub target: Option<Target>,
+}
+
+/// The accuracy a scene runs to.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Target {
+    /// Relative error bar of N⟨ε²⟩ to reach.
+    pub n_eps2: Option<f64>,
+    /// Relative error bar of the decay rate to reach.
+    pub rate: Option<f64>,
+    /// Never more trajectories than this (a whole number of rounds or fewer).
+    pub max_trajectories: u64,
 }
 
 /// Sampling times of a trajectory, in model time.
@@ -96,6 +110,12 @@ pub fn expected_slow_rate(model: ModelKind, shear_rate: f64, p: &Prediction) -> 
 }
 
 impl Scene {
+    /// The most trajectories the scene may run.
+    pub fn max_trajectories(&self) -> u64 {
+        self.target
+            .map_or(self.trajectories, |t| t.max_trajectories)
+    }
+
     /// Mean free path λ = 1/(n σ^{d−1}).
     pub fn mean_free_path(&self) -> f64 {
         1.0 / self.density

@@ -376,3 +376,63 @@ fn batch_means_give_honest_error_bars_from_two_trajectories() {
     assert!((mean - exact).abs() < K * spread / m.sqrt());
     assert!((1.0 / 1.5..1.5).contains(&(spread / quoted)));
 }
+
+#[test]
+fn a_target_accuracy_stops_in_rounds_independent_of_the_workers() {
+    let dir = scratch("target");
+    let config = dir.join("c.toml");
+    // Rounds of 4 trajectories of 60 correlation times until N⟨ε²⟩ is known to 3%
+    // (≈ 6% from one round), and a scene whose 0.5% cannot be reached within 8.
+    std::fs::write(
+        &config,
+        "name = \"tg\"\nseed = 12\n[defaults]\nmodel = \"langevin\"\ntrajectories = 4\nmeasure = 300\n\
+         [[scene]]\nalpha = 0.9\ntarget_error = 0.03\n\
+         [[scene]]\nalpha = 0.8\ntarget_error = 0.005\nmax_trajectories = 8\n",
+    )
+    .unwrap();
+    let one = dir.join("one");
+    let two = dir.join("two");
+    run(&config, &one, 1);
+    run(&config, &two, 2);
+    let a = std::fs::read(one.join("tg/summary.json")).unwrap();
+    let b = std::fs::read(two.join("tg/summary.json")).unwrap();
+    assert!(a == b, "summaries differ between 1 and 2 workers");
+    let s = summary(&one, "tg");
+    let (reached, capped) = (&s["scenes"][0], &s["scenes"][1]);
+    let (v, e) = estimate(&reached["N_eps2"]);
+    println!(
+        "target 3%: {} trajectories in {} rounds, N<eps^2> = {v:.4} ± {e:.4} ({:.2}%); target 0.5% capped at {} trajectories: {:.2}%",
+        reached["trajectories"],
+        reached["target"]["rounds"],
+        100.0 * e / v,
+        capped["trajectories"],
+        100.0 * capped["N_eps2"]["error"].as_f64().unwrap()
+            / capped["N_eps2"]["value"].as_f64().unwrap()
+    );
+    assert_eq!(reached["target"]["reached"], true);
+    assert!(e / v <= 0.03);
+    assert!(reached["target"]["rounds"].as_u64().unwrap() > 1);
+    // Stopped at the first round that reached it: the same trajectories (seeds depend on
+    // master seed, scene and trajectory only) one round fewer, run here, did not.
+    let n = reached["trajectories"].as_u64().unwrap();
+    assert_eq!(n % 4, 0);
+    let text = std::fs::read_to_string(&config).unwrap();
+    let scene = usf::config::RunConfig::from_toml(&text)
+        .unwrap()
+        .scenes()
+        .unwrap()
+        .remove(0);
+    let short = usf::results::run_in_process(&scene, 12, 0..n - 4).unwrap();
+    let full = usf::results::run_in_process(&scene, 12, 0..n).unwrap();
+    assert!(!usf::results::target_reached(&scene, &short));
+    assert!(usf::results::target_reached(&scene, &full));
+    assert_eq!(capped["trajectories"], 8);
+    assert_eq!(capped["target"]["reached"], false);
+    let flags = capped["flags"].as_array().unwrap();
+    assert!(
+        flags
+            .iter()
+            .any(|f| f.as_str().unwrap().starts_with("target_not_reached")),
+        "{flags:?}"
+    );
+}

@@ -111,7 +111,7 @@ impl Aggregator {
             .scenes
             .get_mut(b.scene as usize)
             .ok_or_else(|| anyhow::anyhow!("record for unknown scene {}", b.scene))?;
-        if b.trajectory >= s.scene.trajectories {
+        if b.trajectory >= s.scene.max_trajectories() {
             bail!("scene {} has no trajectory {}", s.scene.index, b.trajectory);
         }
         if s.record.done.contains_key(&b.trajectory) || s.record.failed.contains_key(&b.trajectory)
@@ -211,6 +211,11 @@ impl Aggregator {
                 },
             );
         }
+    }
+
+    /// Whether scene `scene`'s finished trajectories reach its target accuracy.
+    pub fn target_reached(&self, scene: &Scene) -> bool {
+        crate::results::target_reached(scene, &self.scenes[scene.index as usize].record)
     }
 
     /// Per scene: progress and current estimates.

@@ -6,6 +6,7 @@
 use super::aggregator::{Accepted, Aggregator, SceneProgress};
 use super::protocol::Block;
 use super::registry::{self, Entry};
+use super::schedule::Schedule;
 use super::{Job, SAMPLES, SNAPSHOTS, Setup, ack_service};
 use crate::config::{RunConfig, config_hash};
 use crate::ipc::{self, Bus, SignalNotifier};
@@ -14,7 +15,6 @@ use crate::trajectory::CpuClock;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
-use std::collections::VecDeque;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
@@ -81,9 +81,10 @@ fn spawn(exe: &Path, run: &str, index: u32, setup: &[u8]) -> Result<Slot> {
     })
 }
 
-/// Gives the slot its next job, or closes its stdin (it exits) when none is left.
-fn assign(slot: &mut Slot, queue: &mut VecDeque<Job>) {
-    match queue.pop_front() {
+/// Gives the slot its next job; when none is left and none can come, closes its stdin (it
+/// exits); otherwise it waits idle for the next round.
+fn assign(slot: &mut Slot, schedule: &mut Schedule) {
+    match schedule.next_job() {
         Some(job) => {
             // A broken pipe means the worker is dead: its exit is noticed and the job
             // requeued from `slot.job`.
@@ -92,9 +93,8 @@ fn assign(slot: &mut Slot, queue: &mut VecDeque<Job>) {
             }
             slot.job = Some(job);
         }
-        None => {
-            slot.stdin = None;
-        }
+        None if !schedule.may_grow() => slot.stdin = None,
+        None => {}
     }
 }
 
@@ -102,23 +102,15 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let cfg = RunConfig::from_file(&opts.config)?;
     let scenes = cfg.scenes()?;
     let hash = config_hash(cfg.seed, &scenes);
-    let mut queue: VecDeque<Job> = scenes
-        .iter()
-        .flat_map(|s| {
-            (0..s.trajectories).map(|k| Job {
-                scene: s.index,
-                trajectory: k,
-            })
-        })
-        .collect();
-    let total_jobs = queue.len();
+    let mut schedule = Schedule::new(&scenes);
+    let first_round = schedule.most_parallel();
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let workers = match opts.workers {
         Some(0) => bail!("--workers must be at least 1"),
         Some(w) => w,
         None => cores,
     }
-    .min(total_jobs);
+    .min(first_round);
     let out_dir = opts.out.join(&cfg.name);
     let clock = CpuClock::start();
     let wall = Instant::now();
@@ -149,12 +141,11 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     for _ in 0..workers {
         let mut slot = spawn(&exe, &run_id, next_index, &setup)?;
         next_index += 1;
-        assign(&mut slot, &mut queue);
+        assign(&mut slot, &mut schedule);
         slots.push(slot);
     }
     let mut attempts = std::collections::HashMap::<Job, u32>::new();
     let mut agg = Aggregator::new(&scenes);
-    let mut finished = 0usize;
     let mut last_snapshot = Instant::now() - SNAPSHOT_EVERY;
     let mut progress = Progress::new(opts.progress);
     let outcome = (|| -> Result<()> {
@@ -175,11 +166,12 @@ pub fn run(opts: &RunOptions) -> Result<()> {
                 let expected = slot.job.map(|j| (j.scene, j.trajectory));
                 match agg.accept(b, expected)? {
                     Accepted::Samples => {}
-                    Accepted::End { .. } => {
+                    Accepted::End { scene, .. } => {
                         acknowledge(&bus, slot)?;
                         slot.job = None;
-                        finished += 1;
-                        assign(slot, &mut queue);
+                        let sc = &scenes[scene as usize];
+                        schedule.ended(scene, || agg.target_reached(sc));
+                        assign(slot, &mut schedule);
                     }
                     Accepted::Rejected { reason } => {
                         // Its stream can no longer be trusted: stop it; the exit below
@@ -221,28 +213,36 @@ pub fn run(opts: &RunOptions) -> Result<()> {
                         job.trajectory,
                         format!("not completed in {MAX_ATTEMPTS} attempts; the last: {why}"),
                     );
-                    finished += 1;
+                    let sc = &scenes[job.scene as usize];
+                    schedule.ended(job.scene, || agg.target_reached(sc));
                 } else {
                     eprintln!(
                         "usf: {label} trajectory {}: {why}; rerunning it",
                         job.trajectory
                     );
-                    queue.push_front(job);
+                    schedule.retry(job);
                 }
             }
-            while !queue.is_empty() && slots.iter().filter(|s| s.alive).count() < workers {
+            // Idle workers take a new round's jobs, or leave once no round can come.
+            for slot in slots
+                .iter_mut()
+                .filter(|s| s.alive && s.job.is_none() && s.stdin.is_some() && s.trouble.is_none())
+            {
+                assign(slot, &mut schedule);
+            }
+            while schedule.has_queued() && slots.iter().filter(|s| s.alive).count() < workers {
                 let mut slot = spawn(&exe, &run_id, next_index, &setup)?;
                 next_index += 1;
-                assign(&mut slot, &mut queue);
+                assign(&mut slot, &mut schedule);
                 slots.push(slot);
             }
-            if finished == total_jobs {
+            if schedule.is_complete() {
                 return Ok(());
             }
-            if !slots.iter().any(|s| s.alive) {
+            if !slots.iter().any(|s| s.alive) && !schedule.has_queued() {
                 bail!(
                     "all workers have exited with {} trajectories left",
-                    total_jobs - finished
+                    schedule.outstanding()
                 );
             }
             if last_snapshot.elapsed() >= SNAPSHOT_EVERY {

@@ -7,6 +7,7 @@
 //! - [`aggregator`]: checks records and keeps per-trajectory statistics.
 //! - [`coordinator`]: processes, scheduling, acknowledgements, progress, snapshots, results.
 //! - [`registry`]: where `usf monitor` finds running runs.
+//! - [`schedule`]: which trajectories run (fixed numbers, or rounds up to a target accuracy).
 //!
 //! What the coordinator tells a worker (its [`Setup`], then one [`Job`] per trajectory)
 //! travels as length-prefixed postcard frames on the worker's stdin, never as text: every
@@ -17,6 +18,7 @@ pub mod aggregator;
 pub mod coordinator;
 pub mod protocol;
 pub mod registry;
+pub mod schedule;
 pub mod worker;
 
 use crate::scene::Scene;
