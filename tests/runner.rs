@@ -436,3 +436,188 @@ fn a_target_accuracy_stops_in_rounds_independent_of_the_workers() {
         "{flags:?}"
     );
 }
+
+/// A run whose coordinator is killed with SIGKILL and never reaped (a zombie, as under a
+/// parent that does not wait) leaves its registry entry and shared memory behind.
+fn leave_a_dead_run(dir: &Path, name: &str) -> std::process::Child {
+    let config = dir.join(format!("{name}.toml"));
+    std::fs::write(
+        &config,
+        format!(
+            "name = \"{name}\"\nseed = 1\n[[scene]]\nmodel = \"dsmc\"\nparticles = 1000\nalpha = 0.9\n\
+             trajectories = 4\nwarmup = 10\nmeasure = 20000\n"
+        ),
+    )
+    .unwrap();
+    let mut child = usf()
+        .arg("run")
+        .arg(&config)
+        .args(["--out", dir.to_str().unwrap(), "--workers", "1", "--quiet"])
+        .spawn()
+        .unwrap();
+    for _ in 0..100 {
+        std::thread::sleep(Duration::from_millis(50));
+        if !worker_pids(name).is_empty() {
+            break;
+        }
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    child.kill().unwrap(); // SIGKILL; not waited for
+    child
+}
+
+fn registry_names() -> Vec<String> {
+    std::fs::read_dir("/tmp/usf-iox2/registry")
+        .map(|d| {
+            d.flatten()
+                .filter_map(|e| std::fs::read_to_string(e.path()).ok())
+                .filter_map(|t| serde_json::from_str::<Value>(&t).ok())
+                .filter_map(|v| v["name"].as_str().map(String::from))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+#[test]
+fn a_dead_run_does_not_hide_a_live_one_from_the_monitor() {
+    let dir = scratch("stale");
+    let dead_name = format!("dead{}", std::process::id());
+    let mut dead = leave_a_dead_run(&dir, &dead_name);
+    assert!(
+        registry_names().contains(&dead_name),
+        "the dead run left its entry"
+    );
+    let live_name = format!("live{}", std::process::id());
+    let config = dir.join("live.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "name = \"{live_name}\"\nseed = 2\n[[scene]]\nmodel = \"dsmc\"\nparticles = 1000\nalpha = 0.9\n\
+             trajectories = 4\nwarmup = 10\nmeasure = 20000\n"
+        ),
+    )
+    .unwrap();
+    let mut live = usf()
+        .arg("run")
+        .arg(&config)
+        .args(["--out", dir.to_str().unwrap(), "--workers", "1", "--quiet"])
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let o = usf()
+        .args(["monitor", "--once", "--json"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    println!(
+        "monitor exit {:?}\nstdout: {stdout}\nstderr: {stderr}",
+        o.status.code()
+    );
+    assert!(o.status.success());
+    let names: Vec<String> = stdout
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter_map(|v| v["name"].as_str().map(String::from))
+        .collect();
+    assert!(
+        names.contains(&live_name),
+        "the live run is reported: {names:?}"
+    );
+    assert!(
+        !names.contains(&dead_name),
+        "the dead run is not: {names:?}"
+    );
+    // Reported as killed by the first scan that finds it dead (this monitor's, or that of
+    // a test running beside this one), and its entry removed.
+    if stderr.contains(&dead_name) {
+        assert!(stderr.contains("killed"), "{stderr}");
+    }
+    assert!(!registry_names().contains(&dead_name), "its entry is gone");
+    let _ = dead.wait();
+    let _ = live.kill();
+    let _ = live.wait();
+}
+
+#[test]
+fn at_full_load_snapshots_keep_their_period_and_a_dead_worker_is_noticed() {
+    use std::io::BufRead;
+    let dir = scratch("load");
+    let name = format!("load{}", std::process::id());
+    let config = dir.join("c.toml");
+    // The Langevin model at full speed: two workers fill the stream faster than the
+    // aggregator's core drains it (about 8 s, 3e7 samples).
+    std::fs::write(
+        &config,
+        format!(
+            "name = \"{name}\"\nseed = 5\n[[scene]]\nmodel = \"langevin\"\nalpha = 0.9\ntrajectories = 16\n\
+             measure = 1000000\n"
+        ),
+    )
+    .unwrap();
+    let start = std::time::Instant::now();
+    let mut child = usf()
+        .arg("run")
+        .arg(&config)
+        .args(["--out", dir.to_str().unwrap(), "--workers", "2", "--quiet"])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stderr)
+            .lines()
+            .map_while(Result::ok)
+        {
+            let _ = tx.send((std::time::Instant::now(), line));
+        }
+    });
+    // Snapshots over three seconds of full load.
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut stamps = Vec::new();
+    let watch = std::time::Instant::now();
+    while watch.elapsed() < Duration::from_secs(3) {
+        let o = usf()
+            .args(["monitor", "--once", "--json", &name])
+            .output()
+            .unwrap();
+        if let Some(v) = String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .next()
+            .and_then(|l| serde_json::from_str::<Value>(l).ok())
+        {
+            let t = v["elapsed_seconds"].as_f64().unwrap();
+            if stamps.last() != Some(&t) {
+                stamps.push(t);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let gaps: Vec<f64> = stamps.windows(2).map(|w| w[1] - w[0]).collect();
+    println!("snapshots at {stamps:.2?} s (gaps {gaps:.2?})");
+    assert!(stamps.len() >= 3, "snapshots kept coming under load");
+    assert!(gaps.iter().all(|g| *g < 1.6), "their period held: {gaps:?}");
+    // Kill a worker mid-trajectory: its trajectory is rerun within two seconds.
+    let pid = *worker_pids(&name).first().expect("a worker to kill");
+    let killed = std::time::Instant::now();
+    assert!(
+        Command::new("kill")
+            .args(["-9", &pid.to_string()])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let noticed = loop {
+        match rx.recv_timeout(Duration::from_secs(5)) {
+            Ok((t, line)) if line.contains("rerunning") => break t,
+            Ok(_) => continue,
+            Err(e) => panic!("the dead worker was not noticed: {e}"),
+        }
+    };
+    let delay = noticed.duration_since(killed).as_secs_f64();
+    println!("worker {pid} killed; rerun announced after {delay:.3} s");
+    assert!(delay < 2.0);
+    assert!(child.wait().unwrap().success());
+    println!("run took {:.1} s", start.elapsed().as_secs_f64());
+}

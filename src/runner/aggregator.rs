@@ -237,15 +237,22 @@ impl Aggregator {
                     .sum::<u64>()
                     + s.record.failed.values().map(|t| t.collisions).sum::<u64>()
                     + s.open.values().map(|o| o.collisions).sum::<u64>();
+                // A scene with a target plans whole rounds as far as it has got.
+                let started = (s.record.done.len() + s.record.failed.len() + s.open.len()) as u64;
+                let round = s.scene.trajectories;
+                let planned = match s.scene.target {
+                    Some(_) => started.div_ceil(round).max(1) * round,
+                    None => round,
+                };
                 SceneProgress {
                     index: s.scene.index,
                     label: s.scene.label(),
-                    trajectories: s.scene.trajectories,
+                    trajectories: planned,
                     done: s.record.done.len() as u64,
                     failed: s.record.failed.len() as u64,
                     running: s.open.len() as u64,
                     samples: done_samples + open_samples,
-                    samples_total: s.samples_expected * s.scene.trajectories,
+                    samples_total: s.samples_expected * planned,
                     collisions,
                     n_eps2,
                 }

@@ -25,6 +25,8 @@ const MAX_ATTEMPTS: u32 = 3;
 /// Records the receiver buffers per connection before senders wait.
 const BUFFER: usize = 64;
 const SNAPSHOT_EVERY: Duration = Duration::from_secs(1);
+/// The longest the coordinator receives before it looks at its workers and the clock.
+const RECEIVE_SLICE: Duration = Duration::from_millis(100);
 
 pub struct RunOptions {
     pub config: PathBuf,
@@ -125,11 +127,13 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let bus = Bus::join(&run_id)?;
     let receiver = bus.stream_receiver::<Block>(SAMPLES, 4 * workers + 4, BUFFER)?;
     let board = bus.snapshot_writer(SNAPSHOTS, 1 << 20)?;
-    let _registration = registry::register(&Entry {
+    let mut registration = registry::register(&Entry {
         run: run_id.clone(),
         name: cfg.name.clone(),
         pid: std::process::id(),
         results: out_dir.display().to_string(),
+        started: None,
+        ended: None,
     })?;
     let setup = super::encode_frame(&Setup {
         seed: cfg.seed,
@@ -150,7 +154,19 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let mut progress = Progress::new(opts.progress);
     let outcome = (|| -> Result<()> {
         loop {
-            while let Some(sample) = receiver.try_receive()? {
+            // Receive for at most a slice of time, so that under full load (the Langevin
+            // model fills the stream faster than one core drains it) snapshots, progress
+            // and the dead-worker checks below keep their period.
+            let slice = Instant::now();
+            let mut drained = false;
+            loop {
+                if slice.elapsed() >= RECEIVE_SLICE {
+                    break;
+                }
+                let Some(sample) = receiver.try_receive()? else {
+                    drained = true;
+                    break;
+                };
                 let b: &Block = sample.payload();
                 let Some(slot) = slots.iter_mut().find(|s| s.index == b.worker) else {
                     bail!(
@@ -193,8 +209,9 @@ pub fn run(opts: &RunOptions) -> Result<()> {
                     }
                     continue;
                 };
-                // Whatever it sent is in (the stream was drained above); start its
-                // trajectory afresh from the seed, or give up on that trajectory alone.
+                // Start its trajectory afresh from the seed (what it sent that is still
+                // queued is skipped, as coming from a dead worker), or give up on that
+                // trajectory alone.
                 agg.discard(job.scene, job.trajectory);
                 let label = scenes[job.scene as usize].label();
                 let why = slot
@@ -251,7 +268,9 @@ pub fn run(opts: &RunOptions) -> Result<()> {
                 board.write(serde_json::to_string(&snap)?.as_bytes())?;
                 progress.show(&snap);
             }
-            receiver.wait(Duration::from_millis(200))?;
+            if drained {
+                receiver.wait(Duration::from_millis(200))?;
+            }
         }
     })();
     for slot in slots.iter_mut() {
@@ -268,6 +287,9 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     drop(receiver);
     drop(bus);
     let _ = ipc::remove_run(&run_id);
+    if let Err(e) = &outcome {
+        registration.ending = registry::Ending::Failed(format!("{e:#}"));
+    }
     outcome?;
     let traffic = agg.traffic.clone();
     let partial = agg.into_partial(&cfg.name, cfg.seed, hash);
@@ -322,6 +344,11 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         .map(|(s, _)| s.label())
         .collect();
     if !failed.is_empty() {
+        registration.ending = registry::Ending::Failed(format!(
+            "{} of {} scenes failed",
+            failed.len(),
+            scene_results.len()
+        ));
         bail!(
             "{} of {} scenes failed ({}): see `failures` and `flags` in {}; the other scenes' results are complete",
             failed.len(),
@@ -330,6 +357,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
             out_dir.join("summary.json").display()
         );
     }
+    registration.ending = registry::Ending::Finished;
     Ok(())
 }
 

@@ -1,9 +1,14 @@
 //! A run announces itself with a small file so that `usf monitor` can find it without being
-//! told its id; the file goes when the run ends (or is ignored once its process is dead).
+//! told its id. When the run ends it writes how (finished or failed) into the file, which a
+//! monitor reads and which is removed a minute later; a run whose coordinator died without a
+//! word (SIGKILL, a crash) is recognised by its process being gone — or a zombie, or another
+//! process under the same pid — and its entry and its shared memory are cleaned up by the
+//! next scan, so that one crash never hides the runs that follow.
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime};
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Entry {
@@ -11,45 +16,138 @@ pub struct Entry {
     pub name: String,
     pub pid: u32,
     pub results: String,
+    /// The coordinator's start time in clock ticks since boot (/proc/PID/stat field 22): a
+    /// pid reused by another process does not pass for the run.
+    #[serde(default)]
+    pub started: Option<u64>,
+    /// `None` while running; how it ended otherwise.
+    #[serde(default)]
+    pub ended: Option<Ending>,
 }
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Ending {
+    Finished,
+    Failed(String),
+    /// The coordinator is gone without having said how it ended.
+    Killed,
+}
+
+/// How long an ended run stays listed, for monitors that poll.
+const KEEP_ENDED: Duration = Duration::from_secs(60);
 
 fn dir() -> PathBuf {
     PathBuf::from("/tmp/usf-iox2/registry")
 }
 
-/// Removes the entry when dropped.
-pub struct Registration(PathBuf);
+fn path_of(run: &str) -> PathBuf {
+    dir().join(format!("{run}.json"))
+}
+
+/// The run's entry while it lives. When dropped it records how the run ended: `Failed`
+/// unless [`Registration::ending`] was set otherwise (an error return says no more).
+pub struct Registration {
+    entry: Entry,
+    pub ending: Ending,
+}
 
 impl Drop for Registration {
     fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.0);
+        self.entry.ended = Some(self.ending.clone());
+        let _ = write(&self.entry);
     }
 }
 
-pub fn register(entry: &Entry) -> Result<Registration> {
+fn write(entry: &Entry) -> Result<()> {
     let dir = dir();
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let path = dir.join(format!("{}.json", entry.run));
-    std::fs::write(&path, serde_json::to_string(entry)?)
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(Registration(path))
+    // Written whole then renamed: a monitor never reads half an entry.
+    let path = path_of(&entry.run);
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, serde_json::to_string(entry)?)
+        .with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, &path).with_context(|| format!("cannot write {}", path.display()))
 }
 
-fn alive(pid: u32) -> bool {
-    std::path::Path::new(&format!("/proc/{pid}")).exists()
+pub fn register(entry: &Entry) -> Result<Registration> {
+    let mut entry = entry.clone();
+    entry.started = start_time(entry.pid);
+    entry.ended = None;
+    write(&entry)?;
+    Ok(Registration {
+        entry,
+        ending: Ending::Failed("the run stopped with an error (see its terminal)".into()),
+    })
+}
+
+/// The start time of a live, non-zombie process, from /proc/PID/stat.
+pub fn start_time(pid: u32) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name (field 2) is in parentheses and may hold spaces: split after it.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    if fields.first() == Some(&"Z") || fields.first() == Some(&"X") {
+        return None;
+    }
+    fields.get(19)?.parse().ok()
+}
+
+fn alive(e: &Entry) -> bool {
+    match (start_time(e.pid), e.started) {
+        (Some(now), Some(then)) => now == then,
+        (Some(_), None) => true,
+        (None, _) => false,
+    }
+}
+
+fn age(path: &Path) -> Duration {
+    std::fs::metadata(path)
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|t| SystemTime::now().duration_since(t).ok())
+        .unwrap_or_default()
+}
+
+/// Every run of this machine's registry, oldest id first: running ones with `ended: None`,
+/// ended ones with how they ended. Entries of coordinators that died silently are reported
+/// once as `Killed` and removed with the run's shared memory; ended entries older than a
+/// minute are removed.
+pub fn scan() -> Vec<Entry> {
+    let Ok(read) = std::fs::read_dir(dir()) else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    for e in read.filter_map(|e| e.ok()) {
+        let path = e.path();
+        if path.extension().is_none_or(|x| x != "json") {
+            continue;
+        }
+        let Some(mut entry) = std::fs::read_to_string(&path)
+            .ok()
+            .and_then(|t| serde_json::from_str::<Entry>(&t).ok())
+        else {
+            continue;
+        };
+        match &entry.ended {
+            None if !alive(&entry) => {
+                let _ = std::fs::remove_file(&path);
+                let _ = crate::ipc::remove_run(&entry.run);
+                entry.ended = Some(Ending::Killed);
+            }
+            Some(_) if age(&path) > KEEP_ENDED => {
+                let _ = std::fs::remove_file(&path);
+                continue;
+            }
+            _ => {}
+        }
+        out.push(entry);
+    }
+    out.sort_by(|a, b| a.run.cmp(&b.run));
+    out
 }
 
 /// Runs whose coordinator is alive, oldest id first.
 pub fn running() -> Vec<Entry> {
-    let Ok(read) = std::fs::read_dir(dir()) else {
-        return Vec::new();
-    };
-    let mut out: Vec<Entry> = read
-        .filter_map(|e| e.ok())
-        .filter_map(|e| std::fs::read_to_string(e.path()).ok())
-        .filter_map(|t| serde_json::from_str::<Entry>(&t).ok())
-        .filter(|e| alive(e.pid))
-        .collect();
-    out.sort_by(|a, b| a.run.cmp(&b.run));
-    out
+    scan().into_iter().filter(|e| e.ended.is_none()).collect()
 }
