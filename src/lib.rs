@@ -28,3 +28,14 @@ pub mod scene;
 pub mod stats;
 pub mod theory;
 pub mod trajectory;
+
+/// The code that built this binary: "0.1.0 (commit 0123456789ab)", with "-dirty" after the
+/// commit when the tree had uncommitted changes. Results carry it in timing.json and in
+/// partial files; summary.json leaves it out, so that the same physics from two builds
+/// (a refactor) can be compared byte for byte.
+pub const CODE: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("USF_COMMIT"),
+    ")"
+);

@@ -92,6 +92,8 @@ pub struct SceneRecord {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Partial {
     pub version: u32,
+    /// The code that made it (`crate::CODE`).
+    pub code: String,
     pub name: String,
     pub seed: u64,
     pub config_hash: u64,
@@ -116,6 +118,7 @@ impl Partial {
     ) -> Partial {
         Partial {
             version: PARTIAL_VERSION,
+            code: crate::CODE.to_string(),
             name: name.to_string(),
             seed,
             config_hash,

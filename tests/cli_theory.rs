@@ -97,3 +97,20 @@ fn unknown_flag_is_a_usage_error() {
     assert_eq!(code, 2);
     assert!(stderr.contains("--alfa"));
 }
+
+#[test]
+fn version_names_the_commit() {
+    let (code, out, _) = usf(&["--version"]);
+    assert_eq!(code, 0);
+    println!("{}", out.trim());
+    let commit = out
+        .trim()
+        .strip_prefix(concat!("usf ", env!("CARGO_PKG_VERSION"), " (commit "))
+        .and_then(|r| r.strip_suffix(')'))
+        .expect("usf VERSION (commit HASH)");
+    let hash = commit.strip_suffix("-dirty").unwrap_or(commit);
+    assert!(
+        hash == "unknown" || (hash.len() == 12 && hash.chars().all(|c| c.is_ascii_hexdigit())),
+        "{commit}"
+    );
+}

@@ -166,6 +166,14 @@ fn one_and_two_workers_give_byte_identical_summaries() {
         b.len()
     );
     assert!(a == b, "summaries differ between 1 and 2 workers");
+    // timing.json and the partial name the code; summary.json does not (it must compare
+    // byte for byte across builds of the same physics).
+    let timing: Value =
+        serde_json::from_str(&std::fs::read_to_string(one.join("w/timing.json")).unwrap()).unwrap();
+    assert_eq!(timing["code"], usf::CODE);
+    let partial = usf::results::Partial::read(&one.join("w/partial.postcard")).unwrap();
+    assert_eq!(partial.code, usf::CODE);
+    assert!(!String::from_utf8_lossy(&a).contains("commit"));
     let s = summary(&one, "w");
     let dsmc = &s["scenes"][2];
     assert_eq!(dsmc["model"], "dsmc");
@@ -439,7 +447,7 @@ fn a_target_accuracy_stops_in_rounds_independent_of_the_workers() {
 
 /// A run whose coordinator is killed with SIGKILL and never reaped (a zombie, as under a
 /// parent that does not wait) leaves its registry entry and shared memory behind.
-fn leave_a_dead_run(dir: &Path, name: &str) -> std::process::Child {
+fn leave_a_dead_run(dir: &Path, name: &str) -> (std::process::Child, Vec<u32>) {
     let config = dir.join(format!("{name}.toml"));
     std::fs::write(
         &config,
@@ -462,8 +470,21 @@ fn leave_a_dead_run(dir: &Path, name: &str) -> std::process::Child {
         }
     }
     std::thread::sleep(Duration::from_millis(300));
+    let workers = worker_pids(name);
     child.kill().unwrap(); // SIGKILL; not waited for
-    child
+    (child, workers)
+}
+
+/// A process that exists and is not a zombie.
+fn running(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat"))
+        .ok()
+        .and_then(|s| {
+            s.rsplit(')')
+                .next()
+                .map(|r| r.split_whitespace().next() != Some("Z"))
+        })
+        .unwrap_or(false)
 }
 
 fn registry_names() -> Vec<String> {
@@ -482,7 +503,8 @@ fn registry_names() -> Vec<String> {
 fn a_dead_run_does_not_hide_a_live_one_from_the_monitor() {
     let dir = scratch("stale");
     let dead_name = format!("dead{}", std::process::id());
-    let mut dead = leave_a_dead_run(&dir, &dead_name);
+    let (mut dead, orphans) = leave_a_dead_run(&dir, &dead_name);
+    assert!(!orphans.is_empty());
     assert!(
         registry_names().contains(&dead_name),
         "the dead run left its entry"
@@ -534,6 +556,15 @@ fn a_dead_run_does_not_hide_a_live_one_from_the_monitor() {
         assert!(stderr.contains("killed"), "{stderr}");
     }
     assert!(!registry_names().contains(&dead_name), "its entry is gone");
+    // Its orphaned worker noticed and left (it checks its parent every 0.5 s).
+    let gone = std::time::Instant::now();
+    while orphans.iter().any(|&p| running(p)) {
+        assert!(
+            gone.elapsed() < Duration::from_secs(3),
+            "orphaned workers {orphans:?} still run"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
     let _ = dead.wait();
     let _ = live.kill();
     let _ = live.wait();
@@ -620,4 +651,61 @@ fn at_full_load_snapshots_keep_their_period_and_a_dead_worker_is_noticed() {
     assert!(delay < 2.0);
     assert!(child.wait().unwrap().success());
     println!("run took {:.1} s", start.elapsed().as_secs_f64());
+}
+
+/// The CPU seconds `usf run --dry-run` predicts.
+fn dry_run_estimate(config: &Path, out: &Path) -> (f64, String) {
+    let o = usf()
+        .arg("run")
+        .arg(config)
+        .args(["--dry-run", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    let cpu = text
+        .lines()
+        .find_map(|l| l.strip_prefix("estimate: ≈ "))
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .expect("an estimate line");
+    (cpu, text)
+}
+
+#[test]
+fn a_dry_run_prints_the_plan_starts_nothing_and_estimates_the_cpu() {
+    let dir = scratch("dry");
+    let repo = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for file in ["configs/quick.toml", "configs/paper-scene.toml"] {
+        let (cpu, text) = dry_run_estimate(&repo.join(file), &dir);
+        println!("{file}: ≈ {cpu} CPU s\n{text}");
+        assert!(text.contains("nothing started") && text.contains("warm-up:") && text.contains("lags"));
+        assert!(cpu > 0.0);
+    }
+    assert!(
+        std::fs::read_dir(&dir).unwrap().next().is_none(),
+        "a dry run writes no results"
+    );
+    // Estimate against a real run of a small sweep of each model.
+    let config = dir.join("c.toml");
+    std::fs::write(
+        &config,
+        "name = \"dry\"\nseed = 3\n\
+         [[scene]]\nmodel = \"md\"\nparticles = 1000\nalpha = 0.9\ntrajectories = 4\nmeasure = 300\n\
+         [[scene]]\nmodel = \"dsmc\"\nparticles = 2000\nalpha = 0.8\ntrajectories = 4\nmeasure = 3000\n\
+         [[scene]]\nmodel = \"langevin\"\nalpha = 0.8\ntrajectories = 4\nmeasure = 400000\n",
+    )
+    .unwrap();
+    let (estimate, _) = dry_run_estimate(&config, &dir);
+    run(&config, &dir, 2);
+    let timing: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("dry/timing.json")).unwrap()).unwrap();
+    let real: f64 = timing["scenes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["cpu_seconds"].as_f64().unwrap())
+        .sum();
+    println!("dry run estimated {estimate} CPU s; the run took {real:.2} CPU s (ratio {:.2})", real / estimate);
+    assert!((0.5..=2.0).contains(&(real / estimate)));
 }

@@ -2,12 +2,14 @@
 //! then a validated plan per subcommand that the rest of the program consumes.
 //!
 //! - [`bench`]: `usf bench`, throughput of each model on fixed scenes.
+//! - [`dry_run`]: `usf run --dry-run`, the plan and its CPU estimate, starting nothing.
 //! - [`run`]: `usf run`, the ensemble runner, and the hidden `usf worker`.
 //! - [`monitor`]: `usf monitor`, live view of running runs.
 //! - [`range`]: value lists such as `0.70:0.99:0.01`.
 //! - [`theory`]: `usf theory`, the paper's predictions as a table, TSV or JSON.
 
 pub mod bench;
+pub mod dry_run;
 pub mod monitor;
 pub mod range;
 pub mod run;
@@ -19,7 +21,7 @@ use std::process::ExitCode;
 
 /// Internal energy fluctuations of a granular gas in steady uniform shear flow.
 #[derive(Debug, Parser)]
-#[command(name = "usf", version, about, long_about = None)]
+#[command(name = "usf", version = crate::CODE, about, long_about = None)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -58,6 +60,9 @@ where
     match cli.command {
         Command::Theory(args) => theory::run(&args.plan()?, &mut out)?,
         Command::Bench(args) => bench::run(&args, &mut out)?,
+        Command::Run(args) if args.dry_run => {
+            dry_run::run(&args.config, &args.out, args.workers, &mut out)?
+        }
         Command::Run(args) => run::run(&args)?,
         Command::Monitor(args) => monitor::run(&args, &mut out)?,
         Command::Worker(args) => run::worker(&args)?,

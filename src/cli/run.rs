@@ -17,6 +17,9 @@ pub struct RunArgs {
     /// No progress display, even on a terminal.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Print the resolved scenes, the sampling plan and a CPU estimate; start nothing.
+    #[arg(long)]
+    pub dry_run: bool,
 }
 
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {

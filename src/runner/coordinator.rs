@@ -307,6 +307,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         .flat_map(|r| r.done.values().map(|t| t.end.collisions))
         .sum();
     let timing = json!({
+        "code": crate::CODE,
         "workers": workers,
         "wall_seconds": wall_s,
         "collisions_per_second": collisions as f64 / wall_s,

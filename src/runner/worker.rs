@@ -117,8 +117,29 @@ fn run_job(
     Ok(())
 }
 
+/// How often a worker checks that its coordinator still lives.
+const PARENT_CHECK: Duration = Duration::from_millis(500);
+
+/// Ends this process when its coordinator is gone (re-parented: killed with SIGKILL, or
+/// crashed): a send into a stream nobody drains would otherwise wait forever.
+fn exit_with_parent() {
+    // SAFETY: getppid has no preconditions and cannot fail.
+    let parent = unsafe { libc::getppid() };
+    std::thread::spawn(move || {
+        loop {
+            std::thread::sleep(PARENT_CHECK);
+            // SAFETY: as above.
+            if unsafe { libc::getppid() } != parent {
+                eprintln!("usf worker: the coordinator is gone; exiting");
+                std::process::exit(3);
+            }
+        }
+    });
+}
+
 /// The body of `usf worker`.
 pub fn main(run: &str, worker: u32) -> Result<()> {
+    exit_with_parent();
     let bus = Bus::join(run)?;
     // Listen for acknowledgements before sending anything that needs one.
     let acks = bus.signal_listener(&super::ack_service(worker))?;

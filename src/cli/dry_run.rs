@@ -1,0 +1,124 @@
+//! `usf run CONFIG --dry-run`: what a run will do, before it does it — every scene with its
+//! defaults filled in, its sampling plan in s and in model time, and an estimate of the CPU
+//! time from the model's throughput measured here on the scene itself (a fraction of a
+//! second per scene, in this process: no worker, no shared memory).
+
+use crate::config::RunConfig;
+use crate::scene::{Scene, collisions_per_unit_s};
+use crate::trajectory::CpuClock;
+use anyhow::Result;
+use std::io::Write;
+use std::path::Path;
+
+/// CPU time spent measuring each scene's throughput.
+const PROBE_CPU_SECONDS: f64 = 0.25;
+
+/// CPU seconds per unit of model time of `scene`, measured on its trajectory 0 (from its
+/// initial state, in steps of the sample interval).
+fn cpu_per_model_time(scene: &Scene, seed: u64) -> Result<f64> {
+    let mut model = scene.build(seed, 0)?;
+    let step = scene.plan().interval;
+    let clock = CpuClock::start();
+    let mut t = 0.0;
+    while clock.seconds() < PROBE_CPU_SECONDS {
+        t += step;
+        model.advance_to(t)?;
+    }
+    Ok(clock.seconds() / t)
+}
+
+pub fn run(config: &Path, results: &Path, workers: Option<usize>, out: &mut dyn Write) -> Result<()> {
+    let cfg = RunConfig::from_file(config)?;
+    let scenes = cfg.scenes()?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let workers = workers.unwrap_or(cores).max(1);
+    writeln!(
+        out,
+        "{}: {} scenes, master seed {}, results would go to {} (nothing started)",
+        cfg.name,
+        scenes.len(),
+        cfg.seed,
+        results.join(&cfg.name).display()
+    )?;
+    let (mut total, mut most) = (0.0, 0.0);
+    for s in &scenes {
+        let plan = s.plan();
+        let nu = collisions_per_unit_s(s.dim);
+        writeln!(out, "{}", s.label())?;
+        writeln!(
+            out,
+            "  gas: n = {}, shear rate a = {:.6e}, T_ref = {:.6} (sets the sampling grid), initial T = {:.6}{}",
+            s.density,
+            s.shear_rate,
+            s.reference_temperature,
+            s.initial_temperature,
+            if s.tc_guard > 0.0 {
+                format!(", TC guard t_c = {} s", s.tc_guard)
+            } else {
+                String::new()
+            }
+        )?;
+        writeln!(
+            out,
+            "  warm-up: {:.1} collisions per particle = {:.3} s = {:.4e} model time",
+            s.warmup,
+            s.warmup / nu,
+            plan.start
+        )?;
+        writeln!(
+            out,
+            "  measure: {:.1} collisions per particle = {:.3} s = {:.4e} model time; {} samples every {:.4} s ({:.4e} model time); {} lags (C*(s) to s = {:.3})",
+            s.measure,
+            s.measure / nu,
+            plan.samples as f64 * plan.interval,
+            plan.samples,
+            s.sample_every,
+            plan.interval,
+            s.lags,
+            s.lags as f64 * s.sample_every
+        )?;
+        let rate = cpu_per_model_time(s, cfg.seed)?;
+        let per_trajectory = rate * (plan.start + plan.samples as f64 * plan.interval);
+        match s.target {
+            None => {
+                let cpu = per_trajectory * s.trajectories as f64;
+                total += cpu;
+                most += cpu;
+                writeln!(
+                    out,
+                    "  {} trajectories: ≈ {per_trajectory:.2} CPU s each, ≈ {cpu:.1} CPU s in all",
+                    s.trajectories
+                )?;
+            }
+            Some(t) => {
+                let round = per_trajectory * s.trajectories as f64;
+                let cap = per_trajectory * t.max_trajectories as f64;
+                total += round;
+                most += cap;
+                writeln!(
+                    out,
+                    "  rounds of {} trajectories until N<eps^2> ±{} / rate ±{}: ≈ {per_trajectory:.2} CPU s each, ≈ {round:.1} CPU s a round, at most {} trajectories (≈ {cap:.0} CPU s)",
+                    s.trajectories,
+                    t.n_eps2
+                        .map_or("—".into(), |e| format!("{:.1}%", 100.0 * e)),
+                    t.rate.map_or("—".into(), |e| format!("{:.1}%", 100.0 * e)),
+                    t.max_trajectories
+                )?;
+            }
+        }
+    }
+    if most > total {
+        writeln!(
+            out,
+            "estimate: ≈ {total:.1} CPU s for one round of each scene, ≈ {most:.0} at most; ≈ {:.1} s of wall time per round on {workers} workers",
+            total / workers as f64
+        )?;
+    } else {
+        writeln!(
+            out,
+            "estimate: ≈ {total:.1} CPU s, ≈ {:.1} s of wall time on {workers} workers",
+            total / workers as f64
+        )?;
+    }
+    Ok(())
+}
