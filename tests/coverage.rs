@@ -215,7 +215,7 @@ fn error_bars_cover_over_many_seeds_and_run_lengths() {
             alpha,
             dim: 2,
             trajectories: 200,
-            taus: 10.0,
+            taus: 12.0,
         });
         cases.push(Case {
             alpha,
