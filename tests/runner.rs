@@ -679,7 +679,9 @@ fn a_dry_run_prints_the_plan_starts_nothing_and_estimates_the_cpu() {
     for file in ["configs/quick.toml", "configs/paper-scene.toml"] {
         let (cpu, text) = dry_run_estimate(&repo.join(file), &dir);
         println!("{file}: ≈ {cpu} CPU s\n{text}");
-        assert!(text.contains("nothing started") && text.contains("warm-up:") && text.contains("lags"));
+        assert!(
+            text.contains("nothing started") && text.contains("warm-up:") && text.contains("lags")
+        );
         assert!(cpu > 0.0);
     }
     assert!(
@@ -699,13 +701,17 @@ fn a_dry_run_prints_the_plan_starts_nothing_and_estimates_the_cpu() {
     let (estimate, _) = dry_run_estimate(&config, &dir);
     run(&config, &dir, 2);
     let timing: Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("dry/timing.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.join("dry/timing.json")).unwrap())
+            .unwrap();
     let real: f64 = timing["scenes"]
         .as_array()
         .unwrap()
         .iter()
         .map(|s| s["cpu_seconds"].as_f64().unwrap())
         .sum();
-    println!("dry run estimated {estimate} CPU s; the run took {real:.2} CPU s (ratio {:.2})", real / estimate);
+    println!(
+        "dry run estimated {estimate} CPU s; the run took {real:.2} CPU s (ratio {:.2})",
+        real / estimate
+    );
     assert!((0.5..=2.0).contains(&(real / estimate)));
 }

@@ -27,7 +27,12 @@ fn cpu_per_model_time(scene: &Scene, seed: u64) -> Result<f64> {
     Ok(clock.seconds() / t)
 }
 
-pub fn run(config: &Path, results: &Path, workers: Option<usize>, out: &mut dyn Write) -> Result<()> {
+pub fn run(
+    config: &Path,
+    results: &Path,
+    workers: Option<usize>,
+    out: &mut dyn Write,
+) -> Result<()> {
     let cfg = RunConfig::from_file(config)?;
     let scenes = cfg.scenes()?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
