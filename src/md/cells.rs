@@ -28,7 +28,7 @@
 
 use super::calendar::Calendar;
 use super::contact::{TcModel, contact_time, impact, norm2};
-use super::reference::MdParams;
+use super::params::MdParams;
 use super::setup::initial_state;
 use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward};
 use crate::rng::TrajectoryRng;

@@ -17,6 +17,7 @@
 mod calendar;
 pub mod cells;
 mod contact;
+mod params;
 mod peculiar;
 pub mod reference;
 pub mod setup;
@@ -25,7 +26,8 @@ use crate::model::{Diagnostics, Model, ModelError};
 use crate::rng::TrajectoryRng;
 use crate::theory::Dim;
 pub use cells::CellMd;
-pub use reference::{MdParams, ReferenceMd};
+pub use params::MdParams;
+pub use reference::ReferenceMd;
 
 /// An MD trajectory of either dimension: the cell-list engine where the box holds at
 /// least 4 cells per side, the reference engine in smaller boxes.

@@ -6,26 +6,11 @@
 //! everything at the horizon, or at once when a collision produces a speed above v_max.
 
 use super::contact::{TcModel, contact_time, impact, norm2};
+use super::params::MdParams;
 use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward};
 use crate::rng::TrajectoryRng;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
-
-/// A scene for molecular dynamics.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct MdParams {
-    pub particles: usize,
-    /// Number density n (σ^{-d}).
-    pub density: f64,
-    pub restitution: f64,
-    /// Shear rate a ((T(0)/m)^{1/2}/σ); 0 gives plain periodic boundaries.
-    pub shear_rate: f64,
-    /// Initial temperature (Maxwellian peculiar velocities, zero momentum, exact T).
-    pub temperature: f64,
-    /// TC model (Luding & McNamara): a collision of a particle that collided less than
-    /// `tc` ago is elastic, which prevents inelastic collapse. 0 turns it off.
-    pub tc: f64,
-}
 
 #[derive(Clone, Copy, Debug)]
 enum Kind {

@@ -2,7 +2,7 @@
 //! sequential insertion, checked on a grid so it costs O(1) per attempt) and Maxwellian
 //! peculiar velocities with zero total momentum and exactly the requested temperature.
 
-use super::reference::MdParams;
+use super::params::MdParams;
 use crate::model::{ModelError, check_scene};
 use crate::rng::TrajectoryRng;
 use rand::RngExt;
