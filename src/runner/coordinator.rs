@@ -127,6 +127,8 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let bus = Bus::join(&run_id)?;
     let receiver = bus.stream_receiver::<Block>(SAMPLES, 4 * workers + 4, BUFFER)?;
     let board = bus.snapshot_writer(SNAPSHOTS, 1 << 20)?;
+    // Entries (and shared memory) of runs whose coordinator died go before this one starts.
+    let _ = registry::scan();
     let mut registration = registry::register(&Entry {
         run: run_id.clone(),
         name: cfg.name.clone(),
