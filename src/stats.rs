@@ -413,6 +413,13 @@ pub struct ExpectedRates {
 
 /// The decay rate γ of C*(s) by weighted least squares of ln C*(s) = c − γ s (faer) on the
 /// window that `rule` places for the `expected` rates; errors by jackknife over units.
+///
+/// Candidates measured against each other on exact Langevin scenes (400 seeds per case,
+/// `tests/coverage.rs`): Gauss–Newton on C* over the same window gives z means within 0.05
+/// of this fit's, never consistently better; a free two-exponential fit from s = 0
+/// (Levenberg–Marquardt on A e^{−γs} + (1 − A) e^{−κs}) failed to converge for 75% of the
+/// seeds at α = 0.95 with 24 trajectories of 14 correlation times, and for all at α = 0.6,
+/// where the two modes are close. So the log-linear fit is the value, Gauss–Newton its check.
 pub fn fit_decay(
     ens: &Ensemble,
     rule: WindowRule,
