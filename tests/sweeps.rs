@@ -142,3 +142,56 @@ fn a_failing_scene_is_reported_and_the_others_are_written() {
     );
     assert!(!dir.join("mixed/scene-01-correlation.csv").exists());
 }
+
+#[test]
+fn usf_sweep_runs_the_config_it_writes() {
+    let dir = scratch("cli-sweep");
+    let out = dir.to_str().unwrap();
+    let (code, stdout, err) = usf(&[
+        "sweep",
+        "--model",
+        "langevin",
+        "--alpha",
+        "0.71:0.77:0.03",
+        "--trajectories",
+        "4",
+        "--seed",
+        "7",
+        "--out",
+        out,
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let folder = dir.join("sweep-langevin-d2");
+    assert!(
+        stdout.contains(folder.to_str().unwrap()),
+        "it says where: {stdout}"
+    );
+    let s = summary(&dir, "sweep-langevin-d2");
+    let alphas: Vec<f64> = s["scenes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|sc| sc["alpha"].as_f64().unwrap())
+        .collect();
+    println!("usf sweep: α = {alphas:?}");
+    assert_eq!(alphas, vec![0.71, 0.74, 0.77]);
+    // The config it wrote is one `usf run` reads, with the same result byte for byte.
+    let again = dir.join("again");
+    let (code, _, err) = usf(&[
+        "run",
+        folder.join("config.toml").to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let a = std::fs::read(folder.join("summary.json")).unwrap();
+    let b = std::fs::read(again.join("sweep-langevin-d2/summary.json")).unwrap();
+    assert!(a == b);
+    // Bad input is refused before anything is written.
+    let (code, _, err) = usf(&["sweep", "--alpha", "1.5", "--out", out, "--name", "bad"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("restitution"), "{err}");
+    assert!(!dir.join("bad").exists());
+}

@@ -6,6 +6,7 @@
 //! - [`run`]: `usf run`, the ensemble runner, and the hidden `usf worker`.
 //! - [`monitor`]: `usf monitor`, live view of running runs.
 //! - [`range`]: value lists such as `0.70:0.99:0.01`.
+//! - [`sweep`]: `usf sweep`, an α sweep from the command line (through `usf run`'s runner).
 //! - [`theory`]: `usf theory`, the paper's predictions as a table, TSV or JSON.
 
 pub mod bench;
@@ -13,6 +14,7 @@ pub mod dry_run;
 pub mod monitor;
 pub mod range;
 pub mod run;
+pub mod sweep;
 pub mod theory;
 
 use clap::{Parser, Subcommand};
@@ -35,6 +37,8 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Run an ensemble: workers, live aggregation, results in OUT/NAME/.
     Run(run::RunArgs),
+    /// An α sweep from the command line: writes OUT/NAME/config.toml and runs it.
+    Sweep(sweep::SweepArgs),
     /// Attach to running ensembles and show their progress.
     Monitor(monitor::MonitorArgs),
     /// A worker process of `usf run` (started by the coordinator).
@@ -64,6 +68,7 @@ where
             dry_run::run(&args.config, &args.out, args.workers, &mut out)?
         }
         Command::Run(args) => run::run(&args)?,
+        Command::Sweep(args) => sweep::run(&args)?,
         Command::Monitor(args) => monitor::run(&args, &mut out)?,
         Command::Worker(args) => run::worker(&args)?,
     }
