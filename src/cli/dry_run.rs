@@ -84,22 +84,20 @@ pub fn run(
         )?;
         let rate = cpu_per_model_time(s, cfg.seed)?;
         let per_trajectory = rate * (plan.start + plan.samples as f64 * plan.interval);
+        // One round is all of a scene without a target.
+        let round = per_trajectory * s.trajectories as f64;
+        total += round;
+        most += per_trajectory * s.max_trajectories() as f64;
         match s.target {
             None => {
-                let cpu = per_trajectory * s.trajectories as f64;
-                total += cpu;
-                most += cpu;
                 writeln!(
                     out,
-                    "  {} trajectories: ≈ {per_trajectory:.2} CPU s each, ≈ {cpu:.1} CPU s in all",
+                    "  {} trajectories: ≈ {per_trajectory:.2} CPU s each, ≈ {round:.1} CPU s in all",
                     s.trajectories
                 )?;
             }
             Some(t) => {
-                let round = per_trajectory * s.trajectories as f64;
                 let cap = per_trajectory * t.max_trajectories as f64;
-                total += round;
-                most += cap;
                 writeln!(
                     out,
                     "  rounds of {} trajectories until N<eps^2> ±{} / rate ±{}: ≈ {per_trajectory:.2} CPU s each, ≈ {round:.1} CPU s a round, at most {} trajectories (≈ {cap:.0} CPU s)",
