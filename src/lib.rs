@@ -10,6 +10,7 @@
 //! - [`results`]: partials, summary.json and CSVs.
 //! - [`ipc`]: the iceoryx2 transport (knows nothing of physics); [`runner`]: coordinator,
 //!   workers and aggregator on top of it (knows nothing of any one model).
+//! - [`plot`]: the figures of results folders (reads what [`results`] wrote).
 //! - [`cli`]: the `usf` command line: clap arguments, validated plans, output formatting.
 //!
 //! The binary `bin/usf.rs` only maps [`cli::run`] to an exit code.
@@ -21,6 +22,7 @@ pub mod ipc;
 pub mod langevin;
 pub mod md;
 pub mod model;
+pub mod plot;
 pub mod results;
 pub mod rng;
 pub mod runner;

@@ -5,6 +5,7 @@
 //! - [`dry_run`]: `usf run --dry-run`, the plan and its CPU estimate, starting nothing.
 //! - [`run`]: `usf run`, the ensemble runner, and the hidden `usf worker`.
 //! - [`monitor`]: `usf monitor`, live view of running runs.
+//! - [`plot`]: `usf plot`, the study's figures from results folders.
 //! - [`range`]: value lists such as `0.70:0.99:0.01`.
 //! - [`sweep`]: `usf sweep`, an α sweep from the command line (through `usf run`'s runner).
 //! - [`theory`]: `usf theory`, the paper's predictions as a table, TSV or JSON.
@@ -12,6 +13,7 @@
 pub mod bench;
 pub mod dry_run;
 pub mod monitor;
+pub mod plot;
 pub mod range;
 pub mod run;
 pub mod sweep;
@@ -41,6 +43,8 @@ pub enum Command {
     Sweep(sweep::SweepArgs),
     /// Attach to running ensembles and show their progress.
     Monitor(monitor::MonitorArgs),
+    /// The figures (PNG and SVG) of one or more results folders.
+    Plot(plot::PlotArgs),
     /// A worker process of `usf run` (started by the coordinator).
     #[command(hide = true)]
     Worker(run::WorkerArgs),
@@ -70,6 +74,7 @@ where
         Command::Run(args) => run::run(&args)?,
         Command::Sweep(args) => sweep::run(&args)?,
         Command::Monitor(args) => monitor::run(&args, &mut out)?,
+        Command::Plot(args) => plot::run(&args, &mut out)?,
         Command::Worker(args) => run::worker(&args)?,
     }
     Ok(ExitCode::SUCCESS)

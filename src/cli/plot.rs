@@ -1,0 +1,35 @@
+//! `usf plot`: the five figures of one or more results folders, as PNG and SVG.
+
+use crate::plot;
+use anyhow::{Result, bail};
+use clap::Args;
+use std::io::Write;
+use std::path::PathBuf;
+
+#[derive(Debug, Args)]
+pub struct PlotArgs {
+    /// Results folders written by `usf run` (several are overlaid: models side by side).
+    #[arg(required = true)]
+    pub results: Vec<PathBuf>,
+    /// Where the figures go [default: RESULTS/figures of the first folder].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+pub fn run(args: &PlotArgs, out: &mut impl Write) -> Result<()> {
+    for (k, dir) in args.results.iter().enumerate() {
+        if args.results[..k].contains(dir) {
+            bail!("{} is given twice", dir.display());
+        }
+    }
+    let dest = args
+        .out
+        .clone()
+        .unwrap_or_else(|| args.results[0].join("figures"));
+    let files = plot::plot(&args.results, &dest)?;
+    writeln!(out, "figures in {}:", dest.display())?;
+    for f in files {
+        writeln!(out, "  {}", f.display())?;
+    }
+    Ok(())
+}

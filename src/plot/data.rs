@@ -1,0 +1,218 @@
+//! What the figures read from a results folder: summary.json and the CSVs (the stable,
+//! documented output), and, for the speed-versus-accuracy chart, partial.postcard, whose
+//! per-trajectory records (with their CPU seconds) let the estimates be recomputed after
+//! the first k trajectories.
+
+use crate::results::{Partial, SceneRecord, scene_result};
+use anyhow::{Context, Result, bail};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+pub struct Est {
+    pub value: f64,
+    pub error: f64,
+}
+
+impl Est {
+    pub fn relative_error(&self) -> f64 {
+        (self.error / self.value).abs()
+    }
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct DecayFit {
+    pub value: f64,
+    pub error: f64,
+    pub window: [f64; 2],
+}
+
+/// One scene's entry of summary.json, the fields the figures use.
+#[derive(Clone, Debug, Deserialize)]
+pub struct SceneSummary {
+    pub index: u32,
+    pub model: String,
+    pub dim: u32,
+    pub particles: u64,
+    pub density: f64,
+    pub alpha: f64,
+    pub shear_rate: f64,
+    pub trajectories: u64,
+    #[serde(rename = "N_eps2")]
+    pub n_eps2: Option<Est>,
+    pub decay_rate: Option<DecayFit>,
+    pub skewness: Option<Est>,
+    pub excess_kurtosis: Option<Est>,
+    #[serde(default)]
+    pub flags: Vec<String>,
+}
+
+#[derive(Deserialize)]
+struct SummaryFile {
+    name: String,
+    scenes: Vec<SceneSummary>,
+}
+
+/// A histogram bin of √N ε.
+#[derive(Clone, Copy, Debug)]
+pub struct Bin {
+    pub low: f64,
+    pub high: f64,
+    pub count: f64,
+    pub pdf: f64,
+}
+
+/// A scene as the figures see it.
+#[derive(Clone, Debug)]
+pub struct ScenePlot {
+    pub summary: SceneSummary,
+    /// (s, C*, error) by lag.
+    pub correlation: Vec<[f64; 3]>,
+    pub histogram: Vec<Bin>,
+    /// The error bars after the first k trajectories, k = 4, 8, 16, ... and all: empty
+    /// when the folder has no readable partial.
+    pub convergence: Vec<ConvergencePoint>,
+}
+
+/// The estimates from the first `trajectories` trajectories and the CPU they took.
+#[derive(Clone, Copy, Debug)]
+pub struct ConvergencePoint {
+    pub trajectories: usize,
+    pub cpu_seconds: f64,
+    pub n_eps2: Option<Est>,
+    pub decay_rate: Option<Est>,
+}
+
+/// One results folder.
+#[derive(Clone, Debug)]
+pub struct ResultsSet {
+    pub dir: PathBuf,
+    pub name: String,
+    pub scenes: Vec<ScenePlot>,
+    /// Why the speed chart has nothing from this folder, if it has not.
+    pub convergence_note: Option<String>,
+}
+
+impl ScenePlot {
+    /// Same physical scene (model aside): what a bias is measured against.
+    pub fn same_scene(&self, other: &ScenePlot) -> bool {
+        let (a, b) = (&self.summary, &other.summary);
+        a.dim == b.dim
+            && a.particles == b.particles
+            && a.alpha == b.alpha
+            && a.density == b.density
+            && a.shear_rate == b.shear_rate
+    }
+}
+
+fn read_csv(path: &Path, columns: usize) -> Result<Vec<Vec<f64>>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut rows = Vec::new();
+    for (n, line) in text.lines().enumerate().skip(1) {
+        let row: Vec<f64> = line
+            .split(',')
+            .map(|v| v.trim().parse::<f64>())
+            .collect::<Result<_, _>>()
+            .with_context(|| format!("{} line {}: not a row of numbers", path.display(), n + 1))?;
+        if row.len() != columns {
+            bail!(
+                "{} line {}: {} columns, expected {columns}",
+                path.display(),
+                n + 1,
+                row.len()
+            );
+        }
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// The first k done trajectories of a scene, k = 4, 8, 16, ... and all of them.
+fn convergence(partial: &Partial, j: usize) -> Vec<ConvergencePoint> {
+    let (scene, rec) = (&partial.scenes[j], &partial.records[j]);
+    let all = rec.done.len();
+    let mut ks: Vec<usize> = std::iter::successors(Some(4usize), |k| Some(k * 2))
+        .take_while(|&k| k < all)
+        .collect();
+    ks.push(all);
+    ks.into_iter()
+        .filter(|&k| k >= 2)
+        .map(|k| {
+            let done = rec.done.iter().take(k).map(|(i, t)| (*i, t.clone()));
+            let sub = SceneRecord {
+                done: done.collect(),
+                failed: Default::default(),
+            };
+            let cpu_seconds = sub.done.values().map(|t| t.end.cpu_seconds).sum();
+            let summary = scene_result(scene, &sub).summary;
+            let est = |key: &str| serde_json::from_value::<Est>(summary[key].clone()).ok();
+            ConvergencePoint {
+                trajectories: k,
+                cpu_seconds,
+                n_eps2: est("N_eps2"),
+                decay_rate: est("decay_rate"),
+            }
+        })
+        .collect()
+}
+
+impl ResultsSet {
+    /// Reads a results folder written by `usf run`.
+    pub fn read(dir: &Path) -> Result<ResultsSet> {
+        let path = dir.join("summary.json");
+        let text = std::fs::read_to_string(&path).with_context(|| {
+            format!(
+                "{} is not a usf results folder (no readable summary.json)",
+                dir.display()
+            )
+        })?;
+        let file: SummaryFile = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a usf summary", path.display()))?;
+        let (partial, convergence_note) = match Partial::read(&dir.join("partial.postcard")) {
+            Ok(p) if p.scenes.len() == file.scenes.len() => (Some(p), None),
+            Ok(_) => (
+                None,
+                Some("partial.postcard does not match summary.json".into()),
+            ),
+            Err(e) => (None, Some(format!("{e:#}"))),
+        };
+        let mut scenes = Vec::new();
+        for (j, summary) in file.scenes.into_iter().enumerate() {
+            let file_of = |what: &str| dir.join(format!("scene-{:02}-{what}.csv", summary.index));
+            let correlation = match read_csv(&file_of("correlation"), 4) {
+                Ok(rows) => rows.iter().map(|r| [r[1], r[2], r[3]]).collect(),
+                Err(_) if summary.n_eps2.is_none() => Vec::new(),
+                Err(e) => return Err(e),
+            };
+            let histogram = match read_csv(&file_of("histogram"), 4) {
+                Ok(rows) => rows
+                    .iter()
+                    .map(|r| Bin {
+                        low: r[0],
+                        high: r[1],
+                        count: r[2],
+                        pdf: r[3],
+                    })
+                    .collect(),
+                Err(_) if summary.n_eps2.is_none() => Vec::new(),
+                Err(e) => return Err(e),
+            };
+            let convergence = partial
+                .as_ref()
+                .map_or_else(Vec::new, |p| convergence(p, j));
+            scenes.push(ScenePlot {
+                summary,
+                correlation,
+                histogram,
+                convergence,
+            });
+        }
+        Ok(ResultsSet {
+            dir: dir.to_path_buf(),
+            name: file.name,
+            scenes,
+            convergence_note,
+        })
+    }
+}

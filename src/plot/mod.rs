@@ -1,0 +1,204 @@
+//! `usf plot`: the study's figures from one or more results folders, as PNG and SVG.
+//!
+//! - [`data`]: what a results folder holds for the figures (summary.json, the CSVs, and the
+//!   partial's per-trajectory records for the speed chart).
+//! - [`figures`]: the five figures, each drawn once for any plotters backend.
+//!
+//! Text is set in DejaVu Sans compiled into the binary (the `dejavu` crate), registered with
+//! plotters' ab_glyph renderer: a machine without system fonts draws the same figures.
+
+pub mod data;
+pub mod figures;
+
+use anyhow::{Result, anyhow};
+use data::{ResultsSet, ScenePlot};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+
+/// The font family every text style names.
+pub const FONT: &str = "sans-serif";
+
+fn register_fonts() -> Result<()> {
+    static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *ONCE.get_or_init(|| {
+        plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
+            && plotters::style::register_font(FONT, FontStyle::Bold, dejavu::sans::bold()).is_ok()
+            && plotters::style::register_font(FONT, FontStyle::Italic, dejavu::sans::oblique())
+                .is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(anyhow!("the embedded DejaVu font could not be loaded"))
+    }
+}
+
+/// plotters' errors carry the backend's error type; the figures only report them.
+pub trait Drawn<T> {
+    fn drawn(self) -> Result<T>;
+}
+
+impl<T, E: std::fmt::Display> Drawn<T> for std::result::Result<T, E> {
+    fn drawn(self) -> Result<T> {
+        self.map_err(|e| anyhow!("drawing failed: {e}"))
+    }
+}
+
+/// A figure that can be drawn on any backend.
+pub trait Figure {
+    /// File name without extension.
+    fn stem(&self) -> &'static str;
+    fn size(&self) -> (u32, u32) {
+        (1000, 700)
+    }
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>;
+}
+
+/// Draws `fig` as OUT/STEM.png and OUT/STEM.svg.
+pub fn render<F: Figure>(fig: &F, out: &Path) -> Result<[PathBuf; 2]> {
+    let png = out.join(format!("{}.png", fig.stem()));
+    let svg = out.join(format!("{}.svg", fig.stem()));
+    {
+        let root = BitMapBackend::new(&png, fig.size()).into_drawing_area();
+        root.fill(&WHITE).drawn()?;
+        fig.draw(&root)?;
+        root.present().drawn()?;
+    }
+    {
+        let root = SVGBackend::new(&svg, fig.size()).into_drawing_area();
+        root.fill(&WHITE).drawn()?;
+        fig.draw(&root)?;
+        root.present().drawn()?;
+    }
+    Ok([png, svg])
+}
+
+/// The marker a model's points are drawn with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Marker {
+    Circle,
+    Triangle,
+    Square,
+}
+
+impl Marker {
+    pub fn of_model(model: &str) -> Marker {
+        match model {
+            "md" => Marker::Circle,
+            "dsmc" => Marker::Triangle,
+            _ => Marker::Square,
+        }
+    }
+
+    /// The marker's outline, in pixels about its centre: one polygon type for every
+    /// marker, so a series of any marker is one element type.
+    pub fn outline(self, size: i32) -> Vec<(i32, i32)> {
+        let r = f64::from(size);
+        let ring = |n: usize, phase: f64, r: f64| -> Vec<(i32, i32)> {
+            (0..n)
+                .map(|k| {
+                    let t = phase + std::f64::consts::TAU * k as f64 / n as f64;
+                    ((r * t.cos()).round() as i32, (r * t.sin()).round() as i32)
+                })
+                .collect()
+        };
+        match self {
+            Marker::Circle => ring(16, 0.0, r),
+            Marker::Triangle => ring(3, -std::f64::consts::FRAC_PI_2, r * 1.3),
+            Marker::Square => ring(4, std::f64::consts::FRAC_PI_4, r * 1.2),
+        }
+    }
+
+    /// The outline about a pixel position (for legends).
+    pub fn outline_at(self, (x, y): (i32, i32), size: i32) -> Vec<(i32, i32)> {
+        self.outline(size)
+            .into_iter()
+            .map(|(dx, dy)| (x + dx, y + dy))
+            .collect()
+    }
+}
+
+/// Colour-blind-safe colours (Okabe–Ito), one per series.
+pub const PALETTE: [RGBColor; 7] = [
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
+    RGBColor(120, 120, 120),
+];
+
+/// The scenes of one model (and dimension) in one results folder, by increasing α.
+pub struct Series<'a> {
+    pub set: &'a ResultsSet,
+    pub model: String,
+    pub dim: u32,
+    pub label: String,
+    pub color: RGBColor,
+    pub marker: Marker,
+    pub scenes: Vec<&'a ScenePlot>,
+}
+
+/// Groups every folder's scenes into series.
+pub fn series(sets: &[ResultsSet]) -> Vec<Series<'_>> {
+    let dims: std::collections::BTreeSet<u32> = sets
+        .iter()
+        .flat_map(|s| s.scenes.iter().map(|p| p.summary.dim))
+        .collect();
+    let mut out: Vec<Series> = Vec::new();
+    for set in sets {
+        let mut keys: Vec<(String, u32)> = Vec::new();
+        for p in &set.scenes {
+            let key = (p.summary.model.clone(), p.summary.dim);
+            if !keys.contains(&key) {
+                keys.push(key);
+            }
+        }
+        for (model, dim) in keys {
+            let mut scenes: Vec<&ScenePlot> = set
+                .scenes
+                .iter()
+                .filter(|p| p.summary.model == model && p.summary.dim == dim)
+                .collect();
+            scenes.sort_by(|a, b| a.summary.alpha.total_cmp(&b.summary.alpha));
+            let mut label = model.clone();
+            if sets.len() > 1 {
+                label = format!("{label} ({})", set.name);
+            }
+            if dims.len() > 1 {
+                label = format!("{label}, d = {dim}");
+            }
+            let color = PALETTE[out.len() % PALETTE.len()];
+            out.push(Series {
+                set,
+                marker: Marker::of_model(&model),
+                model,
+                dim,
+                label,
+                color,
+                scenes,
+            });
+        }
+    }
+    out
+}
+
+/// Draws every figure of `dirs` into `out`; returns the files written.
+pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
+    register_fonts()?;
+    let sets: Vec<ResultsSet> = dirs
+        .iter()
+        .map(|d| ResultsSet::read(d))
+        .collect::<Result<_>>()?;
+    std::fs::create_dir_all(out).map_err(|e| anyhow!("cannot create {}: {e}", out.display()))?;
+    let all = series(&sets);
+    let mut files = Vec::new();
+    files.extend(render(&figures::NEps2 { series: &all }, out)?);
+    files.extend(render(&figures::Correlation::new(&all), out)?);
+    files.extend(render(&figures::DecayRate { series: &all }, out)?);
+    files.extend(render(&figures::Distribution::new(&all), out)?);
+    files.extend(render(&figures::SpeedAccuracy::new(&all), out)?);
+    Ok(files)
+}

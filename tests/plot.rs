@@ -1,0 +1,149 @@
+//! `usf plot` end to end: a small run of the three models, then the five figures, checked
+//! as images (decoded PNG, parsed SVG) with the content they must show.
+
+mod common;
+
+use common::{scratch, usf};
+use std::path::Path;
+
+const FIGURES: [&str; 5] = [
+    "fig1-n-eps2",
+    "fig2-correlation",
+    "fig3-decay-rate",
+    "fig4-distribution",
+    "fig5-speed-accuracy",
+];
+
+/// Decodes a PNG: (width, height, RGB pixels).
+fn decode_png(path: &Path) -> (u32, u32, Vec<[u8; 3]>) {
+    let decoder = png::Decoder::new(std::fs::File::open(path).unwrap());
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let channels = info.color_type.samples();
+    assert!(channels >= 3, "{}: not an RGB image", path.display());
+    let pixels = buf[..info.buffer_size()]
+        .chunks(channels)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
+    (info.width, info.height, pixels)
+}
+
+fn is_dark(p: [u8; 3]) -> bool {
+    p.iter().all(|&c| c < 100)
+}
+
+#[test]
+fn plot_draws_five_figures_as_valid_png_and_svg_with_their_content() {
+    let dir = scratch("plot");
+    let config = dir.join("c.toml");
+    std::fs::write(
+        &config,
+        "name = \"plotted\"\nseed = 5\n\
+         [defaults]\nparticles = 500\nalpha = [0.8, 0.9]\ntrajectories = 16\nmeasure = 1500\n\
+         [[scene]]\nmodel = \"dsmc\"\n\
+         [[scene]]\nmodel = \"langevin\"\n\
+         [[scene]]\nmodel = \"md\"\nalpha = 0.9\ntrajectories = 8\nmeasure = 400\n",
+    )
+    .unwrap();
+    let out = dir.to_str().unwrap();
+    let (code, _, err) = usf(&["run", config.to_str().unwrap(), "--out", out, "--quiet"]);
+    assert_eq!(code, 0, "{err}");
+    let results = dir.join("plotted");
+    let (code, stdout, err) = usf(&["plot", results.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    println!("{stdout}");
+    let figures = results.join("figures");
+    for stem in FIGURES {
+        let png = figures.join(format!("{stem}.png"));
+        let svg = figures.join(format!("{stem}.svg"));
+        assert!(
+            stdout.contains(&png.display().to_string()),
+            "{stem}.png not listed"
+        );
+
+        let (w, h, pixels) = decode_png(&png);
+        assert!(w >= 800 && h >= 600, "{stem}: {w}×{h}");
+        let inked = pixels.iter().filter(|p| **p != [255, 255, 255]).count() as f64;
+        let share = inked / pixels.len() as f64;
+        // The series' colours (the palette's first three: md, dsmc and langevin here).
+        let coloured = [[0u8, 114, 178], [213, 94, 0], [0, 158, 115]]
+            .iter()
+            .filter(|c| pixels.contains(c))
+            .count();
+        // The caption band: text drawn with the embedded font.
+        let caption_ink = pixels[..(w * 40) as usize]
+            .iter()
+            .filter(|p| is_dark(**p))
+            .count();
+        println!(
+            "{stem}.png: {w}×{h}, {:.1}% inked, {coloured} series colours, {caption_ink} dark caption pixels",
+            100.0 * share
+        );
+        assert!(
+            (0.02..0.6).contains(&share),
+            "{stem}: {:.1}% of pixels inked",
+            100.0 * share
+        );
+        assert!(coloured >= 1, "{stem}: no series colour drawn");
+        assert!(caption_ink > 200, "{stem}: no caption text");
+
+        let text = std::fs::read_to_string(&svg).unwrap();
+        let doc = roxmltree::Document::parse(&text).unwrap();
+        assert_eq!(doc.root_element().tag_name().name(), "svg");
+        let count = |tag: &str| {
+            doc.descendants()
+                .filter(|n| n.tag_name().name() == tag)
+                .count()
+        };
+        let words: String = doc
+            .descendants()
+            .filter(|n| n.tag_name().name() == "text")
+            .filter_map(|n| n.text())
+            .collect::<Vec<_>>()
+            .join(" | ");
+        println!(
+            "{stem}.svg: {} text, {} polygon, {} circle, {} polyline elements",
+            count("text"),
+            count("polygon"),
+            count("circle"),
+            count("polyline")
+        );
+        assert!(count("text") >= 10, "{stem}: {words}");
+        let expected = match stem {
+            "fig1-n-eps2" => vec!["restitution coefficient α", "Navier–Stokes", "dsmc", "md"],
+            "fig2-correlation" => vec!["s = v0 t / λ", "α = 0.8", "α = 0.9"],
+            "fig3-decay-rate" => vec!["ζ̄0", "moment equations", "langevin"],
+            "fig4-distribution" => vec!["skewness", "excess kurtosis", "Gaussian"],
+            _ => vec!["CPU seconds", "rel. error of γ", "1/√t"],
+        };
+        for word in expected {
+            assert!(words.contains(word), "{stem}: no '{word}' in {words}");
+        }
+        // Markers: every scene's N⟨ε²⟩ point is a polygon (figure 1: 5 scenes).
+        if stem == "fig1-n-eps2" {
+            assert!(count("polygon") >= 5);
+        }
+    }
+}
+
+#[test]
+fn plot_refuses_bad_input_with_a_message() {
+    let dir = scratch("plot-bad");
+    let missing = dir.join("nothing-here");
+    let (code, _, err) = usf(&["plot", missing.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(err.contains("not a usf results folder"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+
+    let broken = dir.join("broken");
+    std::fs::create_dir_all(&broken).unwrap();
+    std::fs::write(broken.join("summary.json"), "{\"name\": 3}").unwrap();
+    let (code, _, err) = usf(&["plot", broken.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(err.contains("is not a usf summary"), "{err}");
+
+    let (code, _, err) = usf(&["plot", broken.to_str().unwrap(), broken.to_str().unwrap()]);
+    assert_ne!(code, 0);
+    assert!(err.contains("given twice"), "{err}");
+}
