@@ -189,10 +189,11 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
             if a > 0.0 && alpha == 1.0 {
                 bail!("an elastic gas under shear heats up forever: no steady state at α = 1");
             }
-            if a == 0.0 && alpha < 1.0 && model != ModelKind::Langevin {
+            if a == 0.0 && alpha < 1.0 && model == ModelKind::Md {
                 bail!(
-                    "with shear_rate = 0 an inelastic gas cools forever (no steady state to sample); \
-                     shear it, or use α = 1"
+                    "with shear_rate = 0 an inelastic MD gas cools forever (no steady state to sample); \
+                     shear it, use α = 1, or model = \"dsmc\" (which samples the homogeneous \
+                     cooling state in its scaled variables)"
                 );
             }
             let t = if a > 0.0 {

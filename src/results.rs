@@ -348,6 +348,8 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         "P_xx": th.p_xx,
         "P_yy": th.p_yy,
         "P_xy": th.p_xy,
+        "hcs_N_eps2": th.hcs_n_eps2,
+        "hcs_decay_rate": th.hcs_decay_rate,
     });
     let failures: Vec<Value> = rec
         .failed

@@ -205,7 +205,7 @@ impl Scene {
                     density: self.density,
                     restitution: self.alpha,
                     shear_rate: self.shear_rate,
-                    anti_drag: 0.0,
+                    anti_drag: self.anti_drag(),
                     temperature: self.initial_temperature,
                 },
                 rng,
@@ -223,6 +223,21 @@ impl Scene {
                 rng,
             )?),
         })
+    }
+
+    /// The homogeneous cooling state without shear, sampled by DSMC in scaled variables: a
+    /// constant anti-drag dV/dt = b V with b = ζ0(T)/2 holds the gas steady at the reference
+    /// temperature T. For hard particles this is exactly the cooling gas seen in velocities
+    /// scaled by Haff's thermal speed and in the matching time, so its fluctuations are the
+    /// HCS's (N⟨ε²⟩ = 4 a₃₃, decay ζ̄0/2). Zero for every other scene.
+    pub fn anti_drag(&self) -> f64 {
+        if self.model != ModelKind::Dsmc || self.shear_rate > 0.0 || self.alpha == 1.0 {
+            return 0.0;
+        }
+        let t = self.reference_temperature;
+        // ζ0 = ζ* p/η0 with p = n T and η0 = η̄0 (2T)^{1/2} σ^{-(d-1)} (dilute, first Sonine).
+        let eta0 = crate::theory::elastic_viscosity_bar(self.dim) * (2.0 * t).sqrt();
+        crate::theory::cooling_rate_star(self.alpha, self.dim) * self.density * t / eta0 / 2.0
     }
 
     /// The shear rate whose Grad steady temperature is `temperature`: a = a_s v0/λ.

@@ -94,6 +94,12 @@ pub struct ResultsSet {
 }
 
 impl ScenePlot {
+    /// A scene without shear: the homogeneous cooling state (the Langevin model has no
+    /// shear rate of its own and follows the sheared theory).
+    pub fn is_hcs(&self) -> bool {
+        self.summary.shear_rate == 0.0 && self.summary.model != "langevin"
+    }
+
     /// Same physical scene (model aside): what a bias is measured against.
     pub fn same_scene(&self, other: &ScenePlot) -> bool {
         let (a, b) = (&self.summary, &other.summary);

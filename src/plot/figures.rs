@@ -146,6 +146,11 @@ fn dims(series: &[Series]) -> Vec<u32> {
     d
 }
 
+/// Whether any series of dimension `d` is (or is not) the homogeneous cooling state.
+fn has(series: &[Series], d: u32, hcs: bool) -> bool {
+    series.iter().any(|s| s.dim == d && s.hcs == hcs)
+}
+
 fn dim_suffix(dims: &[u32], d: u32) -> String {
     if dims.len() > 1 {
         format!(", d = {d}")
@@ -222,6 +227,17 @@ impl Figure for NEps2<'_> {
         let mut lines: Vec<Line> = Vec::new();
         for &d in &dims {
             let sfx = dim_suffix(&dims, d);
+            if has(self.series, d, true) {
+                lines.push((
+                    curve(d, range, |p| p.hcs_n_eps2),
+                    PALETTE[4].stroke_width(2),
+                    None,
+                    format!("homogeneous cooling state, 4 a₃₃{sfx}"),
+                ));
+            }
+            if !has(self.series, d, false) {
+                continue;
+            }
             let ns = curve(d, range, |p| p.n_eps2_ns);
             let ns_u = curve(d, range, |p| p.n_eps2_untruncated);
             let g = curve(d, range, |p| p.n_eps2_eta_g);
@@ -337,6 +353,17 @@ impl Figure for DecayRate<'_> {
         let mut lines = Vec::new();
         for &d in &dims {
             let sfx = dim_suffix(&dims, d);
+            if has(self.series, d, true) {
+                lines.push((
+                    curve(d, range, |p| p.hcs_decay_rate),
+                    PALETTE[4].stroke_width(2),
+                    None,
+                    format!("homogeneous cooling state, ζ̄0/2{sfx}"),
+                ));
+            }
+            if !has(self.series, d, false) {
+                continue;
+            }
             lines.push((
                 curve(d, range, |p| p.zeta0_bar),
                 BLACK.stroke_width(2),

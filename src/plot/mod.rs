@@ -135,6 +135,8 @@ pub struct Series<'a> {
     pub set: &'a ResultsSet,
     pub model: String,
     pub dim: u32,
+    /// Unsheared: the homogeneous cooling state (DSMC in scaled variables).
+    pub hcs: bool,
     pub label: String,
     pub color: RGBColor,
     pub marker: Marker,
@@ -149,18 +151,18 @@ pub fn series(sets: &[ResultsSet]) -> Vec<Series<'_>> {
         .collect();
     let mut out: Vec<Series> = Vec::new();
     for set in sets {
-        let mut keys: Vec<(String, u32)> = Vec::new();
+        let key = |p: &ScenePlot| (p.summary.model.clone(), p.summary.dim, p.is_hcs());
+        let mut keys: Vec<(String, u32, bool)> = Vec::new();
         for p in &set.scenes {
-            let key = (p.summary.model.clone(), p.summary.dim);
-            if !keys.contains(&key) {
-                keys.push(key);
+            if !keys.contains(&key(p)) {
+                keys.push(key(p));
             }
         }
-        for (model, dim) in keys {
+        for (model, dim, hcs) in keys {
             let mut scenes: Vec<&ScenePlot> = set
                 .scenes
                 .iter()
-                .filter(|p| p.summary.model == model && p.summary.dim == dim)
+                .filter(|p| key(p) == (model.clone(), dim, hcs))
                 .collect();
             scenes.sort_by(|a, b| a.summary.alpha.total_cmp(&b.summary.alpha));
             let mut label = model.clone();
@@ -170,12 +172,16 @@ pub fn series(sets: &[ResultsSet]) -> Vec<Series<'_>> {
             if dims.len() > 1 {
                 label = format!("{label}, d = {dim}");
             }
+            if hcs {
+                label = format!("{label}, HCS");
+            }
             let color = PALETTE[out.len() % PALETTE.len()];
             out.push(Series {
                 set,
                 marker: Marker::of_model(&model),
                 model,
                 dim,
+                hcs,
                 label,
                 color,
                 scenes,

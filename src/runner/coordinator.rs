@@ -465,10 +465,13 @@ fn print_table(dir: &Path, results: &[results::SceneResult]) {
     let _ = writeln!(
         out,
         "{:>5} {:>8} {:>3} {:>6} {:>6} {:>18} {:>8} {:>18} {:>8}",
-        "scene", "model", "d", "N", "alpha", "N_eps2", "NS", "decay_rate", "zeta0"
+        "scene", "model", "d", "N", "alpha", "N_eps2", "theory", "decay_rate", "theory"
     );
+    let mut any_hcs = false;
     for r in results {
         let s = &r.summary;
+        let hcs = s["shear_rate"].as_f64() == Some(0.0) && s["model"] != "langevin";
+        any_hcs |= hcs;
         let pm = |v: &serde_json::Value| match (v["value"].as_f64(), v["error"].as_f64()) {
             (Some(x), Some(e)) => format!("{x:.4} ± {e:.4}"),
             _ => "—".into(),
@@ -482,12 +485,25 @@ fn print_table(dir: &Path, results: &[results::SceneResult]) {
             s["particles"].as_u64().unwrap_or(0),
             s["alpha"].as_f64().unwrap_or(f64::NAN),
             pm(&s["N_eps2"]),
-            s["theory"]["N_eps2_NS"].as_f64().unwrap_or(f64::NAN),
+            s["theory"][if hcs { "hcs_N_eps2" } else { "N_eps2_NS" }]
+                .as_f64()
+                .unwrap_or(f64::NAN),
             pm(&s["decay_rate"]),
-            s["theory"]["zeta0_bar"].as_f64().unwrap_or(f64::NAN),
+            s["theory"][if hcs { "hcs_decay_rate" } else { "zeta0_bar" }]
+                .as_f64()
+                .unwrap_or(f64::NAN),
         );
         for f in s["flags"].as_array().into_iter().flatten() {
             let _ = writeln!(out, "      flag: {}", f.as_str().unwrap_or(""));
         }
     }
+    let _ = writeln!(
+        out,
+        "theory: Eq. (4.6) with the Navier–Stokes viscosity, and ζ̄0{}",
+        if any_hcs {
+            "; without shear (homogeneous cooling state): 4 a33 and ζ̄0/2"
+        } else {
+            ""
+        }
+    );
 }
