@@ -197,3 +197,45 @@ fn shear_flow_matches_grad_rheology() {
         e.n_eps2.value, e.n_eps2.error
     );
 }
+
+/// A configuration without shear runs DSMC in the homogeneous cooling state's scaled
+/// variables: steady at the requested temperature, fluctuating as the HCS theory says.
+#[test]
+fn an_unsheared_dsmc_scene_samples_the_homogeneous_cooling_state() {
+    let config = usf::config::RunConfig::from_toml(
+        "name = \"h\"\nseed = 3\n[[scene]]\nmodel = \"dsmc\"\nshear_rate = 0.0\n\
+         particles = 500\nalpha = 0.9\ntrajectories = 16\ninitial_temperature = 2.0\n",
+    )
+    .unwrap();
+    let scene = &config.scenes().unwrap()[0];
+    let th = Prediction::new(0.9, Dim::Two).unwrap();
+    assert!(
+        (scene.anti_drag() / (cooling_rate(0.9, Dim::Two, 0.02, 2.0) / 2.0) - 1.0).abs() < 1e-12
+    );
+    let rec = usf::results::run_in_process(scene, 3, 0..scene.trajectories).unwrap();
+    let s = usf::results::scene_result(scene, &rec).summary;
+    let t = (
+        s["steady"]["temperature"]["value"].as_f64().unwrap(),
+        s["steady"]["temperature"]["error"].as_f64().unwrap(),
+    );
+    let n = (
+        s["N_eps2"]["value"].as_f64().unwrap(),
+        s["N_eps2"]["error"].as_f64().unwrap(),
+    );
+    let g = (
+        s["decay_rate"]["value"].as_f64().unwrap(),
+        s["decay_rate"]["error"].as_f64().unwrap(),
+    );
+    println!(
+        "HCS config α=0.9: T = {:.4} ± {:.4} (2); N<eps^2> = {:.4} ± {:.4} (4 a33 = {:.4}); γ = {:.4} ± {:.4} (ζ̄0/2 = {:.4}); flags {}",
+        t.0, t.1, n.0, n.1, th.hcs_n_eps2, g.0, g.1, th.hcs_decay_rate, s["flags"]
+    );
+    // The anti-drag is set from the first-Sonine ζ0, so T is steady at 2 to the Sonine
+    // theory's accuracy; the rate within K σ; N⟨ε²⟩ within the theory's own −6 ± 2%
+    // (homogeneous_cooling_state_fluctuations) and K σ.
+    assert!((t.0 / 2.0 - 1.0).abs() < 0.01, "T = {}", t.0);
+    assert!((g.0 - th.hcs_decay_rate).abs() < K * g.1);
+    assert!((n.0 / th.hcs_n_eps2 - 1.0).abs() < 0.10 + K * n.1 / n.0);
+    assert_eq!(s["theory"]["hcs_N_eps2"].as_f64(), Some(th.hcs_n_eps2));
+    assert!(s["flags"].as_array().unwrap().is_empty(), "{}", s["flags"]);
+}
