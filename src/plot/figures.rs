@@ -230,7 +230,7 @@ impl Figure for NEps2<'_> {
             if has(self.series, d, true) {
                 lines.push((
                     curve(d, range, |p| p.hcs_n_eps2),
-                    PALETTE[4].stroke_width(2),
+                    PALETTE[6].stroke_width(3),
                     None,
                     format!("homogeneous cooling state, 4 a₃₃{sfx}"),
                 ));
@@ -309,9 +309,15 @@ impl Figure for NEps2<'_> {
         for (pts, style, dash, label) in lines {
             theory_line(&mut chart, pts, style, dash, label)?;
         }
-        for (s, pts) in &data {
+        // Series side by side at the same α are shifted a few pixels apart.
+        let n = data.len() as f64;
+        let step = 0.008 * (range.1 - range.0);
+        for (k, (s, pts)) in data.iter().enumerate() {
+            let shift = step * (k as f64 - (n - 1.0) / 2.0);
+            let pts: Vec<(f64, f64, f64)> =
+                pts.iter().map(|&(a, y, e)| (a + shift, y, e)).collect();
             if !pts.is_empty() {
-                draw_points(&mut chart, s, pts, f64::NEG_INFINITY, true)?;
+                draw_points(&mut chart, s, &pts, f64::NEG_INFINITY, true)?;
             }
         }
         finish_legend(&mut chart, SeriesLabelPosition::UpperRight)
@@ -356,7 +362,7 @@ impl Figure for DecayRate<'_> {
             if has(self.series, d, true) {
                 lines.push((
                     curve(d, range, |p| p.hcs_decay_rate),
-                    PALETTE[4].stroke_width(2),
+                    PALETTE[6].stroke_width(3),
                     None,
                     format!("homogeneous cooling state, ζ̄0/2{sfx}"),
                 ));
@@ -372,7 +378,7 @@ impl Figure for DecayRate<'_> {
             ));
             lines.push((
                 curve(d, range, |p| p.moment_rate),
-                PALETTE[1].stroke_width(2),
+                BLACK.stroke_width(2),
                 Some(10),
                 format!("slowest rate of the moment equations{sfx}"),
             ));
@@ -407,9 +413,15 @@ impl Figure for DecayRate<'_> {
         for (pts, style, dash, label) in lines {
             theory_line(&mut chart, pts, style, dash, label)?;
         }
-        for (s, pts) in &data {
+        // Series side by side at the same α are shifted a few pixels apart.
+        let n = data.len() as f64;
+        let step = 0.008 * (range.1 - range.0);
+        for (k, (s, pts)) in data.iter().enumerate() {
+            let shift = step * (k as f64 - (n - 1.0) / 2.0);
+            let pts: Vec<(f64, f64, f64)> =
+                pts.iter().map(|&(a, y, e)| (a + shift, y, e)).collect();
             if !pts.is_empty() {
-                draw_points(&mut chart, s, pts, 0.0, true)?;
+                draw_points(&mut chart, s, &pts, 0.0, true)?;
             }
         }
         finish_legend(&mut chart, SeriesLabelPosition::UpperRight)
@@ -762,14 +774,20 @@ fn bias(e: Est, r: Est) -> (f64, f64) {
 
 impl<'a> SpeedAccuracy<'a> {
     pub fn new(series: &'a [Series<'a>]) -> SpeedAccuracy<'a> {
-        let mut alphas: Vec<f64> = series
-            .iter()
-            .flat_map(|s| s.scenes.iter())
-            .filter(|p| p.convergence.len() >= 2)
-            .map(|p| p.summary.alpha)
-            .collect();
+        // The α values that the most series have (the models compared side by side), at
+        // most 4, spread over the range.
+        let mut count: Vec<(f64, usize)> = Vec::new();
+        for s in series {
+            for p in s.scenes.iter().filter(|p| p.convergence.len() >= 2) {
+                match count.iter_mut().find(|(a, _)| *a == p.summary.alpha) {
+                    Some((_, n)) => *n += 1,
+                    None => count.push((p.summary.alpha, 1)),
+                }
+            }
+        }
+        let most = count.iter().map(|c| c.1).max().unwrap_or(0);
+        let mut alphas: Vec<f64> = count.iter().filter(|c| c.1 == most).map(|c| c.0).collect();
         alphas.sort_by(f64::total_cmp);
-        alphas.dedup();
         if alphas.len() > 4 {
             let picked: Vec<f64> = (0..4).map(|k| alphas[k * (alphas.len() - 1) / 3]).collect();
             alphas = picked;
