@@ -5,6 +5,7 @@
 
 use crate::config::RunConfig;
 use crate::scene::{Scene, collisions_per_unit_s};
+use crate::stats::SeriesStats;
 use crate::trajectory::CpuClock;
 use anyhow::Result;
 use std::io::Write;
@@ -14,15 +15,23 @@ use std::path::Path;
 const PROBE_CPU_SECONDS: f64 = 0.25;
 
 /// CPU seconds per unit of model time of `scene`, measured on its trajectory 0 (from its
-/// initial state, in steps of the sample interval).
+/// initial state, in steps of the sample interval), each sample folded into C*(s) as the
+/// aggregator folds it: for the Langevin model that fold, not the model, sets the pace (its
+/// workers wait on a full stream). The estimate is then the aggregator's CPU, and an upper
+/// bound on the workers' (measured: equal to it in short runs, 40–60% of it in long ones).
 fn cpu_per_model_time(scene: &Scene, seed: u64) -> Result<f64> {
     let mut model = scene.build(seed, 0)?;
+    let mut fold = SeriesStats::new(scene.energy_reference(), scene.lags);
     let step = scene.plan().interval;
     let clock = CpuClock::start();
     let mut t = 0.0;
+    // The clock is read every 256 steps: a Langevin step costs less than reading it.
     while clock.seconds() < PROBE_CPU_SECONDS {
-        t += step;
-        model.advance_to(t)?;
+        for _ in 0..256 {
+            t += step;
+            model.advance_to(t)?;
+            fold.push(model.energy_per_particle());
+        }
     }
     Ok(clock.seconds() / t)
 }
