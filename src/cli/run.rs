@@ -20,6 +20,9 @@ pub struct RunArgs {
     /// Print the resolved scenes, the sampling plan and a CPU estimate; start nothing.
     #[arg(long)]
     pub dry_run: bool,
+    /// Complete an interrupted run from OUT/NAME/checkpoint.postcard (the same config).
+    #[arg(long, conflicts_with = "dry_run")]
+    pub resume: bool,
 }
 
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
@@ -28,6 +31,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         workers: args.workers,
         out: args.out.clone(),
         progress: !args.quiet,
+        resume: args.resume,
     })
 }
 

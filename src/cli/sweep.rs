@@ -105,5 +105,6 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         workers: args.workers,
         out: args.out.clone(),
         progress: !args.quiet,
+        resume: false,
     })
 }

@@ -213,6 +213,25 @@ impl Aggregator {
         }
     }
 
+    /// Takes in what an earlier, interrupted run finished of trajectory `trajectory`.
+    pub fn restore(&mut self, scene: u32, trajectory: u64, from: &SceneRecord) {
+        if let Some(s) = self.scenes.get_mut(scene as usize) {
+            if let Some(t) = from.done.get(&trajectory) {
+                s.record.done.insert(trajectory, t.clone());
+            } else if let Some(t) = from.failed.get(&trajectory) {
+                s.record.failed.insert(trajectory, t.clone());
+            }
+        }
+    }
+
+    /// Trajectories ended for good (finished or failed), over all scenes.
+    pub fn finished(&self) -> usize {
+        self.scenes
+            .iter()
+            .map(|s| s.record.done.len() + s.record.failed.len())
+            .sum()
+    }
+
     /// Whether scene `scene`'s finished trajectories reach its target accuracy.
     pub fn target_reached(&self, scene: &Scene) -> bool {
         crate::results::target_reached(scene, &self.scenes[scene.index as usize].record)

@@ -34,6 +34,8 @@ pub struct RunOptions {
     pub out: PathBuf,
     /// Progress on stderr (default: when stderr is a terminal).
     pub progress: bool,
+    /// Complete an interrupted run from its checkpoint.
+    pub resume: bool,
 }
 
 /// What `usf monitor` receives every second.
@@ -100,12 +102,55 @@ fn assign(slot: &mut Slot, schedule: &mut Schedule) {
     }
 }
 
+/// The run was asked to stop by a signal.
+#[derive(Debug)]
+struct Interrupted(i32);
+
+impl std::fmt::Display for Interrupted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "interrupted by {}", super::signals::name(self.0))
+    }
+}
+
+impl std::error::Error for Interrupted {}
+
 pub fn run(opts: &RunOptions) -> Result<()> {
     let cfg = RunConfig::from_file(&opts.config)?;
     let scenes = cfg.scenes()?;
     let hash = config_hash(cfg.seed, &scenes);
     let mut schedule = Schedule::new(&scenes);
-    let first_round = schedule.most_parallel();
+    let out_dir = opts.out.join(&cfg.name);
+    let mut agg = Aggregator::new(&scenes);
+    if opts.resume {
+        let done = super::checkpoint::load(&out_dir, cfg.seed, &scenes, hash)?;
+        let mut restored = 0usize;
+        for (j, rec) in done.records.iter().enumerate() {
+            let mut ks: Vec<u64> = rec.done.keys().chain(rec.failed.keys()).copied().collect();
+            ks.sort_unstable();
+            for k in ks {
+                let job = Job {
+                    scene: j as u32,
+                    trajectory: k,
+                };
+                agg.restore(job.scene, k, rec);
+                let sc = &scenes[j];
+                if !schedule.restore(job, || agg.target_reached(sc)) {
+                    bail!(
+                        "the checkpoint holds {} trajectory {k}, which this run would not have started: it is damaged",
+                        sc.label()
+                    );
+                }
+                restored += 1;
+            }
+        }
+        eprintln!(
+            "usf: resuming {}: {restored} trajectories finished before, {} to run",
+            cfg.name,
+            schedule.outstanding()
+        );
+    }
+    super::signals::install();
+    let first_round = schedule.most_parallel().max(1);
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let workers = match opts.workers {
         Some(0) => bail!("--workers must be at least 1"),
@@ -113,7 +158,6 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         None => cores,
     }
     .min(first_round);
-    let out_dir = opts.out.join(&cfg.name);
     let clock = CpuClock::start();
     let wall = Instant::now();
     // Short: it ends up in socket paths, which the OS limits to ~100 bytes.
@@ -151,11 +195,13 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         slots.push(slot);
     }
     let mut attempts = std::collections::HashMap::<Job, u32>::new();
-    let mut agg = Aggregator::new(&scenes);
     let mut last_snapshot = Instant::now() - SNAPSHOT_EVERY;
     let mut progress = Progress::new(opts.progress);
     let outcome = (|| -> Result<()> {
         loop {
+            if let Some(sig) = super::signals::received() {
+                bail!(Interrupted(sig));
+            }
             // Receive for at most a slice of time, so that under full load (the Langevin
             // model fills the stream faster than one core drains it) snapshots, progress
             // and the dead-worker checks below keep their period.
@@ -199,6 +245,10 @@ pub fn run(opts: &RunOptions) -> Result<()> {
                         slot.trouble = Some(reason);
                     }
                 }
+            }
+            // A Ctrl-C reaches the workers too: their deaths are the interruption's.
+            if let Some(sig) = super::signals::received() {
+                bail!(Interrupted(sig));
             }
             for slot in slots.iter_mut().filter(|s| s.alive) {
                 let Some(status) = slot.child.try_wait()? else {
@@ -289,13 +339,32 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     drop(receiver);
     drop(bus);
     let _ = ipc::remove_run(&run_id);
-    if let Err(e) = &outcome {
+    if let Err(e) = outcome {
         registration.ending = registry::Ending::Failed(format!("{e:#}"));
+        // What finished is kept, whatever stopped the run.
+        let finished: usize = agg.finished();
+        let partial = agg.into_partial(&cfg.name, cfg.seed, hash);
+        let saved = super::checkpoint::save(&out_dir, &partial)
+            .map(|p| format!("{finished} finished trajectories saved in {}", p.display()))
+            .unwrap_or_else(|err| format!("the checkpoint could not be written: {err:#}"));
+        let how = format!(
+            "`usf run {} --out {} --resume` completes the run",
+            opts.config.display(),
+            opts.out.display()
+        );
+        return Err(match e.downcast_ref::<Interrupted>() {
+            Some(i) => anyhow::anyhow!(
+                "interrupted by {}: {saved}; {how}",
+                super::signals::name(i.0)
+            ),
+            None => e.context(format!("the run stopped; {saved}; {how}")),
+        });
     }
-    outcome?;
     let traffic = agg.traffic.clone();
     let partial = agg.into_partial(&cfg.name, cfg.seed, hash);
     let scene_results = results::write(&out_dir, &partial)?;
+    // Complete: a checkpoint of an earlier interruption has served.
+    let _ = std::fs::remove_file(super::checkpoint::path(&out_dir));
     let wall_s = wall.elapsed().as_secs_f64();
     let agg_cpu = clock.seconds();
     let worker_wall: f64 = partial

@@ -15,10 +15,12 @@
 //! the one the aggregator derives from its own copy, and the two can be compared exactly.
 
 pub mod aggregator;
+pub mod checkpoint;
 pub mod coordinator;
 pub mod protocol;
 pub mod registry;
 pub mod schedule;
+pub mod signals;
 pub mod worker;
 
 use crate::scene::Scene;

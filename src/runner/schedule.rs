@@ -90,6 +90,18 @@ impl Schedule {
         }
     }
 
+    /// A trajectory that an earlier, interrupted run of the same config finished: taken out
+    /// of the queue and ended. Restored in trajectory order per scene, the rounds and the
+    /// target decisions come out as in an uninterrupted run. False if it was never issued.
+    pub fn restore(&mut self, job: Job, reached: impl FnOnce() -> bool) -> bool {
+        let Some(pos) = self.queue.iter().position(|j| *j == job) else {
+            return false;
+        };
+        self.queue.remove(pos);
+        self.ended(job.scene, reached);
+        true
+    }
+
     /// Jobs may still be issued: a worker without one should wait rather than exit.
     pub fn may_grow(&self) -> bool {
         self.scenes.iter().any(|s| s.open)
