@@ -192,6 +192,65 @@ fn theory_line<'a, DB: DrawingBackend + 'a>(
 /// Each series with its (α, value, error) points.
 type SeriesPoints<'s, 'a> = Vec<(&'s Series<'a>, Vec<(f64, f64, f64)>)>;
 
+/// A theory line: points, style, dash length (none: solid), legend label.
+type Line = (Vec<(f64, f64)>, ShapeStyle, Option<i32>, String);
+
+/// A quantity against α: theory lines under each series' points with error bars (figures 1
+/// and 3).
+struct AlphaFrame {
+    caption: &'static str,
+    y_desc: &'static str,
+    alpha: (f64, f64),
+    y: std::ops::Range<f64>,
+    /// Where error bars are cut (0 for a rate).
+    floor: f64,
+}
+
+impl AlphaFrame {
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+        lines: Vec<Line>,
+        data: &SeriesPoints,
+    ) -> Result<()> {
+        let range = self.alpha;
+        let mut chart = ChartBuilder::on(root)
+            .caption(self.caption, (FONT, CAPTION))
+            .margin(15)
+            .x_label_area_size(50)
+            .y_label_area_size(70)
+            .build_cartesian_2d(range.0..range.1, self.y.clone())
+            .drawn()?;
+        chart
+            .configure_mesh()
+            .x_desc("restitution coefficient α")
+            .y_desc(self.y_desc)
+            .label_style((FONT, LABEL))
+            .axis_desc_style((FONT, DESC))
+            .light_line_style(BLACK.mix(0.03))
+            .bold_line_style(BLACK.mix(0.12))
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
+            .draw()
+            .drawn()?;
+        for (pts, style, dash, label) in lines {
+            theory_line(&mut chart, pts, style, dash, label)?;
+        }
+        // Series side by side at the same α are shifted a few pixels apart.
+        let n = data.len() as f64;
+        let step = 0.008 * (range.1 - range.0);
+        for (k, (s, pts)) in data.iter().enumerate() {
+            let shift = step * (k as f64 - (n - 1.0) / 2.0);
+            let pts: Vec<(f64, f64, f64)> =
+                pts.iter().map(|&(a, y, e)| (a + shift, y, e)).collect();
+            if !pts.is_empty() {
+                draw_points(&mut chart, s, &pts, self.floor, true)?;
+            }
+        }
+        finish_legend(&mut chart, SeriesLabelPosition::UpperRight)
+    }
+}
+
 /// Paper Fig. 1: N⟨ε²⟩ against α with the theory's lines.
 pub struct NEps2<'a> {
     pub series: &'a [Series<'a>],
@@ -223,7 +282,6 @@ impl Figure for NEps2<'_> {
             return no_data(root, "No N⟨ε²⟩ estimates in these results.");
         };
         let dims = dims(self.series);
-        type Line = (Vec<(f64, f64)>, ShapeStyle, Option<i32>, String);
         let mut lines: Vec<Line> = Vec::new();
         for &d in &dims {
             let sfx = dim_suffix(&dims, d);
@@ -287,40 +345,14 @@ impl Figure for NEps2<'_> {
             (l.min(y), h.max(y))
         });
         let pad = (y1 - y0) * 0.06;
-        let mut chart = ChartBuilder::on(root)
-            .caption("Total energy fluctuations (paper Fig. 1)", (FONT, CAPTION))
-            .margin(15)
-            .x_label_area_size(50)
-            .y_label_area_size(70)
-            .build_cartesian_2d(range.0..range.1, (y0 - pad).min(1.0)..y1 + pad)
-            .drawn()?;
-        chart
-            .configure_mesh()
-            .x_desc("restitution coefficient α")
-            .y_desc("N⟨ε²⟩  (units of ⟨e⟩²)")
-            .label_style((FONT, LABEL))
-            .axis_desc_style((FONT, DESC))
-            .light_line_style(BLACK.mix(0.03))
-            .bold_line_style(BLACK.mix(0.12))
-            .x_label_formatter(&tick)
-            .y_label_formatter(&tick)
-            .draw()
-            .drawn()?;
-        for (pts, style, dash, label) in lines {
-            theory_line(&mut chart, pts, style, dash, label)?;
-        }
-        // Series side by side at the same α are shifted a few pixels apart.
-        let n = data.len() as f64;
-        let step = 0.008 * (range.1 - range.0);
-        for (k, (s, pts)) in data.iter().enumerate() {
-            let shift = step * (k as f64 - (n - 1.0) / 2.0);
-            let pts: Vec<(f64, f64, f64)> =
-                pts.iter().map(|&(a, y, e)| (a + shift, y, e)).collect();
-            if !pts.is_empty() {
-                draw_points(&mut chart, s, &pts, f64::NEG_INFINITY, true)?;
-            }
-        }
-        finish_legend(&mut chart, SeriesLabelPosition::UpperRight)
+        let frame = AlphaFrame {
+            caption: "Total energy fluctuations (paper Fig. 1)",
+            y_desc: "N⟨ε²⟩  (units of ⟨e⟩²)",
+            alpha: range,
+            y: (y0 - pad).min(1.0)..y1 + pad,
+            floor: f64::NEG_INFINITY,
+        };
+        frame.draw(root, lines, &data)
     }
 }
 
@@ -388,43 +420,14 @@ impl Figure for DecayRate<'_> {
             .flat_map(|(_, p)| p.iter().map(|q| q.1 + q.2))
             .chain(lines.iter().flat_map(|l| l.0.iter().map(|p| p.1)))
             .fold(0.0, f64::max);
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                "Decay rate of the energy correlation C*(s) (paper Fig. 3)",
-                (FONT, CAPTION),
-            )
-            .margin(15)
-            .x_label_area_size(50)
-            .y_label_area_size(70)
-            .build_cartesian_2d(range.0..range.1, 0.0..y1 * 1.08)
-            .drawn()?;
-        chart
-            .configure_mesh()
-            .x_desc("restitution coefficient α")
-            .y_desc("decay rate γ  (per unit s = v0 t/λ)")
-            .label_style((FONT, LABEL))
-            .axis_desc_style((FONT, DESC))
-            .light_line_style(BLACK.mix(0.03))
-            .bold_line_style(BLACK.mix(0.12))
-            .x_label_formatter(&tick)
-            .y_label_formatter(&tick)
-            .draw()
-            .drawn()?;
-        for (pts, style, dash, label) in lines {
-            theory_line(&mut chart, pts, style, dash, label)?;
-        }
-        // Series side by side at the same α are shifted a few pixels apart.
-        let n = data.len() as f64;
-        let step = 0.008 * (range.1 - range.0);
-        for (k, (s, pts)) in data.iter().enumerate() {
-            let shift = step * (k as f64 - (n - 1.0) / 2.0);
-            let pts: Vec<(f64, f64, f64)> =
-                pts.iter().map(|&(a, y, e)| (a + shift, y, e)).collect();
-            if !pts.is_empty() {
-                draw_points(&mut chart, s, &pts, 0.0, true)?;
-            }
-        }
-        finish_legend(&mut chart, SeriesLabelPosition::UpperRight)
+        let frame = AlphaFrame {
+            caption: "Decay rate of the energy correlation C*(s) (paper Fig. 3)",
+            y_desc: "decay rate γ  (per unit s = v0 t/λ)",
+            alpha: range,
+            y: 0.0..y1 * 1.08,
+            floor: 0.0,
+        };
+        frame.draw(root, lines, &data)
     }
 }
 
