@@ -192,6 +192,24 @@ fn theory_line<'a, DB: DrawingBackend + 'a>(
 /// Each series with its (α, value, error) points.
 type SeriesPoints<'s, 'a> = Vec<(&'s Series<'a>, Vec<(f64, f64, f64)>)>;
 
+/// Each series' (α, value, error) of the scenes that have the quantity.
+fn points<'s, 'a>(
+    series: &'s [Series<'a>],
+    value: impl Fn(&ScenePlot) -> Option<(f64, f64)>,
+) -> SeriesPoints<'s, 'a> {
+    series
+        .iter()
+        .map(|s| {
+            let pts = s
+                .scenes
+                .iter()
+                .filter_map(|p| value(p).map(|(v, e)| (p.summary.alpha, v, e)))
+                .collect();
+            (s, pts)
+        })
+        .collect()
+}
+
 /// A theory line: points, style, dash length (none: solid), legend label.
 type Line = (Vec<(f64, f64)>, ShapeStyle, Option<i32>, String);
 
@@ -262,22 +280,9 @@ impl Figure for NEps2<'_> {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
-        let data: SeriesPoints = self
-            .series
-            .iter()
-            .map(|s| {
-                let pts = s
-                    .scenes
-                    .iter()
-                    .filter_map(|p| {
-                        p.summary
-                            .n_eps2
-                            .map(|e| (p.summary.alpha, e.value, e.error))
-                    })
-                    .collect();
-                (s, pts)
-            })
-            .collect();
+        let data = points(self.series, |p| {
+            p.summary.n_eps2.map(|e| (e.value, e.error))
+        });
         let Some(range) = alpha_range(data.iter().flat_map(|(_, p)| p.iter().map(|q| q.0))) else {
             return no_data(root, "No N⟨ε²⟩ estimates in these results.");
         };
@@ -367,23 +372,9 @@ impl Figure for DecayRate<'_> {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
-        let data: SeriesPoints = self
-            .series
-            .iter()
-            .map(|s| {
-                let pts = s
-                    .scenes
-                    .iter()
-                    .filter_map(|p| {
-                        p.summary
-                            .decay_rate
-                            .as_ref()
-                            .map(|f| (p.summary.alpha, f.value, f.error))
-                    })
-                    .collect();
-                (s, pts)
-            })
-            .collect();
+        let data = points(self.series, |p| {
+            p.summary.decay_rate.as_ref().map(|f| (f.value, f.error))
+        });
         let Some(range) = alpha_range(data.iter().flat_map(|(_, p)| p.iter().map(|q| q.0))) else {
             return no_data(root, "No decay-rate fits in these results.");
         };
