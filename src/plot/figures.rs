@@ -459,25 +459,33 @@ fn pick<'a>(scenes: &[&'a ScenePlot], wanted: &[f64]) -> Vec<&'a ScenePlot> {
     out
 }
 
-/// Paper Fig. 2: C*(s) on a log scale for several α, with the fitted exponentials.
-pub struct Correlation<'a> {
+/// The series a figure of curves shows (see [`showcase`]) and the few scenes of it drawn.
+struct Shown<'a> {
     series: Option<&'a Series<'a>>,
     scenes: Vec<&'a ScenePlot>,
 }
 
-impl<'a> Correlation<'a> {
-    pub fn new(series: &'a [Series<'a>]) -> Correlation<'a> {
+impl<'a> Shown<'a> {
+    fn new(series: &'a [Series<'a>], keep: impl Fn(&ScenePlot) -> bool, wanted: &[f64]) -> Self {
         let s = showcase(series);
         let scenes = s.map_or_else(Vec::new, |s| {
-            let fitted: Vec<&ScenePlot> = s
-                .scenes
-                .iter()
-                .copied()
-                .filter(|p| p.summary.decay_rate.is_some() && !p.correlation.is_empty())
-                .collect();
-            pick(&fitted, &[0.7, 0.8, 0.9, 0.95])
+            let with: Vec<&ScenePlot> = s.scenes.iter().copied().filter(|p| keep(p)).collect();
+            pick(&with, wanted)
         });
-        Correlation { series: s, scenes }
+        Shown { series: s, scenes }
+    }
+}
+
+/// Paper Fig. 2: C*(s) on a log scale for several α, with the fitted exponentials.
+pub struct Correlation<'a>(Shown<'a>);
+
+impl<'a> Correlation<'a> {
+    pub fn new(series: &'a [Series<'a>]) -> Correlation<'a> {
+        Correlation(Shown::new(
+            series,
+            |p| p.summary.decay_rate.is_some() && !p.correlation.is_empty(),
+            &[0.7, 0.8, 0.9, 0.95],
+        ))
     }
 }
 
@@ -498,16 +506,18 @@ impl Figure for Correlation<'_> {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
-        let Some(series) = self.series.filter(|_| !self.scenes.is_empty()) else {
+        let Some(series) = self.0.series.filter(|_| !self.0.scenes.is_empty()) else {
             return no_data(root, "No fitted C*(s) in these results.");
         };
         let x1 = self
+            .0
             .scenes
             .iter()
             .filter_map(|p| p.summary.decay_rate.as_ref().map(|f| f.window[1] * 1.3))
             .chain(std::iter::once(0.0))
             .fold(0.0, f64::max);
         let y0 = self
+            .0
             .scenes
             .iter()
             .filter_map(|p| {
@@ -542,7 +552,7 @@ impl Figure for Correlation<'_> {
             .y_label_formatter(&tick)
             .draw()
             .drawn()?;
-        for (k, p) in self.scenes.iter().enumerate() {
+        for (k, p) in self.0.scenes.iter().enumerate() {
             let color = PALETTE[k % PALETTE.len()];
             let pts: Vec<(f64, f64, f64)> = p
                 .correlation
@@ -594,24 +604,15 @@ impl Figure for Correlation<'_> {
 }
 
 /// The distribution of √N ε for a few α against the Gaussian of the same variance.
-pub struct Distribution<'a> {
-    series: Option<&'a Series<'a>>,
-    scenes: Vec<&'a ScenePlot>,
-}
+pub struct Distribution<'a>(Shown<'a>);
 
 impl<'a> Distribution<'a> {
     pub fn new(series: &'a [Series<'a>]) -> Distribution<'a> {
-        let s = showcase(series);
-        let scenes = s.map_or_else(Vec::new, |s| {
-            let with: Vec<&ScenePlot> = s
-                .scenes
-                .iter()
-                .copied()
-                .filter(|p| p.summary.n_eps2.is_some() && !p.histogram.is_empty())
-                .collect();
-            pick(&with, &[0.7, 0.8, 0.9, 0.97])
-        });
-        Distribution { series: s, scenes }
+        Distribution(Shown::new(
+            series,
+            |p| p.summary.n_eps2.is_some() && !p.histogram.is_empty(),
+            &[0.7, 0.8, 0.9, 0.97],
+        ))
     }
 }
 
@@ -632,7 +633,7 @@ impl Figure for Distribution<'_> {
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
-        let Some(series) = self.series.filter(|_| !self.scenes.is_empty()) else {
+        let Some(series) = self.0.series.filter(|_| !self.0.scenes.is_empty()) else {
             return no_data(root, "No energy histograms in these results.");
         };
         let root = root
@@ -644,9 +645,9 @@ impl Figure for Distribution<'_> {
                 (FONT, CAPTION),
             )
             .drawn()?;
-        let n = self.scenes.len();
+        let n = self.0.scenes.len();
         let panels = root.split_evenly(if n > 2 { (2, 2) } else { (1, n) });
-        for (k, (p, panel)) in self.scenes.iter().zip(panels.iter()).enumerate() {
+        for (k, (p, panel)) in self.0.scenes.iter().zip(panels.iter()).enumerate() {
             let var = p.summary.n_eps2.expect("picked with an estimate").value;
             let sd = var.sqrt();
             let (x0, x1) = (-4.5 * sd, 4.5 * sd);
