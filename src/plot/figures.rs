@@ -15,6 +15,23 @@ type BackendCoord = (i32, i32);
 
 const LABEL: i32 = 17;
 
+/// Ticks at 1, 2 and 5 per decade within [lo, hi] (plotters' own log ticks label only the
+/// decades when a panel spans a few of them, and nothing when it spans less than one).
+fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let mut out = Vec::new();
+    let mut decade = 10f64.powf(lo.log10().floor());
+    while decade <= hi {
+        for m in [1.0, 2.0, 5.0] {
+            let t = m * decade;
+            if t >= lo && t <= hi {
+                out.push(t);
+            }
+        }
+        decade *= 10.0;
+    }
+    out
+}
+
 /// A tick label with three significant digits at most and no trailing zeros.
 fn tick(v: &f64) -> String {
     if *v == 0.0 || !v.is_finite() {
@@ -991,7 +1008,10 @@ impl SpeedAccuracy<'_> {
             .margin(8)
             .x_label_area_size(42)
             .y_label_area_size(62)
-            .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+            .build_cartesian_2d(
+                (x0..x1).log_scale().with_key_points(log_ticks(x0, x1)),
+                (y0..y1).log_scale().with_key_points(log_ticks(y0, y1)),
+            )
             .drawn()?;
         chart
             .configure_mesh()
