@@ -140,13 +140,19 @@ impl Partial {
             let mine = &mut self.records[j];
             for (k, t) in rec.done {
                 if mine.done.contains_key(&k) || mine.failed.contains_key(&k) {
-                    bail!("trajectory {k} of scene {j} is in both partials");
+                    bail!(
+                        "{} trajectory {k} is in both partials",
+                        self.scenes[j].label()
+                    );
                 }
                 mine.done.insert(k, t);
             }
             for (k, t) in rec.failed {
                 if mine.done.contains_key(&k) || mine.failed.contains_key(&k) {
-                    bail!("trajectory {k} of scene {j} is in both partials");
+                    bail!(
+                        "{} trajectory {k} is in both partials",
+                        self.scenes[j].label()
+                    );
                 }
                 mine.failed.insert(k, t);
             }
@@ -157,6 +163,74 @@ impl Partial {
     pub fn write(&self, path: &Path) -> Result<()> {
         let bytes = postcard::to_stdvec(self)?;
         std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+    }
+
+    /// Writes the partial to `path` through a temporary file, synced, then renamed: a crash
+    /// leaves the old file or the new one, never half of one.
+    pub fn write_atomic(&self, path: &Path) -> Result<()> {
+        use std::io::Write as _;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let name = path
+            .file_name()
+            .map_or("partial".into(), |n| n.to_string_lossy());
+        let tmp = dir.join(format!(".{name}.{}", std::process::id()));
+        let mut f = std::fs::File::create(&tmp)
+            .with_context(|| format!("cannot write {}", tmp.display()))?;
+        f.write_all(&postcard::to_stdvec(self)?)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)
+            .with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))?;
+        if let Ok(d) = std::fs::File::open(dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    }
+
+    /// The trajectories a whole run of the configuration has and this partial lacks, one
+    /// line per scene with gaps: "#1 langevin d=2 N=2000 α=0.9: trajectories 5–9". A scene
+    /// with a target must hold trajectories 0..n for some n.
+    pub fn missing(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for (s, r) in self.scenes.iter().zip(&self.records) {
+            let have = |k: u64| r.done.contains_key(&k) || r.failed.contains_key(&k);
+            let upto = match s.target {
+                None => s.trajectories,
+                Some(_) => r
+                    .done
+                    .keys()
+                    .chain(r.failed.keys())
+                    .max()
+                    .map_or(0, |m| m + 1),
+            };
+            let mut gaps: Vec<String> = Vec::new();
+            let mut k = 0;
+            while k < upto {
+                if have(k) {
+                    k += 1;
+                    continue;
+                }
+                let start = k;
+                while k < upto && !have(k) {
+                    k += 1;
+                }
+                gaps.push(if k - start == 1 {
+                    format!("{start}")
+                } else {
+                    format!("{start}–{}", k - 1)
+                });
+            }
+            if !gaps.is_empty() {
+                let noun = if gaps.len() == 1 && !gaps[0].contains('–') {
+                    "trajectory"
+                } else {
+                    "trajectories"
+                };
+                out.push(format!("{}: {noun} {}", s.label(), gaps.join(", ")));
+            }
+        }
+        out
     }
 
     pub fn read(path: &Path) -> Result<Partial> {

@@ -4,6 +4,7 @@
 //! - [`bench`]: `usf bench`, throughput of each model on fixed scenes.
 //! - [`dry_run`]: `usf run --dry-run`, the plan and its CPU estimate, starting nothing.
 //! - [`run`]: `usf run`, the ensemble runner, and the hidden `usf worker`.
+//! - [`merge`]: `usf merge`, shards (or sittings) of a run combined exactly.
 //! - [`monitor`]: `usf monitor`, live view of running runs.
 //! - [`plot`]: `usf plot`, the study's figures from results folders.
 //! - [`range`]: value lists such as `0.70:0.99:0.01`.
@@ -12,6 +13,7 @@
 
 pub mod bench;
 pub mod dry_run;
+pub mod merge;
 pub mod monitor;
 pub mod plot;
 pub mod range;
@@ -43,6 +45,8 @@ pub enum Command {
     Sweep(sweep::SweepArgs),
     /// Attach to running ensembles and show their progress.
     Monitor(monitor::MonitorArgs),
+    /// Combine the partials of a run's shards into its results (byte-identical to one run).
+    Merge(merge::MergeArgs),
     /// The figures (PNG and SVG) of one or more results folders.
     Plot(plot::PlotArgs),
     /// A worker process of `usf run` (started by the coordinator).
@@ -74,6 +78,7 @@ where
         Command::Run(args) => run::run(&args)?,
         Command::Sweep(args) => sweep::run(&args)?,
         Command::Monitor(args) => monitor::run(&args, &mut out)?,
+        Command::Merge(args) => merge::run(&args, &mut out)?,
         Command::Plot(args) => plot::run(&args, &mut out)?,
         Command::Worker(args) => run::worker(&args)?,
     }

@@ -23,15 +23,25 @@ pub struct RunArgs {
     /// Complete an interrupted run from OUT/NAME/checkpoint.postcard (the same config).
     #[arg(long, conflicts_with = "dry_run")]
     pub resume: bool,
+    /// Run only shard I of K (trajectory k of M belongs to shard ⌊kK/M⌋ + 1) and write
+    /// OUT/NAME/shard-I-of-K.postcard, for `usf merge`.
+    #[arg(long, value_name = "I/K", conflicts_with = "dry_run")]
+    pub shard: Option<String>,
 }
 
 pub fn run(args: &RunArgs) -> anyhow::Result<()> {
+    let shard = args
+        .shard
+        .as_deref()
+        .map(crate::runner::shard::Shard::parse)
+        .transpose()?;
     coordinator::run(&RunOptions {
         config: args.config.clone(),
         workers: args.workers,
         out: args.out.clone(),
         progress: !args.quiet,
         resume: args.resume,
+        shard,
     })
 }
 

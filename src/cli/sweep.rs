@@ -106,5 +106,6 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         out: args.out.clone(),
         progress: !args.quiet,
         resume: false,
+        shard: None,
     })
 }

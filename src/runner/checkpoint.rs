@@ -2,45 +2,43 @@
 //! written atomically beside where the results would go. `usf run --resume` reads it back,
 //! refusing one made by a different configuration and naming what differs.
 
+use super::shard::Shard;
 use crate::results::Partial;
 use crate::scene::Scene;
-use anyhow::{Context, Result, bail};
-use std::io::Write;
+use anyhow::{Result, bail};
 use std::path::{Path, PathBuf};
 
 pub const FILE: &str = "checkpoint.postcard";
 
-pub fn path(dir: &Path) -> PathBuf {
-    dir.join(FILE)
+/// DIR/checkpoint.postcard, or DIR/checkpoint-shard-I-of-K.postcard for a shard (shards may
+/// share one folder on a cluster's file system).
+pub fn path(dir: &Path, shard: Option<Shard>) -> PathBuf {
+    match shard {
+        None => dir.join(FILE),
+        Some(s) => dir.join(format!("checkpoint-{}.postcard", s.tag())),
+    }
 }
 
-/// Writes `partial` to DIR/checkpoint.postcard: a temporary file, synced, then renamed, so a
-/// crash leaves the old checkpoint or the new one, never half of one.
-pub fn save(dir: &Path, partial: &Partial) -> Result<PathBuf> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let target = path(dir);
-    let tmp = dir.join(format!(".{FILE}.{}", std::process::id()));
-    let bytes = postcard::to_stdvec(partial)?;
-    let mut f =
-        std::fs::File::create(&tmp).with_context(|| format!("cannot write {}", tmp.display()))?;
-    f.write_all(&bytes)?;
-    f.sync_all()?;
-    drop(f);
-    std::fs::rename(&tmp, &target)
-        .with_context(|| format!("cannot move the checkpoint to {}", target.display()))?;
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
-    }
+/// Writes `partial` as the checkpoint (atomically: see [`Partial::write_atomic`]).
+pub fn save(dir: &Path, shard: Option<Shard>, partial: &Partial) -> Result<PathBuf> {
+    let target = path(dir, shard);
+    partial.write_atomic(&target)?;
     Ok(target)
 }
 
 /// The checkpoint in `dir`, checked against the run about to resume.
-pub fn load(dir: &Path, seed: u64, scenes: &[Scene], hash: u64) -> Result<Partial> {
-    let file = path(dir);
+pub fn load(
+    dir: &Path,
+    shard: Option<Shard>,
+    seed: u64,
+    scenes: &[Scene],
+    hash: u64,
+) -> Result<Partial> {
+    let file = path(dir, shard);
     if !file.exists() {
         bail!(
-            "nothing to resume: no {FILE} in {} (an interrupted run leaves one there)",
-            dir.display()
+            "nothing to resume: no {} (an interrupted run leaves one there)",
+            file.display()
         );
     }
     let p = Partial::read(&file)?;

@@ -36,6 +36,8 @@ pub struct RunOptions {
     pub progress: bool,
     /// Complete an interrupted run from its checkpoint.
     pub resume: bool,
+    /// Run only this shard's trajectories and write its partial (for `usf merge`).
+    pub shard: Option<super::shard::Shard>,
 }
 
 /// What `usf monitor` receives every second.
@@ -119,10 +121,19 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let scenes = cfg.scenes()?;
     let hash = config_hash(cfg.seed, &scenes);
     let mut schedule = Schedule::new(&scenes);
+    if let Some(shard) = opts.shard {
+        if let Some(s) = scenes.iter().find(|s| s.target.is_some()) {
+            bail!(
+                "{} has a target accuracy: its rounds are decided from all its trajectories at once, which shards cannot do; give it a fixed number of trajectories to shard it",
+                s.label()
+            );
+        }
+        schedule.keep_shard(shard);
+    }
     let out_dir = opts.out.join(&cfg.name);
     let mut agg = Aggregator::new(&scenes);
     if opts.resume {
-        let done = super::checkpoint::load(&out_dir, cfg.seed, &scenes, hash)?;
+        let done = super::checkpoint::load(&out_dir, opts.shard, cfg.seed, &scenes, hash)?;
         let mut restored = 0usize;
         for (j, rec) in done.records.iter().enumerate() {
             let mut ks: Vec<u64> = rec.done.keys().chain(rec.failed.keys()).copied().collect();
@@ -344,13 +355,17 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         // What finished is kept, whatever stopped the run.
         let finished: usize = agg.finished();
         let partial = agg.into_partial(&cfg.name, cfg.seed, hash);
-        let saved = super::checkpoint::save(&out_dir, &partial)
+        let saved = super::checkpoint::save(&out_dir, opts.shard, &partial)
             .map(|p| format!("{finished} finished trajectories saved in {}", p.display()))
             .unwrap_or_else(|err| format!("the checkpoint could not be written: {err:#}"));
         let how = format!(
-            "`usf run {} --out {} --resume` completes the run",
+            "`usf run {} --out {}{} --resume` completes the run",
             opts.config.display(),
-            opts.out.display()
+            opts.out.display(),
+            opts.shard.map_or(String::new(), |s| format!(
+                " --shard {}/{}",
+                s.index, s.count
+            ))
         );
         return Err(match e.downcast_ref::<Interrupted>() {
             Some(i) => anyhow::anyhow!(
@@ -362,9 +377,27 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     }
     let traffic = agg.traffic.clone();
     let partial = agg.into_partial(&cfg.name, cfg.seed, hash);
-    let scene_results = results::write(&out_dir, &partial)?;
     // Complete: a checkpoint of an earlier interruption has served.
-    let _ = std::fs::remove_file(super::checkpoint::path(&out_dir));
+    let _ = std::fs::remove_file(super::checkpoint::path(&out_dir, opts.shard));
+    if let Some(shard) = opts.shard {
+        let file = out_dir.join(format!("{}.postcard", shard.tag()));
+        partial.write_atomic(&file)?;
+        let done: usize = partial
+            .records
+            .iter()
+            .map(|r| r.done.len() + r.failed.len())
+            .sum();
+        println!(
+            "shard {} of {}: {done} trajectories in {}; `usf merge` of all {} shards gives the results",
+            shard.index,
+            shard.count,
+            file.display(),
+            shard.count
+        );
+        registration.ending = registry::Ending::Finished;
+        return Ok(());
+    }
+    let scene_results = results::write(&out_dir, &partial)?;
     let wall_s = wall.elapsed().as_secs_f64();
     let agg_cpu = clock.seconds();
     let worker_wall: f64 = partial
@@ -528,7 +561,7 @@ pub fn scene_line(sc: &SceneProgress) -> String {
     )
 }
 
-fn print_table(dir: &Path, results: &[results::SceneResult]) {
+pub fn print_table(dir: &Path, results: &[results::SceneResult]) {
     let mut out = std::io::stdout().lock();
     let _ = writeln!(out, "results in {}", dir.display());
     let _ = writeln!(

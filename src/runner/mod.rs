@@ -20,6 +20,7 @@ pub mod coordinator;
 pub mod protocol;
 pub mod registry;
 pub mod schedule;
+pub mod shard;
 pub mod signals;
 pub mod worker;
 

@@ -54,6 +54,23 @@ impl Schedule {
         sc.issued = next;
     }
 
+    /// Keeps only the trajectories of `shard` (for scenes without a target, all of which
+    /// are issued at the start); the others count as ended.
+    pub fn keep_shard(&mut self, shard: super::shard::Shard) {
+        let totals: Vec<u64> = self.scenes.iter().map(|s| s.issued).collect();
+        let mut dropped = vec![0u64; self.scenes.len()];
+        self.queue.retain(|j| {
+            let keep = shard.owns(j.trajectory, totals[j.scene as usize]);
+            if !keep {
+                dropped[j.scene as usize] += 1;
+            }
+            keep
+        });
+        for (s, d) in self.scenes.iter_mut().zip(dropped) {
+            s.ended += d;
+        }
+    }
+
     /// The most trajectories the run can hold at once.
     pub fn most_parallel(&self) -> usize {
         self.queue.len()
