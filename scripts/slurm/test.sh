@@ -1,0 +1,87 @@
+#!/usr/bin/env bash
+# The Slurm workflow end to end on a one-node cluster of this machine (root; .ci/run runs it):
+# a 4-shard job array plus its merge must give the results of a single-machine run, byte for
+# byte; then a shard that fails must keep the merge from running, and rerunning that shard
+# (submit.sh --only) with a new merge must complete the results. Prints its timings.
+#
+#   scripts/slurm/test.sh            (USF=path/to/usf; default target/release/usf)
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+usf=$(realpath "${USF:-target/release/usf}")
+[ -x "$usf" ] || { echo "slurm test: no usf binary at $usf (cargo build --release)" >&2; exit 1; }
+if [ "$(id -u)" != 0 ]; then
+  echo "slurm test: skipped (standing up Slurm needs root)"; exit 0
+fi
+now() { date +%s.%N; }
+since() { awk -v a="$1" -v b="$(now)" 'BEGIN { printf "%.1f s", b - a }'; }
+work=$(mktemp -d)
+export USF_SLURM_DIR=$work/slurm
+trap 'scripts/slurm/single-node.sh stop > /dev/null 2>&1 || true; rm -rf "$work"' EXIT
+
+t=$(now)
+scripts/slurm/single-node.sh start
+echo "slurm test: install and start: $(since "$t")"
+
+cat > "$work/c.toml" << 'CONF'
+name = "slurmed"
+seed = 11
+[defaults]
+model = "langevin"
+measure = 20000
+[[scene]]
+alpha = [0.8, 0.9]
+trajectories = 10
+[[scene]]
+model = "dsmc"
+particles = 200
+alpha = 0.9
+trajectories = 6
+measure = 500
+CONF
+"$usf" run "$work/c.toml" --out "$work/single" --quiet > /dev/null
+
+# Waits for a job to leave the queue (every 0.2 s: `sbatch --wait` polls in growing sleeps),
+# then prints its final state.
+finish() {
+  for _ in $(seq 1500); do
+    [ -z "$(squeue -h -j "$1" 2> /dev/null)" ] && break
+    sleep 0.2
+  done
+  scontrol -o show job "$1" 2> /dev/null | grep -o 'JobState=[A-Z_]*' | head -1 | cut -d= -f2
+}
+same() {
+  for f in "$work/single/slurmed/"*.csv "$work/single/slurmed/summary.json"; do
+    cmp -s "$f" "$1/$(basename "$f")" || { echo "slurm test: $(basename "$f") differs from the single run"; return 1; }
+  done
+}
+ids() { sed -n 's/^array \([0-9]*\) .*merge \([0-9]*\) .*/\1 \2/p'; }
+
+t=$(now)
+read -r a m < <(scripts/slurm/submit.sh "$work/c.toml" --shards 4 --cpus 1 --out "$work/ok" --usf "$usf" | tee /dev/stderr | ids)
+state=$(finish "$m")
+echo "slurm test: 4-shard array $a and merge $m: $state in $(since "$t")"
+[ "$state" = COMPLETED ] || { cat "$work/ok/slurmed/"slurm-*.out; exit 1; }
+same "$work/ok/slurmed"
+echo "slurm test: merged results byte-identical to the single run"
+
+# A usf that fails as shard 2 of 4.
+cat > "$work/flaky" << FLAKY
+#!/bin/sh
+[ "\${SLURM_ARRAY_TASK_ID:-}" = 2 ] && [ "\$1" = run ] && { echo "shard 2 fails on purpose" >&2; exit 3; }
+exec "$usf" "\$@"
+FLAKY
+chmod +x "$work/flaky"
+t=$(now)
+read -r a m < <(scripts/slurm/submit.sh "$work/c.toml" --shards 4 --cpus 1 --out "$work/re" --usf "$work/flaky" | tee /dev/stderr | ids)
+finish "$a" > /dev/null
+state=$(finish "$m")
+echo "slurm test: with shard 2 failing, the merge job ends $state in $(since "$t")"
+[ "$state" != COMPLETED ] || { echo "slurm test: the merge ran although a shard failed"; exit 1; }
+[ ! -e "$work/re/slurmed/summary.json" ] || { echo "slurm test: results written from 3 of 4 shards"; exit 1; }
+t=$(now)
+read -r a m < <(scripts/slurm/submit.sh "$work/c.toml" --shards 4 --cpus 1 --out "$work/re" --usf "$usf" --only 2 | tee /dev/stderr | ids)
+state=$(finish "$m")
+echo "slurm test: shard 2 rerun and merged: $state in $(since "$t")"
+[ "$state" = COMPLETED ] || { cat "$work/re/slurmed/"slurm-*.out; exit 1; }
+same "$work/re/slurmed"
+echo "slurm test: passed (the rerun's results are byte-identical to the single run)"
