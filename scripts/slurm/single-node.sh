@@ -16,6 +16,8 @@ start() {
   for d in munged slurmctld slurmd; do
     alive $d && { echo "single-node.sh: $d already runs; stop first" >&2; exit 1; }
   done
+  local t0 t1
+  t0=$(date +%s.%N)
   if ! command -v slurmctld > /dev/null || ! command -v slurmd > /dev/null ||
      ! command -v sbatch > /dev/null || ! command -v munged > /dev/null; then
     export DEBIAN_FRONTEND=noninteractive
@@ -23,6 +25,8 @@ start() {
     apt-get -o DPkg::Lock::Timeout=600 install -y -qq --no-install-recommends \
       slurmctld slurmd slurm-client munge > /dev/null
   fi
+  t1=$(date +%s.%N)
+  awk -v a="$t0" -v b="$t1" 'BEGIN { printf "single-node.sh: install %.1f s\n", b - a }'
   mkdir -p "$D"/run "$D"/log "$D"/state/ctld "$D"/state/d
   rm -rf "${D:?}"/state/ctld/* "${D:?}"/state/d/* "${D:?}"/log/*
   [ -s /etc/munge/munge.key ] || dd if=/dev/urandom of=/etc/munge/munge.key bs=1 count=128 status=none
@@ -63,7 +67,10 @@ CONF
   launch slurmctld /usr/sbin/slurmctld -D
   launch slurmd /usr/sbin/slurmd -D -N localhost
   for _ in $(seq 300); do
-    [ "$(sinfo -h -N -n localhost -o %t 2> /dev/null || true)" = idle ] && return 0
+    if [ "$(sinfo -h -N -n localhost -o %t 2> /dev/null || true)" = idle ]; then
+      awk -v a="$t1" -v b="$(date +%s.%N)" 'BEGIN { printf "single-node.sh: start %.1f s\n", b - a }'
+      return 0
+    fi
     for d in munged slurmctld slurmd; do
       alive $d || { echo "$d died:"; tail -20 "$D/log/$d.out"; exit 1; }
     done

@@ -20,7 +20,7 @@ trap 'scripts/slurm/single-node.sh stop > /dev/null 2>&1 || true; rm -rf "$work"
 
 t=$(now)
 scripts/slurm/single-node.sh start
-echo "slurm test: install and start: $(since "$t")"
+echo "slurm test: install and start: $(since "$t") in all"
 
 cat > "$work/c.toml" << 'CONF'
 name = "slurmed"
@@ -58,8 +58,10 @@ ids() { sed -n 's/^array \([0-9]*\) .*merge \([0-9]*\) .*/\1 \2/p'; }
 
 t=$(now)
 read -r a m < <(scripts/slurm/submit.sh "$work/c.toml" --shards 4 --cpus 1 --out "$work/ok" --usf "$usf" | tee /dev/stderr | ids)
+echo "slurm test: 4-shard array $a: $(finish "$a") in $(since "$t")"
+t=$(now)
 state=$(finish "$m")
-echo "slurm test: 4-shard array $a and merge $m: $state in $(since "$t")"
+echo "slurm test: merge $m: $state $(since "$t") after the array"
 [ "$state" = COMPLETED ] || { cat "$work/ok/slurmed/"slurm-*.out; exit 1; }
 same "$work/ok/slurmed"
 echo "slurm test: merged results byte-identical to the single run"
