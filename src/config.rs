@@ -264,6 +264,14 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
     if lags > 100_000 {
         bail!("max_lag / sample_every = {lags} lags: raise sample_every or lower max_lag");
     }
+    // Fewer samples than this give no N⟨ε²⟩ worth the name (and no histogram at all).
+    let samples = (measure_s / sample_every).floor();
+    if samples < 10.0 {
+        bail!(
+            "sample_every = {sample_every} s gives {samples} samples in measure = {measure} collisions \
+             per particle ({measure_s:.3} s): at least 10 are needed; sample more often or measure longer"
+        );
+    }
     Ok(Scene {
         index,
         model,
@@ -372,6 +380,10 @@ mod tests {
                 "cools forever",
             ),
             ("name = \"a b\"\nseed = 1", "name"),
+            (
+                "name = \"t\"\nseed = 1\n[[scene]]\nmodel = \"langevin\"\nmeasure = 1000.0\nsample_every = 1000.0\nmax_lag = 1.0",
+                "at least 10 are needed",
+            ),
             (
                 "name = \"t\"\nseed = 1\n[[scene]]\ntrajectories = 1",
                 "at least 2",

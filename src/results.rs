@@ -713,6 +713,15 @@ pub fn write(dir: &Path, partial: &Partial) -> Result<Vec<SceneResult>> {
         "scenes": results.iter().map(|r| r.summary.clone()).collect::<Vec<_>>(),
     });
     let text = serde_json::to_string_pretty(&summary)? + "\n";
+    // The CSVs of an earlier run with more scenes (or one whose scene now failed) must not
+    // stand beside the new ones.
+    for entry in std::fs::read_dir(dir)?.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with("scene-") && name.ends_with(".csv") {
+            std::fs::remove_file(entry.path())
+                .with_context(|| format!("cannot remove the stale {}", entry.path().display()))?;
+        }
+    }
     std::fs::write(dir.join("summary.json"), text)?;
     for (s, r) in partial.scenes.iter().zip(&results) {
         if let Some(c) = &r.correlation_csv {

@@ -195,3 +195,32 @@ fn usf_sweep_runs_the_config_it_writes() {
     assert!(err.contains("restitution"), "{err}");
     assert!(!dir.join("bad").exists());
 }
+
+/// A rerun into the same folder with fewer scenes leaves no CSV of the old scenes behind.
+#[test]
+fn a_rerun_with_fewer_scenes_leaves_no_stale_csvs() {
+    let dir = scratch("stale");
+    let config = dir.join("c.toml");
+    let out = dir.to_str().unwrap();
+    for alphas in ["[0.8, 0.85, 0.9]", "[0.8]"] {
+        std::fs::write(
+            &config,
+            format!(
+                "name = \"st\"\nseed = 1\n[[scene]]\nmodel = \"langevin\"\nalpha = {alphas}\ntrajectories = 4\nmeasure = 20000\n"
+            ),
+        )
+        .unwrap();
+        let (code, _, err) =
+            common::usf(&["run", config.to_str().unwrap(), "--out", out, "--quiet"]);
+        assert_eq!(code, 0, "{err}");
+    }
+    let mut csvs: Vec<String> = std::fs::read_dir(dir.join("st"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".csv"))
+        .collect();
+    csvs.sort();
+    println!("after the rerun: {csvs:?}");
+    assert_eq!(csvs, ["scene-00-correlation.csv", "scene-00-histogram.csv"]);
+}

@@ -55,9 +55,17 @@ same() {
   done
 }
 ids() { sed -n 's/^array \([0-9]*\) .*merge \([0-9]*\) .*/\1 \2/p'; }
+# Submits, shows what submit.sh said, and leaves "ARRAY MERGE" in $jobs.
+submit() {
+  local said
+  said=$(scripts/slurm/submit.sh "$work/c.toml" --shards 4 --cpus 1 "$@")
+  echo "$said"
+  jobs=$(echo "$said" | ids)
+}
 
 t=$(now)
-read -r a m < <(scripts/slurm/submit.sh "$work/c.toml" --shards 4 --cpus 1 --out "$work/ok" --usf "$usf" | tee /dev/stderr | ids)
+submit --out "$work/ok" --usf "$usf"
+read -r a m <<< "$jobs"
 echo "slurm test: 4-shard array $a: $(finish "$a") in $(since "$t")"
 t=$(now)
 state=$(finish "$m")
@@ -74,14 +82,16 @@ exec "$usf" "\$@"
 FLAKY
 chmod +x "$work/flaky"
 t=$(now)
-read -r a m < <(scripts/slurm/submit.sh "$work/c.toml" --shards 4 --cpus 1 --out "$work/re" --usf "$work/flaky" | tee /dev/stderr | ids)
+submit --out "$work/re" --usf "$work/flaky"
+read -r a m <<< "$jobs"
 finish "$a" > /dev/null
 state=$(finish "$m")
 echo "slurm test: with shard 2 failing, the merge job ends $state in $(since "$t")"
 [ "$state" != COMPLETED ] || { echo "slurm test: the merge ran although a shard failed"; exit 1; }
 [ ! -e "$work/re/slurmed/summary.json" ] || { echo "slurm test: results written from 3 of 4 shards"; exit 1; }
 t=$(now)
-read -r a m < <(scripts/slurm/submit.sh "$work/c.toml" --shards 4 --cpus 1 --out "$work/re" --usf "$usf" --only 2 | tee /dev/stderr | ids)
+submit --out "$work/re" --usf "$usf" --only 2
+read -r a m <<< "$jobs"
 state=$(finish "$m")
 echo "slurm test: shard 2 rerun and merged: $state in $(since "$t")"
 [ "$state" = COMPLETED ] || { cat "$work/re/slurmed/"slurm-*.out; exit 1; }
