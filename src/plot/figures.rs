@@ -163,6 +163,22 @@ fn dims(series: &[Series]) -> Vec<u32> {
     d
 }
 
+/// The homogeneous cooling state's prediction `f` as a thick grey line.
+fn hcs_line(
+    dim: u32,
+    range: (f64, f64),
+    f: impl Fn(&Prediction) -> f64,
+    name: &str,
+    suffix: &str,
+) -> Line {
+    (
+        curve(dim, range, f),
+        PALETTE[6].stroke_width(3),
+        None,
+        format!("homogeneous cooling state, {name}{suffix}"),
+    )
+}
+
 /// Whether any series of dimension `d` is (or is not) the homogeneous cooling state.
 fn has(series: &[Series], d: u32, hcs: bool) -> bool {
     series.iter().any(|s| s.dim == d && s.hcs == hcs)
@@ -308,12 +324,7 @@ impl Figure for NEps2<'_> {
         for &d in &dims {
             let sfx = dim_suffix(&dims, d);
             if has(self.series, d, true) {
-                lines.push((
-                    curve(d, range, |p| p.hcs_n_eps2),
-                    PALETTE[6].stroke_width(3),
-                    None,
-                    format!("homogeneous cooling state, 4 a₃₃{sfx}"),
-                ));
+                lines.push(hcs_line(d, range, |p| p.hcs_n_eps2, "4 a₃₃", &sfx));
             }
             if !has(self.series, d, false) {
                 continue;
@@ -400,12 +411,7 @@ impl Figure for DecayRate<'_> {
         for &d in &dims {
             let sfx = dim_suffix(&dims, d);
             if has(self.series, d, true) {
-                lines.push((
-                    curve(d, range, |p| p.hcs_decay_rate),
-                    PALETTE[6].stroke_width(3),
-                    None,
-                    format!("homogeneous cooling state, ζ̄0/2{sfx}"),
-                ));
+                lines.push(hcs_line(d, range, |p| p.hcs_decay_rate, "ζ̄0/2", &sfx));
             }
             if !has(self.series, d, false) {
                 continue;
