@@ -561,7 +561,10 @@ impl Figure for Correlation<'_> {
             .margin(15)
             .x_label_area_size(50)
             .y_label_area_size(70)
-            .build_cartesian_2d(0.0..x1, (y0..1.1).log_scale())
+            .build_cartesian_2d(
+                0.0..x1,
+                (y0..1.1).log_scale().with_key_points(log_ticks(y0, 1.1)),
+            )
             .drawn()?;
         chart
             .configure_mesh()
