@@ -35,6 +35,14 @@ fn tsv_header_contains_reference_columns() {
     let header: Vec<&str> = lines.next().unwrap().split('\t').collect();
     let reference = include_str!("data/theory.tsv").lines().next().unwrap();
     assert!(header.starts_with(&reference.split('\t').collect::<Vec<_>>()));
+    for column in [
+        "N_eps2_moments",
+        "moments_slow_rate",
+        "moments_slow_amplitude",
+        "moments_fast_rate",
+    ] {
+        assert!(header.contains(&column), "no {column} in {header:?}");
+    }
     assert_eq!(lines.count(), 30);
 }
 

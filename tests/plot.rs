@@ -1,17 +1,19 @@
-//! `usf plot` end to end: a small run of the three models, then the five figures, checked
-//! as images (decoded PNG, parsed SVG) with the content they must show.
+//! `usf plot` end to end: a small run of the three models, then the six figures, checked
+//! as images (decoded PNG, parsed SVG) with the content they must show; and `usf compare`
+//! on the same results.
 
 mod common;
 
 use common::{scratch, usf};
 use std::path::Path;
 
-const FIGURES: [&str; 5] = [
+const FIGURES: [&str; 6] = [
     "fig1-n-eps2",
     "fig2-correlation",
     "fig3-decay-rate",
     "fig4-distribution",
     "fig5-speed-accuracy",
+    "fig6-theory-ratio",
 ];
 
 /// Decodes a PNG: (width, height, RGB pixels).
@@ -34,7 +36,7 @@ fn is_dark(p: [u8; 3]) -> bool {
 }
 
 #[test]
-fn plot_draws_five_figures_as_valid_png_and_svg_with_their_content() {
+fn plot_draws_six_figures_and_compare_tabulates_the_theories() {
     let dir = scratch("plot");
     let config = dir.join("c.toml");
     std::fs::write(
@@ -111,8 +113,25 @@ fn plot_draws_five_figures_as_valid_png_and_svg_with_their_content() {
         );
         assert!(count("text") >= 10, "{stem}: {words}");
         let expected = match stem {
-            "fig1-n-eps2" => vec!["restitution coefficient α", "Navier–Stokes", "dsmc", "md"],
-            "fig2-correlation" => vec!["s = v0 t / λ", "α = 0.8", "α = 0.9"],
+            "fig1-n-eps2" => vec![
+                "restitution coefficient α",
+                "Navier–Stokes",
+                "fluctuating moment equations",
+                "dsmc",
+                "md",
+            ],
+            "fig2-correlation" => vec![
+                "s = v0 t / λ",
+                "α = 0.8",
+                "α = 0.9",
+                "fluctuating moment equations (no fit)",
+            ],
+            "fig6-theory-ratio" => vec![
+                "fluctuating moment equations",
+                "Eq. (4.6), Grad's η",
+                "±5%",
+                "dsmc",
+            ],
             "fig3-decay-rate" => vec!["ζ̄0", "moment equations", "langevin"],
             "fig4-distribution" => vec!["skewness", "excess kurtosis", "Gaussian"],
             _ => vec!["CPU seconds", "rel. error of γ", "1/√t"],
@@ -123,6 +142,57 @@ fn plot_draws_five_figures_as_valid_png_and_svg_with_their_content() {
         // Markers: every scene's N⟨ε²⟩ point is a polygon (figure 1: 5 scenes).
         if stem == "fig1-n-eps2" {
             assert!(count("polygon") >= 5);
+        }
+    }
+    compare_tabulates_every_line(&results);
+}
+
+/// `usf compare --tsv` on the plotted results: one row per DSMC and MD scene (Langevin is
+/// Eq. (4.5) itself and is left out), each deviation recomputed from summary.json, and the
+/// physics the committed comparison shows at this small size too: the fluctuating-moment
+/// line within 4σ of DSMC, Eq. (4.6) more than 4σ below it.
+fn compare_tabulates_every_line(results: &Path) {
+    let (code, stdout, err) = usf(&["compare", results.to_str().unwrap(), "--tsv"]);
+    assert_eq!(code, 0, "{err}");
+    println!("{stdout}");
+    let mut lines = stdout.lines();
+    let head: Vec<&str> = lines.next().unwrap().split('\t').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(results.join("summary.json")).unwrap())
+            .unwrap();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split('\t').collect()).collect();
+    let models: Vec<&str> = rows.iter().map(|r| r[col("model")]).collect();
+    assert_eq!(models, ["dsmc", "dsmc", "md"], "one row per gas scene");
+    for r in &rows {
+        let num = |name: &str| r[col(name)].parse::<f64>().unwrap();
+        let alpha = num("alpha");
+        let scene = summary["scenes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["model"] == r[col("model")] && s["alpha"] == alpha)
+            .unwrap();
+        let (value, error) = (
+            scene["N_eps2"]["value"].as_f64().unwrap(),
+            scene["N_eps2"]["error"].as_f64().unwrap(),
+        );
+        assert_eq!(num("N_eps2"), value);
+        for stem in ["NS", "etaG", "moments"] {
+            let t = num(&format!("N_eps2_{stem}"));
+            let pct = 100.0 * (t / value - 1.0);
+            let sigma = (t - value) / error;
+            assert!((num(&format!("{stem}_pct")) - pct).abs() < 1e-3);
+            assert!((num(&format!("{stem}_sigma")) - sigma).abs() < 1e-3);
+        }
+        if r[col("model")] == "dsmc" {
+            let (m, ns) = (num("moments_sigma"), num("NS_sigma"));
+            println!("dsmc α = {alpha}: fluctuating moments {m:+.2}σ, Eq. (4.6) {ns:+.2}σ");
+            assert!(
+                m.abs() < 4.0,
+                "the fluctuating-moment line is {m}σ from DSMC"
+            );
+            assert!(ns < -4.0, "Eq. (4.6) only {ns}σ below DSMC");
         }
     }
 }

@@ -1,6 +1,7 @@
 //! The `usf` command line: clap's argument structs as close to the flags as possible,
 //! then a validated plan per subcommand that the rest of the program consumes.
 //!
+//! - [`compare`]: `usf compare`, every theory line against measured results.
 //! - [`bench`]: `usf bench`, throughput of each model on fixed scenes.
 //! - [`dry_run`]: `usf run --dry-run`, the plan and its CPU estimate, starting nothing.
 //! - [`run`]: `usf run`, the ensemble runner, and the hidden `usf worker`.
@@ -12,6 +13,7 @@
 //! - [`theory`]: `usf theory`, the paper's predictions as a table, TSV or JSON.
 
 pub mod bench;
+pub mod compare;
 pub mod dry_run;
 pub mod merge;
 pub mod monitor;
@@ -49,6 +51,8 @@ pub enum Command {
     Merge(merge::MergeArgs),
     /// The figures (PNG and SVG) of one or more results folders.
     Plot(plot::PlotArgs),
+    /// Every theory line against the measured N⟨ε²⟩ and decay rates of results folders.
+    Compare(compare::CompareArgs),
     /// A worker process of `usf run` (started by the coordinator).
     #[command(hide = true)]
     Worker(run::WorkerArgs),
@@ -80,6 +84,7 @@ where
         Command::Monitor(args) => monitor::run(&args, &mut out)?,
         Command::Merge(args) => merge::run(&args, &mut out)?,
         Command::Plot(args) => plot::run(&args, &mut out)?,
+        Command::Compare(args) => compare::run(&args, &mut out)?,
         Command::Worker(args) => run::worker(&args)?,
     }
     Ok(ExitCode::SUCCESS)

@@ -163,18 +163,28 @@ fn convergence(partial: &Partial, j: usize) -> Vec<ConvergencePoint> {
         .collect()
 }
 
+/// The run's name and its scenes' summaries, from DIR/summary.json.
+pub fn read_summary(dir: &Path) -> Result<(String, Vec<SceneSummary>)> {
+    let path = dir.join("summary.json");
+    let text = std::fs::read_to_string(&path).with_context(|| {
+        format!(
+            "{} is not a usf results folder (no readable summary.json)",
+            dir.display()
+        )
+    })?;
+    let file: SummaryFile = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a usf summary", path.display()))?;
+    Ok((file.name, file.scenes))
+}
+
 impl ResultsSet {
     /// Reads a results folder written by `usf run`.
     pub fn read(dir: &Path) -> Result<ResultsSet> {
-        let path = dir.join("summary.json");
-        let text = std::fs::read_to_string(&path).with_context(|| {
-            format!(
-                "{} is not a usf results folder (no readable summary.json)",
-                dir.display()
-            )
-        })?;
-        let file: SummaryFile = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not a usf summary", path.display()))?;
+        let (name, summaries) = read_summary(dir)?;
+        let file = SummaryFile {
+            name,
+            scenes: summaries,
+        };
         let (partial, convergence_note) = match Partial::read(&dir.join("partial.postcard")) {
             Ok(p) if p.scenes.len() == file.scenes.len() => (Some(p), None),
             Ok(_) => (

@@ -4,6 +4,7 @@
 
 use super::data::{Est, ScenePlot};
 use super::{Drawn, FONT, Figure, PALETTE, Series};
+use crate::theory::fluctuations::FluctuatingMoments;
 use crate::theory::{Dim, Prediction};
 use anyhow::Result;
 use plotters::coord::Shift;
@@ -46,6 +47,8 @@ fn tick(v: &f64) -> String {
     }
 }
 const DESC: i32 = 19;
+/// The fluctuating-moment theory's line: a purple outside the series' palette.
+const MOMENTS: RGBColor = RGBColor(110, 40, 150);
 const CAPTION: i32 = 21;
 
 fn no_data<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, what: &str) -> Result<()> {
@@ -203,15 +206,24 @@ fn theory_line<'a, DB: DrawingBackend + 'a>(
     if points.is_empty() {
         return Ok(());
     }
-    match dash {
-        None => {
+    // An empty label draws the line without a legend entry.
+    match (dash, label.is_empty()) {
+        (None, true) => {
+            chart.draw_series(LineSeries::new(points, style)).drawn()?;
+        }
+        (Some(d), true) => {
+            chart
+                .draw_series(DashedLineSeries::new(points, d, d / 2 + 2, style))
+                .drawn()?;
+        }
+        (None, false) => {
             chart
                 .draw_series(LineSeries::new(points, style))
                 .drawn()?
                 .label(label)
                 .legend(legend_line(style));
         }
-        Some(d) => {
+        (Some(d), false) => {
             chart
                 .draw_series(DashedLineSeries::new(points, d, d / 2 + 2, style))
                 .drawn()?
@@ -255,6 +267,7 @@ struct AlphaFrame {
     y: std::ops::Range<f64>,
     /// Where error bars are cut (0 for a rate).
     floor: f64,
+    legend: SeriesLabelPosition,
 }
 
 impl AlphaFrame {
@@ -298,7 +311,7 @@ impl AlphaFrame {
                 draw_points(&mut chart, s, &pts, self.floor, true)?;
             }
         }
-        finish_legend(&mut chart, SeriesLabelPosition::UpperRight)
+        finish_legend(&mut chart, self.legend.clone())
     }
 }
 
@@ -340,6 +353,12 @@ impl Figure for NEps2<'_> {
                     .fold(0.0, f64::max)
             };
             let (dns, dg) = (differ(&ns, &ns_u), differ(&g, &g_u));
+            lines.push((
+                curve(d, range, |p| p.n_eps2_moments),
+                MOMENTS.stroke_width(3),
+                None,
+                format!("fluctuating moment equations{sfx}"),
+            ));
             lines.push((
                 ns,
                 BLACK.stroke_width(2),
@@ -384,6 +403,108 @@ impl Figure for NEps2<'_> {
             alpha: range,
             y: (y0 - pad).min(1.0)..y1 + pad,
             floor: f64::NEG_INFINITY,
+            legend: SeriesLabelPosition::UpperRight,
+        };
+        frame.draw(root, lines, &data)
+    }
+}
+
+/// N⟨ε²⟩ of every sheared scene and of the paper's lines relative to the fluctuating
+/// moment equations: where each theory holds, in percent, with the ±5% band.
+pub struct TheoryRatio<'a> {
+    pub series: &'a [Series<'a>],
+}
+
+impl Figure for TheoryRatio<'_> {
+    fn stem(&self) -> &'static str {
+        "fig6-theory-ratio"
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let sheared: Vec<&Series> = self.series.iter().filter(|s| !s.hcs).collect();
+        let data: SeriesPoints = sheared
+            .iter()
+            .map(|s| {
+                let pts = s
+                    .scenes
+                    .iter()
+                    .filter_map(|p| {
+                        let e = p.summary.n_eps2?;
+                        let th = Prediction::new(p.summary.alpha, Dim::new(p.summary.dim).ok()?)
+                            .ok()?
+                            .n_eps2_moments;
+                        Some((
+                            p.summary.alpha,
+                            100.0 * (e.value / th - 1.0),
+                            100.0 * e.error / th,
+                        ))
+                    })
+                    .collect();
+                (*s, pts)
+            })
+            .collect();
+        let Some(range) = alpha_range(data.iter().flat_map(|(_, p)| p.iter().map(|q| q.0))) else {
+            return no_data(
+                root,
+                "No N⟨ε²⟩ estimates of sheared scenes in these results.",
+            );
+        };
+        let dims = dims(self.series);
+        let mut lines: Vec<Line> = Vec::new();
+        let flat = |y: f64| vec![(range.0, y), (range.1, y)];
+        lines.push((
+            flat(0.0),
+            MOMENTS.stroke_width(3),
+            None,
+            "fluctuating moment equations".into(),
+        ));
+        lines.push((flat(5.0), PALETTE[6].stroke_width(1), Some(4), "±5%".into()));
+        lines.push((
+            flat(-5.0),
+            PALETTE[6].stroke_width(1),
+            Some(4),
+            String::new(),
+        ));
+        for (k, &d) in dims.iter().enumerate() {
+            if !has(self.series, d, false) {
+                continue;
+            }
+            let sfx = dim_suffix(&dims, d);
+            let rel = |f: fn(&Prediction) -> f64| {
+                curve(d, range, move |p| 100.0 * (f(p) / p.n_eps2_moments - 1.0))
+            };
+            // The second dimension's lines in grey, so the two pairs can be told apart.
+            let ink = if k == 0 { BLACK } else { PALETTE[6] };
+            lines.push((
+                rel(|p| p.n_eps2_ns),
+                ink.stroke_width(2),
+                None,
+                format!("Eq. (4.6), Navier–Stokes η{sfx}"),
+            ));
+            lines.push((
+                rel(|p| p.n_eps2_eta_g),
+                ink.stroke_width(2),
+                Some(10),
+                format!("Eq. (4.6), Grad's η (rheological){sfx}"),
+            ));
+        }
+        let ys = data
+            .iter()
+            .flat_map(|(_, p)| p.iter().flat_map(|q| [q.1 - q.2, q.1 + q.2]))
+            .chain(lines.iter().flat_map(|l| l.0.iter().map(|p| p.1)));
+        let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), y| {
+            (l.min(y), h.max(y))
+        });
+        // The data sit near 0 and the paper's lines fall towards small α: the legend goes
+        // to the lower right, below where the lines rise towards α = 1.
+        let pad = (y1 - y0) * 0.06;
+        let frame = AlphaFrame {
+            caption: "N⟨ε²⟩ against the fluctuating moment equations",
+            y_desc: "N⟨ε²⟩ / fluctuating-moment value − 1  (%)",
+            alpha: range,
+            y: y0 - (2.5 + 4.0 * (dims.len() - 1) as f64) * pad..y1 + pad,
+            floor: f64::NEG_INFINITY,
+            legend: SeriesLabelPosition::LowerRight,
         };
         frame.draw(root, lines, &data)
     }
@@ -440,6 +561,7 @@ impl Figure for DecayRate<'_> {
             alpha: range,
             y: 0.0..y1 * 1.08,
             floor: 0.0,
+            legend: SeriesLabelPosition::UpperRight,
         };
         frame.draw(root, lines, &data)
     }
@@ -510,6 +632,14 @@ impl<'a> Correlation<'a> {
             &[0.7, 0.8, 0.9, 0.95],
         ))
     }
+}
+
+/// The fluctuating-moment theory of a sheared scene (it has none for the cooling state).
+fn moments_correlation(series: &Series, p: &ScenePlot) -> Option<FluctuatingMoments> {
+    if series.hcs {
+        return None;
+    }
+    FluctuatingMoments::new(p.summary.alpha, Dim::new(p.summary.dim).ok()?).ok()
 }
 
 /// ln A of A e^{−γ s} over the fit window, from the measured C* there.
@@ -610,6 +740,16 @@ impl Figure for Correlation<'_> {
                     p.summary.alpha, f.value, f.error
                 ))
                 .legend(move |(x, y)| Circle::new((x, y), 4, color.filled()));
+            if let Some(theory) = moments_correlation(series, p) {
+                let line: Vec<(f64, f64)> = (0..=80)
+                    .map(|i| x1 * i as f64 / 80.0)
+                    .map(|s| (s, theory.correlation(s)))
+                    .filter(|&(_, c)| c > y0)
+                    .collect();
+                chart
+                    .draw_series(DashedLineSeries::new(line, 8, 5, color.stroke_width(2)))
+                    .drawn()?;
+            }
             if let Some(ln_a) = amplitude(p, f.value, f.window) {
                 let line = (0..=40).map(|i| {
                     let s = f.window[0] + (f.window[1] - f.window[0]) * i as f64 / 40.0;
@@ -625,6 +765,18 @@ impl Figure for Correlation<'_> {
             .drawn()?
             .label("fitted A e^(−γ s) over its fit window")
             .legend(legend_line(BLACK.stroke_width(2)));
+        if self
+            .0
+            .scenes
+            .iter()
+            .any(|p| moments_correlation(series, p).is_some())
+        {
+            chart
+                .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+                .drawn()?
+                .label("fluctuating moment equations (no fit)")
+                .legend(legend_dashed!(BLACK.stroke_width(2), 7));
+        }
         finish_legend(&mut chart, SeriesLabelPosition::UpperRight)
     }
 }

@@ -206,5 +206,6 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
     files.extend(render(&figures::DecayRate { series: &all }, out)?);
     files.extend(render(&figures::Distribution::new(&all), out)?);
     files.extend(render(&figures::SpeedAccuracy::new(&all), out)?);
+    files.extend(render(&figures::TheoryRatio { series: &all }, out)?);
     Ok(files)
 }

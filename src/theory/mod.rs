@@ -8,10 +8,12 @@
 //! - [`integral_i`], [`lambda4_bar`]: the colour of the pressure-tensor noise, Eqs. (3.11), (3.12);
 //! - [`b`], [`a33`]: the intrinsic (dissipative) noise, Eqs. (3.15), (3.16) with the α³ correction;
 //! - [`Prediction`]: every figure of the paper and of Grad's 13-moment rheology for one (α, d),
-//!   including the relaxation rate of the linearized moment equations ([`relaxation`]).
+//!   including the relaxation rate of the linearized moment equations ([`relaxation`]) and
+//!   N⟨ε²⟩ and C*(s) of the fluctuating moment equations ([`fluctuations`]).
 //!
 //! Units: σ = m = k_B = 1, λ = 1/(n σ^{d−1}), v0 = (2T/m)^{1/2} with T the steady temperature.
 
+pub mod fluctuations;
 pub mod relaxation;
 
 use serde::Serialize;
@@ -314,6 +316,15 @@ pub struct Prediction {
     pub hcs_decay_rate: f64,
     /// Slowest relaxation rate of the linearized moment equations (units of s).
     pub moment_rate: f64,
+    /// N⟨ε²⟩ of the fluctuating moment equations ([`fluctuations`]).
+    #[serde(rename = "N_eps2_moments")]
+    pub n_eps2_moments: f64,
+    /// Their slowest rate (units of s): C*(s) → A e^{−γ s}.
+    pub moments_slow_rate: f64,
+    /// A, the weight of the slowest mode in C*(s).
+    pub moments_slow_amplitude: f64,
+    /// The next rate, of the stress modes that round the top of C*(s).
+    pub moments_fast_rate: f64,
 }
 
 impl Prediction {
@@ -326,6 +337,7 @@ impl Prediction {
         let nu1 = nu1_star(alpha, d);
         let stresses = relaxation::GradStresses::new(alpha, d);
         let moment_rate = relaxation::moment_rate(alpha, d)?;
+        let moments = fluctuations::FluctuatingMoments::energy_at(alpha, d)?;
         let p = Prediction {
             d: d.get() as u32,
             alpha,
@@ -353,6 +365,10 @@ impl Prediction {
             hcs_n_eps2: 4.0 * a33(alpha, d),
             hcs_decay_rate: cooling_rate_bar(alpha, d) / 2.0,
             moment_rate,
+            n_eps2_moments: moments.n_eps2,
+            moments_slow_rate: moments.slow_rate,
+            moments_slow_amplitude: moments.slow_amplitude,
+            moments_fast_rate: moments.fast_rate,
         };
         Ok(p)
     }
