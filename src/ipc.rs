@@ -27,9 +27,41 @@ use std::time::{Duration, Instant};
 /// How long a sender waits for its receiver to appear before giving up.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(20);
 
+/// This user's own folder for the bookkeeping of runs: `/tmp/usf-UID`, mode 0700. Each
+/// user has one, so runs of different users never share (or fight over) a folder, and
+/// nobody sees another user's runs. A folder of that name that is not the user's own, or
+/// that others may enter, is refused rather than used.
+pub fn private_dir() -> Result<std::path::PathBuf> {
+    use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
+    // SAFETY: getuid has no preconditions and cannot fail.
+    let uid = unsafe { libc::getuid() };
+    let dir = std::path::PathBuf::from(format!("/tmp/usf-{uid}"));
+    match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
+        Err(e) => return Err(e).with_context(|| format!("cannot create {}", dir.display())),
+    }
+    let meta = std::fs::symlink_metadata(&dir)
+        .with_context(|| format!("cannot inspect {}", dir.display()))?;
+    if !meta.is_dir() || meta.uid() != uid {
+        bail!(
+            "{} is not a folder of this user (uid {uid}): someone else made it; remove it to run",
+            dir.display()
+        );
+    }
+    if meta.permissions().mode() & 0o077 != 0 {
+        bail!(
+            "{} can be entered by other users (mode {:o}); `chmod 700` it to run",
+            dir.display(),
+            meta.permissions().mode() & 0o777
+        );
+    }
+    Ok(dir)
+}
+
 /// Where a run's shared-memory bookkeeping lives.
-pub fn root_path(run: &str) -> String {
-    format!("/tmp/usf-iox2/{run}/")
+pub fn root_path(run: &str) -> Result<String> {
+    Ok(format!("{}/{run}/", private_dir()?.display()))
 }
 
 /// A process's membership in one run.
@@ -53,7 +85,7 @@ impl Bus {
         config.global.prefix = FileName::new(format!("usf{run}_").as_bytes())
             .map_err(|e| anyhow!("run id {run:?} is not a valid file name prefix: {e:?}"))?;
         config.global.set_root_path(
-            &Path::new(root_path(run).as_bytes())
+            &Path::new(root_path(run)?.as_bytes())
                 .map_err(|e| anyhow!("bad iceoryx2 root path: {e:?}"))?,
         );
         let node = NodeBuilder::new()
@@ -382,7 +414,7 @@ pub fn remove_run(run: &str) -> Result<()> {
             }
         }
     }
-    let root = root_path(run);
+    let root = root_path(run)?;
     match std::fs::remove_dir_all(&root) {
         Ok(()) => Ok(()),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),

@@ -265,7 +265,7 @@ fn bad_configs_fail_with_one_line() {
 
 /// Worker processes of the run named `name`, from /proc.
 fn worker_pids(name: &str) -> Vec<u32> {
-    let Ok(entries) = std::fs::read_dir("/tmp/usf-iox2/registry") else {
+    let Ok(entries) = std::fs::read_dir(usf::runner::registry::dir().unwrap()) else {
         return Vec::new();
     };
     let runs: Vec<String> = entries
@@ -488,7 +488,7 @@ fn running(pid: u32) -> bool {
 }
 
 fn registry_names() -> Vec<String> {
-    std::fs::read_dir("/tmp/usf-iox2/registry")
+    std::fs::read_dir(usf::runner::registry::dir().unwrap())
         .map(|d| {
             d.flatten()
                 .filter_map(|e| std::fs::read_to_string(e.path()).ok())

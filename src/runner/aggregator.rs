@@ -2,12 +2,11 @@
 //! they arrive, checked for gaps, duplicates, non-finite values and unknown senders. It
 //! sees records, not processes: the coordinator feeds it and asks for snapshots.
 
-use super::protocol::{Block, FORMAT_VERSION, KIND_END, KIND_SAMPLES};
+use super::protocol::{BLOCK_SAMPLES, Block, FORMAT_VERSION, KIND_END, KIND_SAMPLES};
 use crate::results::{Partial, SceneRecord, TrajectoryAccumulator};
 use crate::scene::Scene;
 use crate::stats::{Ensemble, Estimate, SeriesStats};
 use crate::trajectory::TrajectoryEnd;
-use anyhow::{Result, bail};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -41,13 +40,36 @@ pub enum Accepted {
         trajectory: u64,
         failed: bool,
     },
-    /// The record contradicts what its trajectory must be (wrong sampling grid, a gap, a
-    /// non-finite sample, a short count). What arrived of the trajectory is discarded; the
-    /// coordinator stops its worker and treats the trajectory as one whose worker died.
+    /// The record contradicts what its sender's trajectory must be (wrong sampling grid, a
+    /// gap, a non-finite sample, a short count, another scene or trajectory than its job,
+    /// an end record that does not decode). What arrived of the trajectory is discarded;
+    /// the coordinator stops that worker and treats the trajectory as one whose worker died.
     Rejected {
         reason: String,
     },
+    /// The record is not from this run's workers (another format version, no token of the
+    /// run, a worker index the run never started): dropped, counted, nobody stopped.
+    Refused {
+        reason: String,
+    },
+    /// Still queued from a worker the coordinator has stopped or seen die: its trajectory
+    /// is being rerun, so this is dropped (counted, not an error).
+    Discarded,
 }
+
+/// What the coordinator knows of a record's sender.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Sender {
+    /// No worker of this index was started.
+    Unknown,
+    /// Its worker died or was stopped.
+    Stopped,
+    /// A live worker, running (scene, trajectory) or idle.
+    Running(Option<(u32, u64)>),
+}
+
+/// How many refusal and rejection reasons timing.json keeps (the counts are complete).
+const KEEP_REASONS: usize = 50;
 
 /// Transport figures, for timing.json.
 #[derive(Clone, Debug, Default, Serialize)]
@@ -57,16 +79,27 @@ pub struct Traffic {
     pub samples: u64,
     pub publish_seconds: f64,
     pub resends: u64,
+    /// Records not from this run's workers.
+    pub refused: u64,
+    /// Records that stopped their worker.
+    pub rejected: u64,
+    /// Records of stopped workers dropped.
+    pub discarded: u64,
+    /// The first reasons for refusals and rejections.
+    pub reasons: Vec<String>,
 }
 
 pub struct Aggregator {
     scenes: Vec<SceneState>,
+    token: u64,
     pub traffic: Traffic,
 }
 
 impl Aggregator {
-    pub fn new(scenes: &[Scene]) -> Aggregator {
+    /// The aggregator of a run whose workers sign their records with `token`.
+    pub fn new(scenes: &[Scene], token: u64) -> Aggregator {
         Aggregator {
+            token,
             scenes: scenes
                 .iter()
                 .map(|s| SceneState {
@@ -88,39 +121,86 @@ impl Aggregator {
         }
     }
 
-    /// Checks and absorbs one record from `worker` that the coordinator expected to run
-    /// (scene, trajectory). Any inconsistency is an error: the run cannot be trusted.
-    pub fn accept(&mut self, b: &Block, expected: Option<(u32, u64)>) -> Result<Accepted> {
-        if b.version != FORMAT_VERSION {
-            bail!(
-                "record format {} from worker {}, expected {FORMAT_VERSION}",
-                b.version,
-                b.worker
-            );
+    /// Checks and absorbs one record. Nothing a record says can stop the run: what is not
+    /// from this run's workers is refused, what contradicts its sender's trajectory
+    /// rejects that trajectory (to be rerun), and both are counted with their reasons.
+    pub fn accept(&mut self, b: &Block, sender: Sender) -> Accepted {
+        let got = self.check(b, sender);
+        match &got {
+            Accepted::Refused { reason } => {
+                self.traffic.refused += 1;
+                self.note(reason);
+            }
+            Accepted::Rejected { reason } => {
+                self.traffic.rejected += 1;
+                self.note(reason);
+            }
+            Accepted::Discarded => self.traffic.discarded += 1,
+            _ => {}
         }
+        got
+    }
+
+    fn note(&mut self, reason: &str) {
+        if self.traffic.reasons.len() < KEEP_REASONS {
+            self.traffic.reasons.push(reason.to_string());
+        }
+    }
+
+    fn check(&mut self, b: &Block, sender: Sender) -> Accepted {
+        let refuse = |reason: String| Accepted::Refused { reason };
+        // The version first: another version may lay the rest out differently.
+        if b.version != FORMAT_VERSION {
+            return refuse(format!(
+                "a record of format {} (this run speaks {FORMAT_VERSION}), claiming worker {}",
+                b.version, b.worker
+            ));
+        }
+        if b.token != self.token {
+            return refuse(format!(
+                "a record without this run's token, claiming worker {}: from a process the run did not start",
+                b.worker
+            ));
+        }
+        let expected = match sender {
+            Sender::Unknown => {
+                return refuse(format!(
+                    "a record from worker {}, which this run never started",
+                    b.worker
+                ));
+            }
+            Sender::Stopped => return Accepted::Discarded,
+            Sender::Running(expected) => expected,
+        };
+        let reject = |reason: String| Accepted::Rejected {
+            reason: format!("worker {}: {reason}", b.worker),
+        };
         if expected != Some((b.scene, b.trajectory)) {
-            bail!(
-                "worker {} sent scene {} trajectory {}, but was running {:?}",
-                b.worker,
+            return reject(format!(
+                "a record of scene {} trajectory {} while running {}",
                 b.scene,
                 b.trajectory,
-                expected
-            );
+                expected.map_or("nothing".to_string(), |(s, t)| format!(
+                    "scene {s} trajectory {t}"
+                ))
+            ));
         }
-        let s = self
-            .scenes
-            .get_mut(b.scene as usize)
-            .ok_or_else(|| anyhow::anyhow!("record for unknown scene {}", b.scene))?;
+        let Some(s) = self.scenes.get_mut(b.scene as usize) else {
+            return reject(format!("a record of unknown scene {}", b.scene));
+        };
         if b.trajectory >= s.scene.max_trajectories() {
-            bail!("scene {} has no trajectory {}", s.scene.index, b.trajectory);
+            return reject(format!(
+                "scene {} has no trajectory {}",
+                s.scene.index, b.trajectory
+            ));
         }
         if s.record.done.contains_key(&b.trajectory) || s.record.failed.contains_key(&b.trajectory)
         {
-            bail!(
-                "duplicate records for {} trajectory {}",
+            return reject(format!(
+                "a second record set for {} trajectory {}, which has ended",
                 s.scene.label(),
                 b.trajectory
-            );
+            ));
         }
         let open = s.open.entry(b.trajectory).or_insert_with(|| Open {
             worker: b.worker,
@@ -134,13 +214,17 @@ impl Aggregator {
                 "record {} from worker {} where record {} from worker {} was due (lost or duplicated data)",
                 b.sequence, b.worker, open.next_sequence, open.worker
             );
-            return Ok(s.reject(b.trajectory, reason));
+            return s.reject(b.worker, b.trajectory, reason);
         }
         open.next_sequence += 1;
         self.traffic.blocks += 1;
         self.traffic.bytes += std::mem::size_of::<Block>() as u64;
         match b.kind {
             KIND_SAMPLES => {
+                if b.len as usize > BLOCK_SAMPLES {
+                    let reason = format!("a block of {} samples (at most {BLOCK_SAMPLES})", b.len);
+                    return s.reject(b.worker, b.trajectory, reason);
+                }
                 if b.first_sample != open.next_sample
                     || b.interval.to_bits() != s.interval.to_bits()
                 {
@@ -148,10 +232,14 @@ impl Aggregator {
                         "block starts at sample {} (expected {}) with interval {:e} (expected {:e})",
                         b.first_sample, open.next_sample, b.interval, s.interval
                     );
-                    return Ok(s.reject(b.trajectory, reason));
+                    return s.reject(b.worker, b.trajectory, reason);
                 }
                 if let Some(e) = b.samples().find(|e| !e.is_finite()) {
-                    return Ok(s.reject(b.trajectory, format!("non-finite energy sample {e}")));
+                    return s.reject(
+                        b.worker,
+                        b.trajectory,
+                        format!("non-finite energy sample {e}"),
+                    );
                 }
                 for e in b.samples() {
                     open.acc.push(e);
@@ -159,37 +247,54 @@ impl Aggregator {
                 open.next_sample += b.len as u64;
                 open.collisions = b.collisions;
                 self.traffic.samples += b.len as u64;
-                Ok(Accepted::Samples)
+                Accepted::Samples
             }
             KIND_END => {
-                let end: TrajectoryEnd = b.end()?;
-                self.traffic.publish_seconds += b.publish_ns as f64 * 1e-9;
-                self.traffic.resends += b.resends as u64;
-                let open = s.open.remove(&b.trajectory).expect("present");
+                let end: TrajectoryEnd = match b.end() {
+                    Ok(end) => end,
+                    Err(e) => {
+                        return s.reject(
+                            b.worker,
+                            b.trajectory,
+                            format!("an end record that does not decode: {e:#}"),
+                        );
+                    }
+                };
                 if end.scene != b.scene || end.trajectory != b.trajectory {
-                    bail!("end record names another trajectory");
+                    let reason = format!(
+                        "an end record naming scene {} trajectory {}",
+                        end.scene, end.trajectory
+                    );
+                    return s.reject(b.worker, b.trajectory, reason);
                 }
+                let open = s.open.remove(&b.trajectory).expect("present");
                 let failed = end.error.is_some();
                 if !failed && end.samples != open.next_sample {
                     let reason = format!(
                         "{} samples announced, {} received",
                         end.samples, open.next_sample
                     );
-                    return Ok(s.reject(b.trajectory, reason));
+                    return s.reject(b.worker, b.trajectory, reason);
                 }
+                self.traffic.publish_seconds += b.publish_ns as f64 * 1e-9;
+                self.traffic.resends += b.resends as u64;
                 if failed {
                     s.record.failed.insert(b.trajectory, end);
                 } else {
                     s.record.done.insert(b.trajectory, open.acc.finish(end));
                 }
-                Ok(Accepted::End {
+                Accepted::End {
                     worker: b.worker,
                     scene: b.scene,
                     trajectory: b.trajectory,
                     failed,
-                })
+                }
             }
-            other => bail!("unknown record kind {other} from worker {}", b.worker),
+            other => s.reject(
+                b.worker,
+                b.trajectory,
+                format!("a record of unknown kind {other}"),
+            ),
         }
     }
 
@@ -222,6 +327,17 @@ impl Aggregator {
                 s.record.failed.insert(trajectory, t.clone());
             }
         }
+    }
+
+    /// Wall seconds of the longest finished trajectory of `scene`, if any finished.
+    pub fn longest_wall(&self, scene: u32) -> Option<f64> {
+        self.scenes
+            .get(scene as usize)?
+            .record
+            .done
+            .values()
+            .map(|t| t.end.wall_seconds)
+            .reduce(f64::max)
     }
 
     /// Trajectories ended for good (finished or failed), over all scenes.
@@ -287,10 +403,13 @@ impl Aggregator {
 }
 
 impl SceneState {
-    fn reject(&mut self, trajectory: u64, reason: String) -> Accepted {
+    fn reject(&mut self, worker: u32, trajectory: u64, reason: String) -> Accepted {
         self.open.remove(&trajectory);
         Accepted::Rejected {
-            reason: format!("{} trajectory {trajectory}: {reason}", self.scene.label()),
+            reason: format!(
+                "worker {worker}: {} trajectory {trajectory}: {reason}",
+                self.scene.label()
+            ),
         }
     }
 }
@@ -316,6 +435,8 @@ mod tests {
     use super::*;
     use crate::config::RunConfig;
 
+    const TOKEN: u64 = 0x5eed;
+
     fn scenes() -> Vec<Scene> {
         RunConfig::from_toml(
             "name = \"t\"\nseed = 1\n[[scene]]\nmodel = \"langevin\"\nalpha = 0.75",
@@ -327,30 +448,30 @@ mod tests {
 
     fn block(scene: &Scene, interval: f64) -> Block {
         let mut b = Block::EMPTY;
+        b.token = TOKEN;
         b.kind = KIND_SAMPLES;
         b.interval = interval;
         b.push(scene.energy_reference());
         b
     }
 
+    const RUNNING: Sender = Sender::Running(Some((0, 0)));
+
     /// A record that contradicts its trajectory rejects that trajectory, not the run; the
     /// interval is compared bit for bit (one ULP off is another sampling grid).
     #[test]
     fn a_wrong_interval_rejects_the_trajectory_only() {
         let s = scenes();
-        let mut agg = Aggregator::new(&s);
+        let mut agg = Aggregator::new(&s, TOKEN);
         let good = s[0].plan().interval;
         let off = f64::from_bits(good.to_bits() - 1);
-        let got = agg.accept(&block(&s[0], off), Some((0, 0))).unwrap();
+        let got = agg.accept(&block(&s[0], off), RUNNING);
         let Accepted::Rejected { reason } = got else {
             panic!("accepted a block one ULP off: {got:?}");
         };
         assert!(reason.contains("interval"), "{reason}");
         // The trajectory starts afresh from its rerun, and the scene is unharmed.
-        assert_eq!(
-            agg.accept(&block(&s[0], good), Some((0, 0))).unwrap(),
-            Accepted::Samples
-        );
+        assert_eq!(agg.accept(&block(&s[0], good), RUNNING), Accepted::Samples);
         agg.fail(0, 1, "gave up".into());
         let p = agg.into_partial("t", 1, 0);
         assert!(
@@ -360,5 +481,104 @@ mod tests {
                 .unwrap()
                 .contains("gave up")
         );
+    }
+
+    /// Every kind of rogue record: refused (not from the run) or rejected (its sender's
+    /// trajectory discarded), counted with its reason, and never averaged in.
+    #[test]
+    fn rogue_records_are_refused_or_rejected_and_counted() {
+        let s = scenes();
+        let good = s[0].plan().interval;
+        let valid = block(&s[0], good);
+        type Case = (&'static str, Block, Sender, &'static str);
+        let mut cases: Vec<Case> = Vec::new();
+        let mut b = valid;
+        b.version = FORMAT_VERSION + 1;
+        cases.push(("foreign format version", b, RUNNING, "refused"));
+        let mut b = valid;
+        b.token ^= 1;
+        cases.push(("no run token", b, RUNNING, "refused"));
+        cases.push(("unknown worker", valid, Sender::Unknown, "refused"));
+        cases.push((
+            "left by a stopped worker",
+            valid,
+            Sender::Stopped,
+            "discarded",
+        ));
+        cases.push((
+            "from an idle worker",
+            valid,
+            Sender::Running(None),
+            "rejected",
+        ));
+        let mut b = valid;
+        b.scene = 7;
+        cases.push((
+            "unknown scene",
+            b,
+            Sender::Running(Some((7, 0))),
+            "rejected",
+        ));
+        let mut b = valid;
+        b.trajectory = 1 << 40;
+        cases.push((
+            "unknown trajectory",
+            b,
+            Sender::Running(Some((0, 1 << 40))),
+            "rejected",
+        ));
+        let mut b = valid;
+        b.sequence = 1;
+        cases.push(("a gap in the sequence", b, RUNNING, "rejected"));
+        let mut b = valid;
+        b.push(f64::NAN);
+        cases.push(("a non-finite sample", b, RUNNING, "rejected"));
+        let mut b = valid;
+        b.kind = 9;
+        cases.push(("an unknown kind", b, RUNNING, "rejected"));
+        let mut b = valid;
+        b.kind = KIND_END;
+        b.len = 3;
+        b.data[..3].copy_from_slice(&[0xff, 0xff, 0xff]);
+        cases.push(("an end record that does not decode", b, RUNNING, "rejected"));
+        let mut agg = Aggregator::new(&s, TOKEN);
+        let (mut refused, mut rejected, mut discarded) = (0, 0, 0);
+        for (what, b, sender, want) in &cases {
+            let got = agg.accept(b, *sender);
+            let kind = match &got {
+                Accepted::Refused { .. } => "refused",
+                Accepted::Rejected { .. } => "rejected",
+                Accepted::Discarded => "discarded",
+                other => panic!("{what}: accepted as {other:?}"),
+            };
+            println!("{what}: {kind} ({got:?})");
+            assert_eq!(kind, *want, "{what}");
+            match kind {
+                "refused" => refused += 1,
+                "rejected" => rejected += 1,
+                _ => discarded += 1,
+            }
+        }
+        // A duplicate: the same first block twice.
+        assert_eq!(agg.accept(&valid, RUNNING), Accepted::Samples);
+        let dup = agg.accept(&valid, RUNNING);
+        println!("a duplicated block: {dup:?}");
+        assert!(matches!(dup, Accepted::Rejected { .. }));
+        rejected += 1;
+        let t = &agg.traffic;
+        println!(
+            "counted: {} refused, {} rejected, {} discarded; {} samples averaged",
+            t.refused, t.rejected, t.discarded, t.samples
+        );
+        assert_eq!(
+            (t.refused, t.rejected, t.discarded),
+            (refused, rejected, discarded)
+        );
+        assert_eq!(t.reasons.len() as u64, refused + rejected);
+        // Only the one valid block reached a trajectory, and that trajectory was then
+        // discarded by the duplicate: nothing is averaged in.
+        assert_eq!(t.samples, 1);
+        let p = agg.into_partial("t", 1, 0);
+        assert!(p.records[0].done.is_empty() && p.records[0].failed.is_empty());
     }
 }

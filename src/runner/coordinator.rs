@@ -3,7 +3,7 @@
 //! end records with acknowledgements, reruns the trajectory of a worker that died, shows
 //! progress, publishes snapshots for `usf monitor`, and writes the results.
 
-use super::aggregator::{Accepted, Aggregator, SceneProgress};
+use super::aggregator::{Accepted, Aggregator, SceneProgress, Sender};
 use super::protocol::Block;
 use super::registry::{self, Entry};
 use super::schedule::Schedule;
@@ -27,6 +27,13 @@ const BUFFER: usize = 64;
 const SNAPSHOT_EVERY: Duration = Duration::from_secs(1);
 /// The longest the coordinator receives before it looks at its workers and the clock.
 const RECEIVE_SLICE: Duration = Duration::from_millis(100);
+/// A worker stopped by a signal (SIGSTOP, SIGTSTP) this long is replaced: its trajectory
+/// is rerun from its seed by another. (A worker under a debugger is traced, not stopped.)
+const STOPPED_GRACE: Duration = Duration::from_secs(5);
+/// A trajectory that has run this many times longer than the longest finished one of its
+/// scene is hung (an endless loop): its worker is replaced. Never sooner than HUNG_FLOOR.
+const HUNG_FACTOR: f64 = 10.0;
+const HUNG_FLOOR: Duration = Duration::from_secs(60);
 
 pub struct RunOptions {
     pub config: PathBuf,
@@ -62,6 +69,43 @@ struct Slot {
     alive: bool,
     /// Why the coordinator stopped this worker, if it did.
     trouble: Option<String>,
+    /// When its current job was handed over.
+    started: Instant,
+    /// Since when it has been seen stopped by a signal.
+    stopped_since: Option<Instant>,
+}
+
+/// Whether process `pid` is stopped by a signal (state T in /proc/PID/stat).
+fn is_stopped(pid: u32) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
+        stat.rfind(')')
+            .and_then(|k| stat[k + 1..].split_whitespace().next())
+            .is_some_and(|state| state == "T")
+    })
+}
+
+/// Why a worker with a job must be replaced although it lives: stopped for too long, or
+/// running far longer than any trajectory of its scene took.
+fn stalled(slot: &mut Slot, longest: Option<f64>, floor: Duration) -> Option<String> {
+    slot.job?;
+    if is_stopped(slot.child.id()) {
+        let since = *slot.stopped_since.get_or_insert_with(Instant::now);
+        if since.elapsed() >= STOPPED_GRACE {
+            return Some(format!(
+                "its worker was stopped by a signal for {STOPPED_GRACE:?}"
+            ));
+        }
+    } else {
+        slot.stopped_since = None;
+    }
+    let limit = floor.max(Duration::from_secs_f64(HUNG_FACTOR * longest?));
+    (slot.started.elapsed() > limit).then(|| {
+        format!(
+            "it ran {:.1} s, over {HUNG_FACTOR}× the longest finished trajectory of its scene ({:.3} s): hung",
+            slot.started.elapsed().as_secs_f64(),
+            longest.unwrap_or(0.0)
+        )
+    })
 }
 
 fn spawn(exe: &Path, run: &str, index: u32, setup: &[u8]) -> Result<Slot> {
@@ -84,6 +128,8 @@ fn spawn(exe: &Path, run: &str, index: u32, setup: &[u8]) -> Result<Slot> {
         ack: None,
         alive: true,
         trouble: None,
+        started: Instant::now(),
+        stopped_since: None,
     })
 }
 
@@ -98,6 +144,8 @@ fn assign(slot: &mut Slot, schedule: &mut Schedule) {
                 let _ = super::write_frame(s, &job);
             }
             slot.job = Some(job);
+            slot.started = Instant::now();
+            slot.stopped_since = None;
         }
         None if !schedule.may_grow() => slot.stdin = None,
         None => {}
@@ -131,7 +179,8 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         schedule.keep_shard(shard);
     }
     let out_dir = opts.out.join(&cfg.name);
-    let mut agg = Aggregator::new(&scenes);
+    let token = super::run_token()?;
+    let mut agg = Aggregator::new(&scenes, token);
     if opts.resume {
         let done = super::checkpoint::load(&out_dir, opts.shard, cfg.seed, &scenes, hash)?;
         let mut restored = 0usize;
@@ -194,6 +243,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     })?;
     let setup = super::encode_frame(&Setup {
         seed: cfg.seed,
+        token,
         scenes: scenes.clone(),
     })?;
     let exe = std::env::current_exe().context("cannot find the usf executable")?;
@@ -208,6 +258,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let mut attempts = std::collections::HashMap::<Job, u32>::new();
     let mut last_snapshot = Instant::now() - SNAPSHOT_EVERY;
     let mut progress = Progress::new(opts.progress);
+    let mut report = Troubles::default();
     let outcome = (|| -> Result<()> {
         loop {
             if let Some(sig) = super::signals::received() {
@@ -227,39 +278,57 @@ pub fn run(opts: &RunOptions) -> Result<()> {
                     break;
                 };
                 let b: &Block = sample.payload();
-                let Some(slot) = slots.iter_mut().find(|s| s.index == b.worker) else {
-                    bail!(
-                        "a record from worker {}, which this run never started",
-                        b.worker
-                    );
+                let mut slot = slots.iter_mut().find(|s| s.index == b.worker);
+                let sender = match &slot {
+                    None => Sender::Unknown,
+                    // Records still queued from a worker that died or was stopped: its
+                    // trajectory was discarded and is being rerun.
+                    Some(s) if !s.alive || s.trouble.is_some() => Sender::Stopped,
+                    Some(s) => Sender::Running(s.job.map(|j| (j.scene, j.trajectory))),
                 };
-                // Records still queued from a worker that died or was stopped: its
-                // trajectory was discarded and is being rerun.
-                if !slot.alive || slot.trouble.is_some() {
-                    continue;
-                }
-                let expected = slot.job.map(|j| (j.scene, j.trajectory));
-                match agg.accept(b, expected)? {
-                    Accepted::Samples => {}
+                match agg.accept(b, sender) {
+                    Accepted::Samples | Accepted::Discarded => {}
                     Accepted::End { scene, .. } => {
-                        acknowledge(&bus, slot)?;
+                        let slot = slot.as_mut().expect("a running worker's record");
                         slot.job = None;
+                        if let Err(e) = acknowledge(&bus, slot) {
+                            // Its trajectory is complete and counted; only the worker is
+                            // in doubt, so it goes and a new one takes its place.
+                            eprintln!("usf: {e:#}; stopping it (its trajectory is complete)");
+                            let _ = slot.child.kill();
+                            slot.stdin = None;
+                            slot.trouble = Some(format!("{e:#}"));
+                        }
                         let sc = &scenes[scene as usize];
                         schedule.ended(scene, || agg.target_reached(sc));
-                        assign(slot, &mut schedule);
+                        if slot.trouble.is_none() {
+                            assign(slot, &mut schedule);
+                        }
                     }
                     Accepted::Rejected { reason } => {
                         // Its stream can no longer be trusted: stop it; the exit below
                         // treats its trajectory like that of a worker that died.
+                        report.record(&format!("rejected {reason}; stopping the worker"));
+                        let slot = slot.as_mut().expect("a running worker's record");
                         let _ = slot.child.kill();
                         slot.stdin = None;
                         slot.trouble = Some(reason);
                     }
+                    Accepted::Refused { reason } => report.record(&format!("refused {reason}")),
                 }
             }
             // A Ctrl-C reaches the workers too: their deaths are the interruption's.
             if let Some(sig) = super::signals::received() {
                 bail!(Interrupted(sig));
+            }
+            for slot in slots.iter_mut().filter(|s| s.alive && s.trouble.is_none()) {
+                let longest = slot.job.and_then(|j| agg.longest_wall(j.scene));
+                if let Some(why) = stalled(slot, longest, HUNG_FLOOR) {
+                    eprintln!("usf: replacing worker {}: {why}", slot.index);
+                    let _ = slot.child.kill();
+                    slot.stdin = None;
+                    slot.trouble = Some(why);
+                }
             }
             for slot in slots.iter_mut().filter(|s| s.alive) {
                 let Some(status) = slot.child.try_wait()? else {
@@ -285,7 +354,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
                 *n += 1;
                 if *n > MAX_ATTEMPTS {
                     eprintln!(
-                        "usf: {label} trajectory {}: {why}, for the {MAX_ATTEMPTS}th time: recorded as failed",
+                        "usf: {label} trajectory {}: {why}, on attempt {MAX_ATTEMPTS} of {MAX_ATTEMPTS}: recorded as failed",
                         job.trajectory
                     );
                     agg.fail(
@@ -425,6 +494,12 @@ pub fn run(opts: &RunOptions) -> Result<()> {
             "bytes_per_second": traffic.bytes as f64 / wall_s,
             "publish_seconds": traffic.publish_seconds,
             "resends": traffic.resends,
+            // Records that did not reach the averages: not from this run's workers, from a
+            // worker whose stream broke (its trajectory rerun), or left by a stopped one.
+            "refused": traffic.refused,
+            "rejected": traffic.rejected,
+            "discarded": traffic.discarded,
+            "reasons": traffic.reasons,
             // Wall time in loan + send (waiting on a full buffer included) over the
             // trajectories' wall time.
             "publish_fraction_of_worker_time": traffic.publish_seconds / worker_wall.max(1e-12),
@@ -441,6 +516,12 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         serde_json::to_string_pretty(&timing)? + "\n",
     )?;
     print_table(&out_dir, &scene_results);
+    if traffic.refused + traffic.rejected > 0 {
+        eprintln!(
+            "usf: {} records refused (not from this run's workers) and {} rejected (their trajectories rerun); none reached the averages (timing.json lists the reasons)",
+            traffic.refused, traffic.rejected
+        );
+    }
     let failed: Vec<String> = partial
         .scenes
         .iter()
@@ -504,6 +585,25 @@ fn snapshot(run: &str, name: &str, wall: Instant, workers: usize, agg: &Aggregat
         progress,
         eta_seconds: (progress > 0.0).then(|| elapsed * (1.0 - progress) / progress),
         scenes,
+    }
+}
+
+/// Refused and rejected records on stderr: every one up to a limit, then a count.
+#[derive(Default)]
+struct Troubles {
+    shown: usize,
+}
+
+impl Troubles {
+    const SHOWN: usize = 20;
+
+    fn record(&mut self, what: &str) {
+        self.shown += 1;
+        if self.shown <= Self::SHOWN {
+            eprintln!("usf: {what}");
+        } else if self.shown == Self::SHOWN + 1 {
+            eprintln!("usf: more records refused or rejected; timing.json counts them all");
+        }
     }
 }
 
@@ -608,4 +708,87 @@ pub fn print_table(dir: &Path, results: &[results::SceneResult]) {
             ""
         }
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sleeper() -> Slot {
+        let child = Command::new("sleep").arg("30").spawn().unwrap();
+        Slot {
+            index: 0,
+            child,
+            stdin: None,
+            job: Some(Job {
+                scene: 0,
+                trajectory: 0,
+            }),
+            ack: None,
+            alive: true,
+            trouble: None,
+            started: Instant::now(),
+            stopped_since: None,
+        }
+    }
+
+    /// A process that neither sends nor ends (as a worker in an endless loop looks from
+    /// outside): replaced once it has run HUNG_FACTOR times the longest finished
+    /// trajectory, and not before, and never with no finished trajectory to compare with.
+    #[test]
+    fn a_hung_worker_is_found_by_its_scene_s_longest_trajectory() {
+        let mut slot = sleeper();
+        let floor = Duration::from_millis(100);
+        assert_eq!(stalled(&mut slot, Some(0.05), floor), None, "too early");
+        std::thread::sleep(Duration::from_millis(600));
+        assert_eq!(
+            stalled(&mut slot, None, floor),
+            None,
+            "no scale to judge by"
+        );
+        assert_eq!(
+            stalled(&mut slot, Some(0.1), floor),
+            None,
+            "within 10× of 0.1 s"
+        );
+        let why = stalled(&mut slot, Some(0.05), floor).expect("hung after 12× of 0.05 s");
+        println!("{why}");
+        assert!(why.contains("hung"));
+        slot.job = None;
+        assert_eq!(
+            stalled(&mut slot, Some(0.05), floor),
+            None,
+            "idle workers wait"
+        );
+        let _ = slot.child.kill();
+        let _ = slot.child.wait();
+    }
+
+    #[test]
+    fn a_stopped_worker_is_found_after_its_grace() {
+        let mut slot = sleeper();
+        // SAFETY: a valid signal to the child just spawned.
+        unsafe { libc::kill(slot.child.id() as i32, libc::SIGSTOP) };
+        std::thread::sleep(Duration::from_millis(100));
+        assert!(is_stopped(slot.child.id()));
+        assert_eq!(
+            stalled(&mut slot, None, HUNG_FLOOR),
+            None,
+            "within the grace"
+        );
+        slot.stopped_since = Some(Instant::now() - STOPPED_GRACE);
+        let why = stalled(&mut slot, None, HUNG_FLOOR).expect("stopped past the grace");
+        println!("{why}");
+        // SAFETY: as above.
+        unsafe { libc::kill(slot.child.id() as i32, libc::SIGCONT) };
+        std::thread::sleep(Duration::from_millis(100));
+        assert!(!is_stopped(slot.child.id()));
+        assert_eq!(
+            stalled(&mut slot, None, HUNG_FLOOR),
+            None,
+            "continued: fine again"
+        );
+        let _ = slot.child.kill();
+        let _ = slot.child.wait();
+    }
 }

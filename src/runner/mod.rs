@@ -44,7 +44,18 @@ pub fn ack_service(worker: u32) -> String {
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Setup {
     pub seed: u64,
+    /// Goes into every record the worker sends (see [`protocol::Block::token`]).
+    pub token: u64,
     pub scenes: Vec<Scene>,
+}
+
+/// A fresh secret for a run's records, from the OS's entropy.
+pub fn run_token() -> Result<u64> {
+    let mut bytes = [0u8; 8];
+    std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut bytes))
+        .context("cannot read /dev/urandom for the run's token")?;
+    Ok(u64::from_le_bytes(bytes))
 }
 
 /// Every further line: one trajectory to run.
@@ -116,7 +127,11 @@ mod tests {
                 scenes.extend(RunConfig::from_toml(&text).unwrap().scenes().unwrap());
             }
         }
-        let setup = Setup { seed: 7, scenes };
+        let setup = Setup {
+            seed: 7,
+            token: 11,
+            scenes,
+        };
         let job = Job {
             scene: 3,
             trajectory: u64::MAX - 1,

@@ -5,8 +5,8 @@ use crate::trajectory::TrajectoryEnd;
 use anyhow::{Result, bail};
 use iceoryx2::prelude::ZeroCopySend;
 
-/// Bumped whenever the layout or meaning of [`Block`] changes.
-pub const FORMAT_VERSION: u32 = 1;
+/// Bumped whenever the layout or meaning of [`Block`] changes (2: the run's token).
+pub const FORMAT_VERSION: u32 = 2;
 /// Samples per block: 2 KiB of payload, well inside what the transport moves fastest.
 pub const BLOCK_SAMPLES: usize = 256;
 const DATA_BYTES: usize = BLOCK_SAMPLES * 8;
@@ -22,6 +22,9 @@ pub struct Block {
     pub kind: u32,
     pub worker: u32,
     pub scene: u32,
+    /// The run's secret, handed to its workers on their stdin: a record without it comes
+    /// from a process the run did not start.
+    pub token: u64,
     pub trajectory: u64,
     /// 0, 1, 2, ... per trajectory; the end record takes the next number.
     pub sequence: u64,
@@ -48,6 +51,7 @@ impl Block {
         kind: 0,
         worker: 0,
         scene: 0,
+        token: 0,
         trajectory: 0,
         sequence: 0,
         first_sample: 0,

@@ -37,12 +37,13 @@ pub enum Ending {
 /// How long an ended run stays listed, for monitors that poll.
 const KEEP_ENDED: Duration = Duration::from_secs(60);
 
-fn dir() -> PathBuf {
-    PathBuf::from("/tmp/usf-iox2/registry")
+/// This user's registry: only their own runs are listed.
+pub fn dir() -> Result<PathBuf> {
+    Ok(crate::ipc::private_dir()?.join("registry"))
 }
 
-fn path_of(run: &str) -> PathBuf {
-    dir().join(format!("{run}.json"))
+fn path_of(run: &str) -> Result<PathBuf> {
+    Ok(dir()?.join(format!("{run}.json")))
 }
 
 /// The run's entry while it lives. When dropped it records how the run ended: `Failed`
@@ -60,10 +61,10 @@ impl Drop for Registration {
 }
 
 fn write(entry: &Entry) -> Result<()> {
-    let dir = dir();
+    let dir = dir()?;
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
     // Written whole then renamed: a monitor never reads half an entry.
-    let path = path_of(&entry.run);
+    let path = path_of(&entry.run)?;
     let tmp = path.with_extension("tmp");
     std::fs::write(&tmp, serde_json::to_string(entry)?)
         .with_context(|| format!("cannot write {}", tmp.display()))?;
@@ -114,7 +115,7 @@ fn age(path: &Path) -> Duration {
 /// once as `Killed` and removed with the run's shared memory; ended entries older than a
 /// minute are removed.
 pub fn scan() -> Vec<Entry> {
-    let Ok(read) = std::fs::read_dir(dir()) else {
+    let Ok(read) = dir().and_then(|d| Ok(std::fs::read_dir(d)?)) else {
         return Vec::new();
     };
     let mut out = Vec::new();
@@ -144,7 +145,27 @@ pub fn scan() -> Vec<Entry> {
         out.push(entry);
     }
     out.sort_by(|a, b| a.run.cmp(&b.run));
+    remove_unregistered(&out);
     out
+}
+
+/// Shared memory of runs that never registered (their coordinator died between joining
+/// the transport and registering): removed once older than an entry is kept, so that a
+/// run in that moment is never touched.
+fn remove_unregistered(known: &[Entry]) {
+    let Ok(base) = crate::ipc::private_dir() else {
+        return;
+    };
+    let Ok(read) = std::fs::read_dir(&base) else {
+        return;
+    };
+    for e in read.flatten() {
+        let run = e.file_name().to_string_lossy().into_owned();
+        if run == "registry" || known.iter().any(|k| k.run == run) || age(&e.path()) < KEEP_ENDED {
+            continue;
+        }
+        let _ = crate::ipc::remove_run(&run);
+    }
 }
 
 /// Runs whose coordinator is alive, oldest id first.

@@ -20,6 +20,7 @@ const ACK_TIMEOUT: Duration = Duration::from_secs(60);
 /// Fills loaned blocks in place and sends them.
 struct BlockSink<'a> {
     stream: &'a StreamSender<Block>,
+    token: u64,
     worker: u32,
     scene: u32,
     trajectory: u64,
@@ -35,6 +36,7 @@ impl BlockSink<'_> {
     fn header(&self) -> Block {
         let mut b = Block::EMPTY;
         b.worker = self.worker;
+        b.token = self.token;
         b.scene = self.scene;
         b.trajectory = self.trajectory;
         b.sequence = self.sequence;
@@ -80,12 +82,14 @@ fn run_job(
     stream: &StreamSender<Block>,
     acks: &SignalListener,
     worker: u32,
-    seed: u64,
+    setup: &Setup,
     scene: &Scene,
     trajectory: u64,
 ) -> Result<()> {
+    let seed = setup.seed;
     let mut sink = BlockSink {
         stream,
+        token: setup.token,
         worker,
         scene: scene.index,
         trajectory,
@@ -153,7 +157,7 @@ pub fn main(run: &str, worker: u32) -> Result<()> {
             .scenes
             .get(job.scene as usize)
             .with_context(|| format!("job names unknown scene {}", job.scene))?;
-        run_job(&stream, &acks, worker, setup.seed, scene, job.trajectory)?;
+        run_job(&stream, &acks, worker, &setup, scene, job.trajectory)?;
     }
     Ok(())
 }
