@@ -12,6 +12,9 @@ use std::path::Path;
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunConfig {
+    /// The file it was read from, named in every error about it.
+    #[serde(skip)]
+    pub source: Option<std::path::PathBuf>,
     pub name: String,
     pub seed: u64,
     #[serde(default)]
@@ -94,11 +97,14 @@ impl RunConfig {
     pub fn from_file(path: &Path) -> Result<RunConfig> {
         let text = std::fs::read_to_string(path)
             .with_context(|| format!("cannot read config {}", path.display()))?;
-        RunConfig::from_toml(&text).with_context(|| format!("in config {}", path.display()))
+        let mut c =
+            RunConfig::from_toml(&text).with_context(|| format!("in config {}", path.display()))?;
+        c.source = Some(path.to_path_buf());
+        Ok(c)
     }
 
     pub fn from_toml(text: &str) -> Result<RunConfig> {
-        let c: RunConfig = toml::from_str(text).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let c: RunConfig = toml::from_str(text).map_err(|e| one_line(text, &e))?;
         if c.name.is_empty()
             || !c
                 .name
@@ -115,14 +121,43 @@ impl RunConfig {
 
     /// Expands the sweep into scenes, validating every one.
     pub fn scenes(&self) -> Result<Vec<Scene>> {
+        self.expand().with_context(|| match &self.source {
+            Some(p) => format!("in config {}", p.display()),
+            None => "in the config".to_string(),
+        })
+    }
+
+    fn expand(&self) -> Result<Vec<Scene>> {
         let specs = if self.scenes.is_empty() {
             vec![SceneSpec::default()]
         } else {
             self.scenes.clone()
         };
         let mut out = Vec::new();
-        for (k, spec) in specs.iter().enumerate() {
-            let spec = spec.or(&self.defaults);
+        for (k, own) in specs.iter().enumerate() {
+            let spec = own.or(&self.defaults);
+            if spec.model == Some(ModelKind::Langevin) {
+                // The Langevin equation has no positions, shear or temperature of its own:
+                // such keys written for its scene would be silently without effect. (Keys
+                // of [defaults] meant for the other models' scenes are simply not used.)
+                let ignored: Vec<&str> = [
+                    ("density", own.density.is_some()),
+                    ("shear_rate", own.shear_rate.is_some()),
+                    ("steady_temperature", own.steady_temperature.is_some()),
+                    ("initial_temperature", own.initial_temperature.is_some()),
+                ]
+                .into_iter()
+                .filter_map(|(key, set)| set.then_some(key))
+                .collect();
+                if !ignored.is_empty() {
+                    bail!(
+                        "scene {}: {} has no effect on model = \"langevin\" (the paper's Langevin equation has no positions, shear or temperature of its own: it is the theory in the time unit s); remove {}",
+                        k + 1,
+                        ignored.join(", "),
+                        if ignored.len() == 1 { "it" } else { "them" }
+                    );
+                }
+            }
             let alphas = match &spec.alpha {
                 None => vec![0.9],
                 Some(OneOrMany::One(a)) => vec![*a],
@@ -152,14 +187,18 @@ fn positive(what: &str, v: f64) -> Result<f64> {
 
 fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
     let model = spec.model.unwrap_or(ModelKind::Md);
-    let dim = Dim::new(spec.dim.unwrap_or(2))?;
-    theory::check_restitution(alpha)?;
+    let dim = Dim::new(spec.dim.unwrap_or(2)).context("dim")?;
+    theory::check_restitution(alpha).context("alpha")?;
     let prediction = Prediction::new(alpha, dim)?;
     let particles = spec.particles.unwrap_or(PAPER_PARTICLES);
     if particles < 2 {
         bail!("particles must be at least 2, got {particles}");
     }
     let density = positive("density", spec.density.unwrap_or(PAPER_DENSITY))?;
+    if model == ModelKind::Md {
+        crate::md::setup::check_placement(dim, particles, density)
+            .map_err(|e| anyhow::anyhow!("density: {e}"))?;
+    }
     // MD collides χ times more often than the dilute gas of the same density (Enskog), which
     // lowers its steady temperature by χ² at a given shear: the predicted temperature (that
     // sets the sampling grid) is the dilute one at density χ n. At n = 0.02 (d = 2) that is
@@ -329,6 +368,103 @@ fn resolve_target(spec: &SceneSpec, trajectories: u64) -> Result<Option<crate::s
     }))
 }
 
+/// Every key a config may use, for suggestions.
+const KEYS: [&str; 21] = [
+    "name",
+    "seed",
+    "defaults",
+    "scene",
+    "model",
+    "dim",
+    "particles",
+    "density",
+    "alpha",
+    "shear_rate",
+    "steady_temperature",
+    "initial_temperature",
+    "trajectories",
+    "warmup",
+    "measure",
+    "sample_every",
+    "max_lag",
+    "tc_guard",
+    "target_error",
+    "target_rate_error",
+    "max_trajectories",
+];
+
+/// Edit distance (insertions, deletions, substitutions, adjacent swaps).
+fn distance(a: &str, b: &str) -> usize {
+    let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
+    let mut d = vec![vec![0usize; b.len() + 1]; a.len() + 1];
+    for (i, row) in d.iter_mut().enumerate() {
+        row[0] = i;
+    }
+    for (j, cell) in d[0].iter_mut().enumerate() {
+        *cell = j;
+    }
+    for i in 1..=a.len() {
+        for j in 1..=b.len() {
+            let cost = usize::from(a[i - 1] != b[j - 1]);
+            d[i][j] = (d[i - 1][j] + 1)
+                .min(d[i][j - 1] + 1)
+                .min(d[i - 1][j - 1] + cost);
+            if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
+                d[i][j] = d[i][j].min(d[i - 2][j - 2] + 1);
+            }
+        }
+    }
+    d[a.len()][b.len()]
+}
+
+/// The known key nearest to `key`, if it is near enough to be a typo of it.
+pub fn nearest_key(key: &str) -> Option<&'static str> {
+    KEYS.iter()
+        .map(|k| (distance(key, k), *k))
+        .min()
+        .filter(|(d, k)| *d <= 2.max(k.len() / 4))
+        .map(|(_, k)| k)
+}
+
+/// A TOML or schema error as one line: where (line), what, and for an unknown key the
+/// known key it is nearest to.
+fn one_line(text: &str, e: &toml::de::Error) -> anyhow::Error {
+    let line = e.span().map(|s| {
+        format!(
+            "line {}: ",
+            text[..s.start.min(text.len())].matches('\n').count() + 1
+        )
+    });
+    let mut msg = e.message().trim().replace('\n', " ");
+    if msg.contains("untagged enum OneOrMany") {
+        msg = "alpha must be a number or a list of numbers, such as 0.9 or [0.7, 0.8, 0.9]".into();
+    }
+    if let Some(rest) = msg.strip_prefix("unknown variant `") {
+        // "unknown variant `dsnc`, expected one of `md`, `dsmc`, `langevin`"
+        let given = rest.split('`').next().unwrap_or("").to_string();
+        let allowed: Vec<&str> = rest.split('`').skip(2).step_by(2).collect();
+        if let Some((_, best)) = allowed
+            .iter()
+            .map(|a| (distance(&given, a), *a))
+            .min()
+            .filter(|(d, _)| *d <= 2)
+        {
+            msg = format!("{msg}: did you mean `{best}`?");
+        }
+    }
+    if let Some(rest) = msg.strip_prefix("unknown field `") {
+        let key = rest.split('`').next().unwrap_or("").to_string();
+        msg = match nearest_key(&key) {
+            Some(k) => format!("unknown key `{key}`: did you mean `{k}`?"),
+            None => format!(
+                "unknown key `{key}`; the keys are: {} (configs/quick.toml documents each)",
+                KEYS.join(", ")
+            ),
+        };
+    }
+    anyhow::anyhow!("{}{msg}", line.unwrap_or_default())
+}
+
 /// FNV-1a over the postcard bytes of (seed, scenes): names a run's physics, so partials
 /// of different configurations are never merged. Binary, so that two scenes whose floats
 /// differ in the last bit hash apart and a scene read back from a partial hashes the same.
@@ -373,7 +509,7 @@ mod tests {
     #[test]
     fn bad_configs_are_refused_with_reasons() {
         for (text, needle) in [
-            ("name = \"t\"\nseed = 1\ncolour = 3", "unknown field"),
+            ("name = \"t\"\nseed = 1\ncolour = 3", "unknown key `colour`"),
             ("name = \"t\"\nseed = 1\n[[scene]]\nalpha = 1.5", "α"),
             (
                 "name = \"t\"\nseed = 1\n[[scene]]\nshear_rate = 0.0\nalpha = 0.9",

@@ -160,9 +160,20 @@ impl Partial {
         Ok(self)
     }
 
+    /// The file's bytes: a magic line, the postcard encoding, and an FNV-1a checksum of it
+    /// (so that a truncated or damaged file is told apart from a valid one of another
+    /// content).
+    pub fn encode(&self) -> Result<Vec<u8>> {
+        let body = postcard::to_stdvec(self)?;
+        let mut out = PARTIAL_MAGIC.to_vec();
+        out.extend_from_slice(&body);
+        out.extend_from_slice(&fnv1a(&body).to_le_bytes());
+        Ok(out)
+    }
+
     pub fn write(&self, path: &Path) -> Result<()> {
-        let bytes = postcard::to_stdvec(self)?;
-        std::fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+        std::fs::write(path, self.encode()?)
+            .with_context(|| format!("cannot write {}", path.display()))
     }
 
     /// Writes the partial to `path` through a temporary file, synced, then renamed: a crash
@@ -177,7 +188,7 @@ impl Partial {
         let tmp = dir.join(format!(".{name}.{}", std::process::id()));
         let mut f = std::fs::File::create(&tmp)
             .with_context(|| format!("cannot write {}", tmp.display()))?;
-        f.write_all(&postcard::to_stdvec(self)?)?;
+        f.write_all(&self.encode()?)?;
         f.sync_all()?;
         drop(f);
         std::fs::rename(&tmp, path)
@@ -236,17 +247,108 @@ impl Partial {
     pub fn read(path: &Path) -> Result<Partial> {
         let bytes =
             std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-        let p: Partial = postcard::from_bytes(&bytes)
-            .with_context(|| format!("{} is not a usf partial", path.display()))?;
+        Partial::decode(&bytes).with_context(|| format!("{}", path.display()))
+    }
+
+    /// A partial from a file's bytes: checksum, format version, then the consistency of
+    /// what it holds, each failure said plainly.
+    pub fn decode(bytes: &[u8]) -> Result<Partial> {
+        let body = match bytes.strip_prefix(PARTIAL_MAGIC) {
+            Some(rest) => {
+                if rest.len() < 8 {
+                    bail!("truncated: {} bytes, too short for a partial", bytes.len());
+                }
+                let (body, sum) = rest.split_at(rest.len() - 8);
+                let sum = u64::from_le_bytes(sum.try_into().expect("8 bytes"));
+                if fnv1a(body) != sum {
+                    bail!(
+                        "truncated or corrupt: its checksum does not match its {} bytes",
+                        bytes.len()
+                    );
+                }
+                body
+            }
+            // Written before checksums (format 3 without the magic line): no check.
+            None if bytes.first() == Some(&(PARTIAL_VERSION as u8)) => bytes,
+            None => bail!("not a usf partial (no usf-partial header)"),
+        };
+        let p: Partial = postcard::from_bytes(body)
+            .map_err(|e| anyhow::anyhow!("not a usf partial, or of another version ({e})"))?;
         if p.version != PARTIAL_VERSION {
             bail!(
-                "{} has partial format {}, this usf reads {PARTIAL_VERSION}",
-                path.display(),
+                "partial format {}, this usf reads {PARTIAL_VERSION}",
                 p.version
             );
         }
+        p.validate()
+            .map_err(|e| anyhow::anyhow!("inconsistent: {e}"))?;
         Ok(p)
     }
+
+    /// What every reader of a partial relies on: one record per scene, trajectories the
+    /// scene has, statistics shaped by the scene, finite numbers.
+    fn validate(&self) -> std::result::Result<(), String> {
+        if self.records.len() != self.scenes.len() {
+            return Err(format!(
+                "{} scenes but {} scene records",
+                self.scenes.len(),
+                self.records.len()
+            ));
+        }
+        for (j, (s, r)) in self.scenes.iter().zip(&self.records).enumerate() {
+            if s.index as usize != j || s.lags > 100_000 || s.particles < 2 {
+                return Err(format!("scene {j} is not a scene a config can give"));
+            }
+            let label = s.label();
+            let ends = r
+                .done
+                .iter()
+                .map(|(k, t)| (k, &t.end))
+                .chain(r.failed.iter());
+            for (k, end) in ends {
+                if *k >= s.max_trajectories() {
+                    return Err(format!("{label} has no trajectory {k}"));
+                }
+                if end.scene as usize != j || end.trajectory != *k {
+                    return Err(format!(
+                        "{label} trajectory {k} holds the record of another"
+                    ));
+                }
+                if !(end.cpu_seconds.is_finite() && end.wall_seconds.is_finite()) {
+                    return Err(format!("{label} trajectory {k}: non-finite timings"));
+                }
+            }
+            for (k, t) in &r.done {
+                let bad = t.units.is_empty()
+                    || t.histogram.counts.len() != BINS
+                    || !t.half_means.iter().all(|x| x.is_finite())
+                    || t.units.iter().any(|u| {
+                        u.lag_products.len() != s.lags + 1
+                            || u.head.len() > s.lags
+                            || u.tail.len() > s.lags
+                            || !u.reference.is_finite()
+                            || !u.power_sums.iter().all(|x| x.is_finite())
+                            || !u.lag_products.iter().all(|x| x.is_finite())
+                            || !u.head.iter().chain(&u.tail).all(|x| x.is_finite())
+                    });
+                if bad {
+                    return Err(format!(
+                        "{label} trajectory {k}: statistics not of this scene's shape, or not finite"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The first bytes of a partial file.
+const PARTIAL_MAGIC: &[u8] = b"usf-partial\n";
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
 }
 
 /// Statistics of one trajectory as they are built sample by sample: the aggregator's view

@@ -360,3 +360,50 @@ fn the_next_start_removes_what_a_run_killed_before_registering_left() {
     );
     assert!(!stale.exists() && !shm.exists(), "stale resources left");
 }
+
+/// A batch-means scene (fewer than 8 trajectories: its units are batches of each) that
+/// lost one of its two trajectories: estimates from the batches of the one left, flagged,
+/// and not a NaN or an infinity anywhere.
+#[test]
+fn a_batch_means_scene_that_lost_one_of_two_trajectories_still_gives_finite_numbers() {
+    let dir = scratch("batch-loss");
+    let config = dir.join("c.toml");
+    std::fs::write(
+        &config,
+        "name = \"two\"\nseed = 3\n[[scene]]\nmodel = \"langevin\"\nalpha = 0.8\n\
+         particles = 500\ntrajectories = 2\nmeasure = 20000\n",
+    )
+    .unwrap();
+    let (code, err) = finish(start(&config, &dir));
+    assert_eq!(code, 0, "{err}");
+    let mut p = usf::results::Partial::read(&dir.join("two/partial.postcard")).unwrap();
+    let lost = p.records[0].done.remove(&1).unwrap();
+    let mut end = lost.end;
+    end.error = Some("lost for the test".into());
+    p.records[0].failed.insert(1, end);
+    let out = dir.join("after-loss");
+    usf::results::write(&out, &p).unwrap();
+    let text = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    let s: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let scene = &s["scenes"][0];
+    println!(
+        "one of two trajectories lost: units {}, N_eps2 {}, decay_rate {}, flags {}",
+        scene["units"], scene["N_eps2"], scene["decay_rate"]["value"], scene["flags"]
+    );
+    assert!(!text.contains("NaN") && !text.contains("inf"), "{text}");
+    assert!(
+        scene["N_eps2"]["value"]
+            .as_f64()
+            .is_some_and(f64::is_finite)
+    );
+    assert!(
+        scene["N_eps2"]["error"]
+            .as_f64()
+            .is_some_and(|e| e.is_finite() && e > 0.0)
+    );
+    let flags = scene["flags"].to_string();
+    assert!(
+        flags.contains("failed") && flags.contains("batch"),
+        "{flags}"
+    );
+}

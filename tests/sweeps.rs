@@ -86,11 +86,13 @@ fn every_model_finishes_every_alpha_of_fine_and_irregular_grids() {
 #[test]
 fn a_failing_scene_is_reported_and_the_others_are_written() {
     let dir = scratch("failing");
-    // Scene 1 cannot be built in any trajectory (a box of side 2σ), which only the model
-    // finds out, in the workers; scenes 0 and 2 are healthy.
+    // Scene 1 cannot be built in any trajectory (random insertion of 400 disks at a packing
+    // fraction of 0.546, just below the 0.547 jamming coverage that the config refuses,
+    // exhausts its attempts), which only the model finds out, in the workers; scenes 0 and
+    // 2 are healthy.
     let config = "name = \"mixed\"\nseed = 4\n\
         [[scene]]\nmodel = \"langevin\"\nalpha = 0.77\ntrajectories = 4\n\
-        [[scene]]\nmodel = \"md\"\nparticles = 4\ndensity = 1.0\nalpha = 0.81\ntrajectories = 3\n\
+        [[scene]]\nmodel = \"md\"\nparticles = 400\ndensity = 0.695\nalpha = 0.81\ntrajectories = 3\n\
         warmup = 10\nmeasure = 50\nsample_every = 0.2\nmax_lag = 4.0\n\
         [[scene]]\nmodel = \"dsmc\"\nparticles = 200\nalpha = 0.73\ntrajectories = 4\n\
         warmup = 10\nmeasure = 100\nsample_every = 0.2\nmax_lag = 8.0\n";
@@ -127,7 +129,12 @@ fn a_failing_scene_is_reported_and_the_others_are_written() {
     assert!(bad["N_eps2"].is_null());
     let failures = bad["failures"].as_array().unwrap();
     assert_eq!(failures.len(), 3, "every trajectory's reason: {failures:?}");
-    assert!(failures[0]["error"].as_str().unwrap().contains("too small"));
+    assert!(
+        failures[0]["error"]
+            .as_str()
+            .unwrap()
+            .contains("could not place 400")
+    );
     let flags: Vec<&str> = bad["flags"]
         .as_array()
         .unwrap()
@@ -137,7 +144,7 @@ fn a_failing_scene_is_reported_and_the_others_are_written() {
     assert!(
         flags
             .iter()
-            .any(|f| f.starts_with("scene_failed") && f.contains("too small")),
+            .any(|f| f.starts_with("scene_failed") && f.contains("could not place 400")),
         "{flags:?}"
     );
     assert!(!dir.join("mixed/scene-01-correlation.csv").exists());

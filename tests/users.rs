@@ -14,7 +14,8 @@ use std::time::{Duration, Instant};
 
 const USER: &str = "usf-second-user";
 
-const CONFIG: &str = "name = \"shared\"\nseed = 4\n\
+/// Named per test process, so that other runs on the machine are not counted.
+const CONFIG: &str = "name = \"NAME\"\nseed = 4\n\
     [[scene]]\nmodel = \"langevin\"\nalpha = [0.8, 0.9]\nparticles = 1000\n\
     trajectories = 12\nmeasure = 100000\n";
 
@@ -75,7 +76,7 @@ fn shared_place(uid: Option<(u32, u32)>) -> (PathBuf, PathBuf) {
     let bin = dir.join("usf");
     std::fs::copy(env!("CARGO_BIN_EXE_usf"), &bin).unwrap();
     std::fs::set_permissions(&bin, std::fs::Permissions::from_mode(0o755)).unwrap();
-    std::fs::write(dir.join("c.toml"), CONFIG).unwrap();
+    std::fs::write(dir.join("c.toml"), CONFIG.replace("NAME", &name())).unwrap();
     if let Some((u, g)) = uid {
         let theirs = dir.join("theirs");
         std::fs::create_dir_all(&theirs).unwrap();
@@ -84,7 +85,11 @@ fn shared_place(uid: Option<(u32, u32)>) -> (PathBuf, PathBuf) {
     (dir, bin)
 }
 
-/// Names of the runs `usf monitor --once --json` shows to `uid` while they run.
+fn name() -> String {
+    format!("shared-{}", std::process::id())
+}
+
+/// This test's runs that `usf monitor --once --json` shows to `uid` while they run.
 fn monitored(bin: &Path, uid: Option<(u32, u32)>) -> Vec<String> {
     let mut cmd = Command::new(bin);
     cmd.args(["monitor", "--once", "--json"]);
@@ -95,6 +100,7 @@ fn monitored(bin: &Path, uid: Option<(u32, u32)>) -> Vec<String> {
     String::from_utf8_lossy(&out.stdout)
         .lines()
         .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter(|v| v["name"].as_str() == Some(name().as_str()))
         .filter_map(|v| v["name"].as_str().map(|n| format!("{n} {}", v["run"])))
         .collect()
 }
@@ -106,7 +112,7 @@ fn runs_of_one_config_at_once_by_one_user_and_by_two_stay_apart() {
     let config = dir.join("c.toml");
     let alone = dir.join("alone");
     finish(start(&bin, &config, &alone, None), "a lone run");
-    let reference = std::fs::read(alone.join("shared/summary.json")).unwrap();
+    let reference = std::fs::read(alone.join(name()).join("summary.json")).unwrap();
 
     // Two of this user's runs and, if there is one, the second user's, all at once.
     let mut runs = vec![
@@ -149,7 +155,7 @@ fn runs_of_one_config_at_once_by_one_user_and_by_two_stay_apart() {
     }
     for (who, out, child) in runs {
         finish(child, who);
-        let summary = std::fs::read(out.join("shared/summary.json")).unwrap();
+        let summary = std::fs::read(out.join(name()).join("summary.json")).unwrap();
         assert!(summary == reference, "{who} run differs from a lone run");
         println!("{who} run: summary byte-identical to a lone run");
     }

@@ -22,6 +22,38 @@ pub fn validate(p: &MdParams) -> Result<(), ModelError> {
     )
 }
 
+/// Random sequential insertion cannot fill more of the box than its jamming coverage:
+/// 0.547 for disks, 0.385 for spheres.
+const JAMMING: [f64; 2] = [0.547, 0.385];
+
+/// Whether `particles` hard disks (d = 2) or spheres (d = 3) of unit diameter can be placed
+/// at `density` by random insertion in a box of at least 3σ: refused before a run starts
+/// rather than failing every trajectory.
+pub fn check_placement(d: crate::theory::Dim, particles: u64, density: f64) -> Result<(), String> {
+    let df = d.f();
+    let l = (particles as f64 / density).powf(1.0 / df);
+    if l < 3.0 {
+        return Err(format!(
+            "{particles} particles at density {density} fill a box of side {l:.2}σ, below the 3σ MD needs: use more particles or a lower density"
+        ));
+    }
+    let (phi, jam) = match d {
+        crate::theory::Dim::Two => (std::f64::consts::PI / 4.0 * density, JAMMING[0]),
+        crate::theory::Dim::Three => (std::f64::consts::PI / 6.0 * density, JAMMING[1]),
+    };
+    if phi >= jam {
+        return Err(format!(
+            "{density} is a packing fraction of {phi:.3}, beyond the {jam} that random insertion of {} can reach: MD cannot place the particles; lower the density",
+            if d == crate::theory::Dim::Two {
+                "disks"
+            } else {
+                "spheres"
+            }
+        ));
+    }
+    Ok(())
+}
+
 /// Box side, positions in [0, L)^d and lab-frame velocities (peculiar + a y x̂).
 pub type State<const D: usize> = (f64, Vec<[f64; D]>, Vec<[f64; D]>);
 

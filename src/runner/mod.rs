@@ -120,8 +120,8 @@ mod tests {
         for model in ["langevin", "dsmc", "md"] {
             for dim in [2, 3] {
                 let text = format!(
-                    "name = \"t\"\nseed = 1\n[[scene]]\nmodel = \"{model}\"\ndim = {dim}\n\
-                     density = 0.0137\nshear_rate = 0.00417\nalpha = [{}]\n",
+                    "name = \"t\"\nseed = 1\n[defaults]\ndensity = 0.0137\nshear_rate = 0.00417\n\
+                     [[scene]]\nmodel = \"{model}\"\ndim = {dim}\nalpha = [{}]\n",
                     alphas.join(", ")
                 );
                 scenes.extend(RunConfig::from_toml(&text).unwrap().scenes().unwrap());
