@@ -467,12 +467,26 @@ fn est(e: Estimate) -> Value {
 /// Fewer units than this and the jackknife error bar is itself uncertain by > 25%.
 const FEW_UNITS: usize = 8;
 
+/// χ − 1 beyond which a dilute model's scene is flagged: 5% (the paper's n = 0.02 in d = 2
+/// gives 2.5%, where DSMC and MD agree to 2% on N⟨ε²⟩ at α ≥ 0.9).
+const DENSE_FOR_DILUTE: f64 = 0.05;
+
 pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
     let th = scene.prediction();
     let mut flags: Vec<String> = Vec::new();
     let units: Vec<SeriesStats> = rec.units().cloned().collect();
     let collisions: u64 = rec.done.values().map(|t| t.end.collisions).sum::<u64>()
         + rec.failed.values().map(|t| t.collisions).sum::<u64>();
+    // DSMC is the Boltzmann gas: it accepts any density, but at a density where hard
+    // particles would collide χ times more often it describes another gas than MD does.
+    let chi = crate::theory::contact_value(scene.dim, scene.density);
+    if scene.model == crate::scene::ModelKind::Dsmc && chi - 1.0 > DENSE_FOR_DILUTE {
+        flags.push(format!(
+            "dense_for_a_dilute_model: at n = {} the Enskog factor χ = {chi:.3} would raise the collision rate by {:.0}%, which DSMC (the dilute Boltzmann gas) leaves out",
+            scene.density,
+            100.0 * (chi - 1.0)
+        ));
+    }
     if !rec.failed.is_empty() {
         flags.push(format!(
             "failed_trajectories: {} of {} stopped early and are not averaged in",

@@ -231,3 +231,31 @@ fn a_rerun_with_fewer_scenes_leaves_no_stale_csvs() {
     println!("after the rerun: {csvs:?}");
     assert_eq!(csvs, ["scene-00-correlation.csv", "scene-00-histogram.csv"]);
 }
+
+/// DSMC accepts any density, but where MD's collision rate would be more than 5% above
+/// the Boltzmann gas's (Enskog χ) its scene is flagged; at the paper's n = 0.02 it is not.
+#[test]
+fn a_dilute_model_at_a_dense_scene_is_flagged() {
+    let dir = scratch("dense-dsmc");
+    let config = dir.join("c.toml");
+    std::fs::write(
+        &config,
+        "name = \"dense\"\nseed = 6\n[defaults]\nmodel = \"dsmc\"\nparticles = 200\n\
+         trajectories = 2\nwarmup = 10\nmeasure = 200\nsample_every = 0.2\nmax_lag = 4.0\n\
+         [[scene]]\ndensity = 0.1\n[[scene]]\ndensity = 0.02\n",
+    )
+    .unwrap();
+    let (code, _, err) = usf(&[
+        "run",
+        config.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let s = summary(&dir, "dense");
+    let flags = |k: usize| s["scenes"][k]["flags"].to_string();
+    println!("n = 0.1: {}\nn = 0.02: {}", flags(0), flags(1));
+    assert!(flags(0).contains("dense_for_a_dilute_model: at n = 0.1 the Enskog factor χ = 1.137"));
+    assert!(!flags(1).contains("dense_for_a_dilute_model"));
+}
