@@ -470,6 +470,9 @@ const FEW_UNITS: usize = 8;
 /// χ − 1 beyond which a dilute model's scene is flagged: 5% (the paper's n = 0.02 in d = 2
 /// gives 2.5%, where DSMC and MD agree to 2% on N⟨ε²⟩ at α ≥ 0.9).
 const DENSE_FOR_DILUTE: f64 = 0.05;
+/// How far Eq. (4.5) may be from the fluctuating-moment line before a Langevin scene is
+/// flagged as outside its range.
+const THEORY_OFF: f64 = 0.05;
 
 pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
     let th = scene.prediction();
@@ -485,6 +488,16 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             "dense_for_a_dilute_model: at n = {} the Enskog factor χ = {chi:.3} would raise the collision rate by {:.0}%, which DSMC (the dilute Boltzmann gas) leaves out",
             scene.density,
             100.0 * (chi - 1.0)
+        ));
+    }
+    // The Langevin model is Eq. (4.5) itself: where that is more than 5% from the
+    // fluctuating-moment line (which is within about 1% of DSMC) it models another gas.
+    let off = th.n_eps2_untruncated / th.n_eps2_moments - 1.0;
+    if scene.model == crate::scene::ModelKind::Langevin && off.abs() > THEORY_OFF {
+        flags.push(format!(
+            "model_outside_its_range: the Langevin model's N⟨ε²⟩ is Eq. (4.5), {:+.0}% from the fluctuating moment equations at α = {} (they agree with DSMC to about 1%): this scene measures the theory, not the gas",
+            100.0 * off,
+            scene.alpha
         ));
     }
     if !rec.failed.is_empty() {

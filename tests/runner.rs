@@ -114,8 +114,16 @@ fn langevin_ensemble_recovers_the_exact_answer_with_honest_error_bars() {
             );
             assert!((mean - exact_g).abs() < K * quoted / m.sqrt(), "{method}");
         }
+        // No estimator or runner flag; the model's own (it is the theory, which is off the
+        // gas at these α) is expected.
         for sc in group {
-            assert_eq!(sc["flags"].as_array().unwrap().len(), 0, "{sc}");
+            let flags = sc["flags"].as_array().unwrap();
+            assert!(
+                flags.iter().all(|f| f
+                    .as_str()
+                    .is_some_and(|f| f.starts_with("model_outside_its_range"))),
+                "{sc}"
+            );
         }
     }
     // The outputs a physicist plots.

@@ -259,3 +259,32 @@ fn a_dilute_model_at_a_dense_scene_is_flagged() {
     assert!(flags(0).contains("dense_for_a_dilute_model: at n = 0.1 the Enskog factor χ = 1.137"));
     assert!(!flags(1).contains("dense_for_a_dilute_model"));
 }
+
+/// The Langevin model is the paper's theory: flagged where that is more than 5% from the
+/// fluctuating-moment line (α = 0.8: −33%), not where it holds (α = 0.99: −4%).
+#[test]
+fn the_langevin_model_is_flagged_where_its_theory_is_off() {
+    let dir = scratch("langevin-range");
+    let config = dir.join("c.toml");
+    std::fs::write(
+        &config,
+        "name = \"range\"\nseed = 6\n[[scene]]\nmodel = \"langevin\"\nparticles = 500\n\
+         trajectories = 8\nalpha = [0.8, 0.99]\n",
+    )
+    .unwrap();
+    let (code, _, err) = usf(&[
+        "run",
+        config.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let s = summary(&dir, "range");
+    let flags = |k: usize| s["scenes"][k]["flags"].to_string();
+    println!("α = 0.8: {}\nα = 0.99: {}", flags(0), flags(1));
+    assert!(
+        flags(0).contains("model_outside_its_range: the Langevin model's N⟨ε²⟩ is Eq. (4.5), -33%")
+    );
+    assert!(!flags(1).contains("model_outside_its_range"));
+}
