@@ -473,6 +473,8 @@ const DENSE_FOR_DILUTE: f64 = 0.05;
 /// How far Eq. (4.5) may be from the fluctuating-moment line before a Langevin scene is
 /// flagged as outside its range.
 const THEORY_OFF: f64 = 0.05;
+/// Relaxation times of the measured decay rate a warm-up must last.
+const WARMUP_RELAXATIONS: f64 = 5.0;
 
 pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
     let th = scene.prediction();
@@ -589,6 +591,21 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         };
         let e = Ensemble::new(&units, scene.particles, interval_s).map_err(|e| e.to_string())?;
         let decay = decay_rate(&e, scene.expected_decay_rates(), &mut flags);
+        // The warm-up against the relaxation time actually measured: fewer than 5 of them
+        // leave more than e^-5 of the initial offset in the first samples. (The Langevin
+        // model starts in its stationary state.)
+        if let (Some(rate), false) = (decay["value"].as_f64(), scene.model == ModelKind::Langevin) {
+            let warmup_s = scene.warmup / crate::scene::collisions_per_unit_s(scene.dim);
+            if rate > 0.0 && rate * warmup_s < WARMUP_RELAXATIONS {
+                flags.push(format!(
+                    "warmup_short: the warm-up of {:.1} collisions per particle (about {warmup_s:.1} s) is {:.1} relaxation times of the measured γ = {rate:.4}; fewer than {WARMUP_RELAXATIONS} leave e^-{:.1} = {:.2} of the initial offset",
+                    scene.warmup,
+                    rate * warmup_s,
+                    rate * warmup_s,
+                    (-rate * warmup_s).exp()
+                ));
+            }
+        }
         // Energy by unit (trajectory or batch; units have equal length but for the last
         // batch's few extra samples), stresses by trajectory.
         let energies: Vec<Vec<f64>> = units

@@ -288,3 +288,31 @@ fn the_langevin_model_is_flagged_where_its_theory_is_off() {
     );
     assert!(!flags(1).contains("model_outside_its_range"));
 }
+
+/// A warm-up shorter than 5 relaxation times of the measured decay rate is flagged (here
+/// 10 collisions per particle, about one relaxation time at α = 0.9); the default one
+/// (10 relaxation times of the predicted rate) is not.
+#[test]
+fn a_warm_up_too_short_for_the_measured_relaxation_is_flagged() {
+    let dir = scratch("warmup-short");
+    let config = dir.join("c.toml");
+    std::fs::write(
+        &config,
+        "name = \"warm\"\nseed = 6\n[defaults]\nmodel = \"dsmc\"\nparticles = 500\nalpha = 0.9\n\
+         trajectories = 8\nmeasure = 3000\n[[scene]]\nwarmup = 10\n[[scene]]\n",
+    )
+    .unwrap();
+    let (code, _, err) = usf(&[
+        "run",
+        config.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let s = summary(&dir, "warm");
+    let flags = |k: usize| s["scenes"][k]["flags"].to_string();
+    println!("warm-up 10: {}\ndefault warm-up: {}", flags(0), flags(1));
+    assert!(flags(0).contains("warmup_short: the warm-up of 10.0 collisions per particle"));
+    assert!(!flags(1).contains("warmup_short"));
+}
