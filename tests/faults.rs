@@ -239,17 +239,48 @@ fn workers_killed_at_start_twice_mid_run_and_at_the_end_leave_the_summary_unchan
     let t = Instant::now();
     let clean = unfaulted(&dir, &config);
     println!("unfaulted run: {:?}", t.elapsed());
+    // On a loaded machine the kills may miss their moments (the run can end first): such a
+    // run proves nothing and is made again, at most three times.
+    for attempt in 1..=3 {
+        let out = dir.join(format!("killed-{attempt}"));
+        let Some((summary, err, kills)) = killed_run(&config, &out) else {
+            println!("attempt {attempt}: the kills could not be placed; again");
+            continue;
+        };
+        // A worker killed between two trajectories holds none, and none is rerun.
+        let reruns: Vec<&str> = err
+            .lines()
+            .filter(|l| l.contains("rerunning it"))
+            .filter_map(|l| l.split(" trajectory ").nth(1)?.split(':').next())
+            .collect();
+        println!("{kills} kills, trajectories rerun: {reruns:?}");
+        assert!(reruns.len() >= 3, "{err}");
+        assert_eq!(
+            reruns[0], reruns[1],
+            "the start-up trajectory was not killed twice"
+        );
+        assert!(summary == clean, "the summary changed after the kills");
+        let s: serde_json::Value = serde_json::from_slice(&summary).unwrap();
+        assert_eq!(s["scenes"][0]["trajectories"], 16);
+        println!("summary byte-identical to the unfaulted run");
+        return;
+    }
+    panic!("in three runs the kills never found their moments");
+}
 
-    let out = dir.join("killed");
+/// One run with its workers killed: (summary, stderr, kills), or None if fewer than three
+/// kills could be placed before the run ended.
+fn killed_run(config: &Path, out: &Path) -> Option<(Vec<u8>, String, usize)> {
     let started = Instant::now();
-    let child = start(&config, &out);
+    let mut child = start(config, out);
     let coordinator = child.id();
     // Workers in the order they appeared.
     let mut seen: Vec<u32> = Vec::new();
     let mut killed: Vec<(u32, &str, Duration)> = Vec::new();
     let kill = |pid: u32| {
         // SAFETY: a valid signal to a child of the run found just now.
-        unsafe { libc::kill(pid as i32, libc::SIGKILL) }
+        let r = unsafe { libc::kill(pid as i32, libc::SIGKILL) };
+        assert_eq!(r, 0, "kill {pid}: {}", std::io::Error::last_os_error());
     };
     // 1. The first worker as soon as it runs (before it can listen for anything);
     // 2. its replacement as soon as that runs: the retried trajectory, killed twice;
@@ -257,7 +288,6 @@ fn workers_killed_at_start_twice_mid_run_and_at_the_end_leave_the_summary_unchan
     //    0.35 s on 2 workers);
     // 4. the oldest live worker at 2 s.
     let marks = [Duration::from_secs(1), Duration::from_secs(2)];
-    let mut child = child;
     while killed.len() < 4 && child.try_wait().unwrap().is_none() {
         for pid in children(coordinator) {
             if !seen.contains(&pid) {
@@ -307,27 +337,11 @@ fn workers_killed_at_start_twice_mid_run_and_at_the_end_leave_the_summary_unchan
     let (code, err) = finish(child);
     println!("{err}");
     assert_eq!(code, 0, "{err}");
-    assert!(
-        killed.len() >= 3,
-        "the run ended before the kills: {killed:?}"
-    );
-    // A worker killed between two trajectories holds none, and none is rerun.
-    let reruns: Vec<&str> = err
-        .lines()
-        .filter(|l| l.contains("rerunning it"))
-        .filter_map(|l| l.split(" trajectory ").nth(1)?.split(':').next())
-        .collect();
-    println!("{} kills, trajectories rerun: {reruns:?}", killed.len());
-    assert!(reruns.len() >= 3, "{err}");
-    assert_eq!(
-        reruns[0], reruns[1],
-        "the start-up trajectory was not killed twice"
-    );
-    let faulted = std::fs::read(out.join("faulted/summary.json")).unwrap();
-    assert!(faulted == clean, "the summary changed after the kills");
-    let s: serde_json::Value = serde_json::from_slice(&faulted).unwrap();
-    assert_eq!(s["scenes"][0]["trajectories"], 16);
-    println!("summary byte-identical to the unfaulted run");
+    if killed.len() < 3 {
+        return None;
+    }
+    let summary = std::fs::read(out.join("faulted/summary.json")).unwrap();
+    Some((summary, err, killed.len()))
 }
 
 #[test]
