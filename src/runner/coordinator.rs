@@ -666,8 +666,18 @@ pub fn print_table(dir: &Path, results: &[results::SceneResult]) {
     let _ = writeln!(out, "results in {}", dir.display());
     let _ = writeln!(
         out,
-        "{:>5} {:>8} {:>3} {:>6} {:>6} {:>18} {:>8} {:>18} {:>8}",
-        "scene", "model", "d", "N", "alpha", "N_eps2", "theory", "decay_rate", "theory"
+        "{:>5} {:>8} {:>3} {:>6} {:>6} {:>18} {:>8} {:>8} {:>18} {:>8} {:>8}",
+        "scene",
+        "model",
+        "d",
+        "N",
+        "alpha",
+        "N_eps2",
+        "Eq4.6",
+        "moments",
+        "decay_rate",
+        "zeta0",
+        "moments"
     );
     let mut any_hcs = false;
     for r in results {
@@ -678,9 +688,19 @@ pub fn print_table(dir: &Path, results: &[results::SceneResult]) {
             (Some(x), Some(e)) => format!("{x:.4} ± {e:.4}"),
             _ => "—".into(),
         };
+        // The fluctuating-moment line is for the sheared gas only.
+        let moments = |key: &str| {
+            if hcs {
+                "—".to_string()
+            } else {
+                s["theory"][key]
+                    .as_f64()
+                    .map_or("—".to_string(), |v| format!("{v:.4}"))
+            }
+        };
         let _ = writeln!(
             out,
-            "{:>5} {:>8} {:>3} {:>6} {:>6} {:>18} {:>8.4} {:>18} {:>8.4}",
+            "{:>5} {:>8} {:>3} {:>6} {:>6} {:>18} {:>8.4} {:>8} {:>18} {:>8.4} {:>8}",
             s["index"].as_u64().unwrap_or(0),
             s["model"].as_str().unwrap_or("?"),
             s["dim"].as_u64().unwrap_or(0),
@@ -690,10 +710,12 @@ pub fn print_table(dir: &Path, results: &[results::SceneResult]) {
             s["theory"][if hcs { "hcs_N_eps2" } else { "N_eps2_NS" }]
                 .as_f64()
                 .unwrap_or(f64::NAN),
+            moments("N_eps2_moments"),
             pm(&s["decay_rate"]),
             s["theory"][if hcs { "hcs_decay_rate" } else { "zeta0_bar" }]
                 .as_f64()
                 .unwrap_or(f64::NAN),
+            moments("moments_slow_rate"),
         );
         for f in s["flags"].as_array().into_iter().flatten() {
             let _ = writeln!(out, "      flag: {}", f.as_str().unwrap_or(""));
@@ -701,7 +723,7 @@ pub fn print_table(dir: &Path, results: &[results::SceneResult]) {
     }
     let _ = writeln!(
         out,
-        "theory: Eq. (4.6) with the Navier–Stokes viscosity, and ζ̄0{}",
+        "theory: Eq. (4.6) with the Navier–Stokes viscosity and ζ̄0 (the paper's); moments: N⟨ε²⟩ and the slowest rate of the fluctuating moment equations{}",
         if any_hcs {
             "; without shear (homogeneous cooling state): 4 a33 and ζ̄0/2"
         } else {
