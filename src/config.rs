@@ -417,10 +417,11 @@ fn distance(a: &str, b: &str) -> usize {
     d[a.len()][b.len()]
 }
 
-/// The known key nearest to `key`, if it is near enough to be a typo of it.
-pub fn nearest_key(key: &str) -> Option<&'static str> {
-    KEYS.iter()
-        .map(|k| (distance(key, k), *k))
+/// The candidate nearest to `given`, if it is near enough to be a typo of it.
+fn nearest<'a>(given: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
+    candidates
+        .into_iter()
+        .map(|k| (distance(given, k), k))
         .min()
         .filter(|(d, k)| *d <= 2.max(k.len() / 4))
         .map(|(_, k)| k)
@@ -443,18 +444,13 @@ fn one_line(text: &str, e: &toml::de::Error) -> anyhow::Error {
         // "unknown variant `dsnc`, expected one of `md`, `dsmc`, `langevin`"
         let given = rest.split('`').next().unwrap_or("").to_string();
         let allowed: Vec<&str> = rest.split('`').skip(2).step_by(2).collect();
-        if let Some((_, best)) = allowed
-            .iter()
-            .map(|a| (distance(&given, a), *a))
-            .min()
-            .filter(|(d, _)| *d <= 2)
-        {
+        if let Some(best) = nearest(&given, allowed) {
             msg = format!("{msg}: did you mean `{best}`?");
         }
     }
     if let Some(rest) = msg.strip_prefix("unknown field `") {
         let key = rest.split('`').next().unwrap_or("").to_string();
-        msg = match nearest_key(&key) {
+        msg = match nearest(&key, KEYS) {
             Some(k) => format!("unknown key `{key}`: did you mean `{k}`?"),
             None => format!(
                 "unknown key `{key}`; the keys are: {} (configs/quick.toml documents each)",
@@ -469,7 +465,11 @@ fn one_line(text: &str, e: &toml::de::Error) -> anyhow::Error {
 /// of different configurations are never merged. Binary, so that two scenes whose floats
 /// differ in the last bit hash apart and a scene read back from a partial hashes the same.
 pub fn config_hash(seed: u64, scenes: &[Scene]) -> u64 {
-    let bytes = postcard::to_stdvec(&(seed, scenes)).expect("scenes serialize");
+    fnv1a(&postcard::to_stdvec(&(seed, scenes)).expect("scenes serialize"))
+}
+
+/// FNV-1a, 64 bits: the config hash, and the checksum of partial files.
+pub fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
         (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3)
     })

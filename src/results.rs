@@ -164,11 +164,15 @@ impl Partial {
     /// (so that a truncated or damaged file is told apart from a valid one of another
     /// content).
     pub fn encode(&self) -> Result<Vec<u8>> {
-        let body = postcard::to_stdvec(self)?;
+        Ok(Partial::seal(&postcard::to_stdvec(self)?))
+    }
+
+    /// A file's bytes around a postcard body: the magic line, the body, its checksum.
+    pub fn seal(body: &[u8]) -> Vec<u8> {
         let mut out = PARTIAL_MAGIC.to_vec();
-        out.extend_from_slice(&body);
-        out.extend_from_slice(&fnv1a(&body).to_le_bytes());
-        Ok(out)
+        out.extend_from_slice(body);
+        out.extend_from_slice(&crate::config::fnv1a(body).to_le_bytes());
+        out
     }
 
     pub fn write(&self, path: &Path) -> Result<()> {
@@ -260,7 +264,7 @@ impl Partial {
                 }
                 let (body, sum) = rest.split_at(rest.len() - 8);
                 let sum = u64::from_le_bytes(sum.try_into().expect("8 bytes"));
-                if fnv1a(body) != sum {
+                if crate::config::fnv1a(body) != sum {
                     bail!(
                         "truncated or corrupt: its checksum does not match its {} bytes",
                         bytes.len()
@@ -344,12 +348,6 @@ impl Partial {
 
 /// The first bytes of a partial file.
 const PARTIAL_MAGIC: &[u8] = b"usf-partial\n";
-
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-        (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-    })
-}
 
 /// Statistics of one trajectory as they are built sample by sample: the aggregator's view
 /// of a trajectory in flight, and the whole of it for an in-process run.

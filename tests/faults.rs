@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::scratch;
+use common::{scratch, workers_of};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -148,29 +148,6 @@ fn rogue_records_are_refused_counted_and_never_averaged_in() {
     );
 }
 
-/// The worker processes of coordinator `pid` (forked and already `usf worker`).
-fn children(pid: u32) -> Vec<u32> {
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(p) = entry.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let is_worker = std::fs::read(format!("/proc/{p}/cmdline"))
-            .is_ok_and(|c| c.split(|&b| b == 0).any(|a| a == b"worker"));
-        if !is_worker {
-            continue;
-        }
-        if let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) {
-            // The parent pid is the second field after the parenthesised command name.
-            let after = &stat[stat.rfind(')').unwrap() + 2..];
-            if after.split(' ').nth(1).and_then(|v| v.parse::<u32>().ok()) == Some(pid) {
-                out.push(p);
-            }
-        }
-    }
-    out
-}
-
 #[test]
 fn a_stopped_worker_is_replaced_and_its_trajectory_rerun() {
     let dir = scratch("sigstop");
@@ -190,7 +167,7 @@ fn a_stopped_worker_is_replaced_and_its_trajectory_rerun() {
     let child = start(&config, &out);
     let coordinator = child.id();
     let worker = loop {
-        if let Some(&w) = children(coordinator).first() {
+        if let Some(&w) = workers_of(coordinator).first() {
             break w;
         }
         assert!(
@@ -289,7 +266,7 @@ fn killed_run(config: &Path, out: &Path) -> Option<(Vec<u8>, String, usize)> {
     // 4. the oldest live worker at 2 s.
     let marks = [Duration::from_secs(1), Duration::from_secs(2)];
     while killed.len() < 4 && child.try_wait().unwrap().is_none() {
-        for pid in children(coordinator) {
+        for pid in workers_of(coordinator) {
             if !seen.contains(&pid) {
                 seen.push(pid);
                 // The first two workers start together; the third is the first one's
@@ -314,7 +291,7 @@ fn killed_run(config: &Path, out: &Path) -> Option<(Vec<u8>, String, usize)> {
         {
             // Not the fourth worker (the twice-killed trajectory's third and last try), and
             // not one killed already (it may linger unreaped for a moment).
-            let live = children(coordinator);
+            let live = workers_of(coordinator);
             let protected = seen[3];
             if let Some(&oldest) = seen.iter().find(|p| {
                 live.contains(p) && **p != protected && !killed.iter().any(|k| k.0 == **p)

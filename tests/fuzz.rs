@@ -71,15 +71,6 @@ fn damaged_partials_are_refused_and_repaired_checksums_never_panic() {
     let (bytes, dir) = valid_partial("fuzz-partials");
     assert!(Partial::decode(&bytes).is_ok());
     let body = &bytes[b"usf-partial\n".len()..bytes.len() - 8];
-    let seal = |body: &[u8]| {
-        let sum = body.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-            (h ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-        });
-        let mut out = b"usf-partial\n".to_vec();
-        out.extend_from_slice(body);
-        out.extend_from_slice(&sum.to_le_bytes());
-        out
-    };
     std::panic::set_hook(Box::new(|_| {}));
     let mut rng = Pcg64Mcg::seed_from_u64(14);
     let (mut refused, mut caught, mut decoded, mut panics) = (0, 0, 0, Vec::new());
@@ -95,7 +86,7 @@ fn damaged_partials_are_refused_and_repaired_checksums_never_panic() {
         }
         // As written wrongly with a valid checksum: decoding and everything after it must
         // refuse or cope, never panic.
-        let forged = seal(&mutate(&mut rng, body));
+        let forged = Partial::seal(&mutate(&mut rng, body));
         match quietly(|| Partial::decode(&forged)) {
             Some(Err(_)) => caught += 1,
             Some(Ok(p)) => {

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::scratch;
+use common::{scratch, workers_of};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
@@ -41,29 +41,11 @@ fn finish(child: Child) -> (i32, String) {
     )
 }
 
-/// Pids whose parent is `pid` (from /proc).
-fn children(pid: u32) -> Vec<u32> {
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(p) = entry.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        if let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) {
-            // The parent pid is the second field after the parenthesised command name.
-            let after = &stat[stat.rfind(')').unwrap() + 2..];
-            if after.split(' ').nth(1).and_then(|v| v.parse::<u32>().ok()) == Some(pid) {
-                out.push(p);
-            }
-        }
-    }
-    out
-}
-
 fn interrupt(config: &Path, out: &Path, signal: i32, name: &str) -> String {
     let child = start(config, out, false);
     let pid = child.id();
     std::thread::sleep(Duration::from_millis(1500));
-    let workers = children(pid);
+    let workers = workers_of(pid);
     assert!(!workers.is_empty(), "no workers running after 1.5 s");
     unsafe { libc::kill(pid as i32, signal) };
     let (code, err) = finish(child);

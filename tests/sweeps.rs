@@ -232,19 +232,11 @@ fn a_rerun_with_fewer_scenes_leaves_no_stale_csvs() {
     assert_eq!(csvs, ["scene-00-correlation.csv", "scene-00-histogram.csv"]);
 }
 
-/// DSMC accepts any density, but where MD's collision rate would be more than 5% above
-/// the Boltzmann gas's (Enskog χ) its scene is flagged; at the paper's n = 0.02 it is not.
-#[test]
-fn a_dilute_model_at_a_dense_scene_is_flagged() {
-    let dir = scratch("dense-dsmc");
+/// Runs the config `text` (its name is `name`) and gives each scene's flags as one string.
+fn scene_flags(test: &str, name: &str, text: &str) -> Vec<String> {
+    let dir = scratch(test);
     let config = dir.join("c.toml");
-    std::fs::write(
-        &config,
-        "name = \"dense\"\nseed = 6\n[defaults]\nmodel = \"dsmc\"\nparticles = 200\n\
-         trajectories = 2\nwarmup = 10\nmeasure = 200\nsample_every = 0.2\nmax_lag = 4.0\n\
-         [[scene]]\ndensity = 0.1\n[[scene]]\ndensity = 0.02\n",
-    )
-    .unwrap();
+    std::fs::write(&config, text).unwrap();
     let (code, _, err) = usf(&[
         "run",
         config.to_str().unwrap(),
@@ -253,40 +245,46 @@ fn a_dilute_model_at_a_dense_scene_is_flagged() {
         "--quiet",
     ]);
     assert_eq!(code, 0, "{err}");
-    let s = summary(&dir, "dense");
-    let flags = |k: usize| s["scenes"][k]["flags"].to_string();
-    println!("n = 0.1: {}\nn = 0.02: {}", flags(0), flags(1));
-    assert!(flags(0).contains("dense_for_a_dilute_model: at n = 0.1 the Enskog factor χ = 1.137"));
-    assert!(!flags(1).contains("dense_for_a_dilute_model"));
+    let s = summary(&dir, name);
+    s["scenes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|sc| sc["flags"].to_string())
+        .collect()
+}
+
+/// DSMC accepts any density, but where MD's collision rate would be more than 5% above
+/// the Boltzmann gas's (Enskog χ) its scene is flagged; at the paper's n = 0.02 it is not.
+#[test]
+fn a_dilute_model_at_a_dense_scene_is_flagged() {
+    let flags = scene_flags(
+        "dense-dsmc",
+        "dense",
+        "name = \"dense\"\nseed = 6\n[defaults]\nmodel = \"dsmc\"\nparticles = 200\n\
+         trajectories = 2\nwarmup = 10\nmeasure = 200\nsample_every = 0.2\nmax_lag = 4.0\n\
+         [[scene]]\ndensity = 0.1\n[[scene]]\ndensity = 0.02\n",
+    );
+    println!("n = 0.1: {}\nn = 0.02: {}", flags[0], flags[1]);
+    assert!(flags[0].contains("dense_for_a_dilute_model: at n = 0.1 the Enskog factor χ = 1.137"));
+    assert!(!flags[1].contains("dense_for_a_dilute_model"));
 }
 
 /// The Langevin model is the paper's theory: flagged where that is more than 5% from the
 /// fluctuating-moment line (α = 0.8: −33%), not where it holds (α = 0.99: −4%).
 #[test]
 fn the_langevin_model_is_flagged_where_its_theory_is_off() {
-    let dir = scratch("langevin-range");
-    let config = dir.join("c.toml");
-    std::fs::write(
-        &config,
+    let flags = scene_flags(
+        "langevin-range",
+        "range",
         "name = \"range\"\nseed = 6\n[[scene]]\nmodel = \"langevin\"\nparticles = 500\n\
          trajectories = 8\nalpha = [0.8, 0.99]\n",
-    )
-    .unwrap();
-    let (code, _, err) = usf(&[
-        "run",
-        config.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert_eq!(code, 0, "{err}");
-    let s = summary(&dir, "range");
-    let flags = |k: usize| s["scenes"][k]["flags"].to_string();
-    println!("α = 0.8: {}\nα = 0.99: {}", flags(0), flags(1));
-    assert!(
-        flags(0).contains("model_outside_its_range: the Langevin model's N⟨ε²⟩ is Eq. (4.5), -33%")
     );
-    assert!(!flags(1).contains("model_outside_its_range"));
+    println!("α = 0.8: {}\nα = 0.99: {}", flags[0], flags[1]);
+    assert!(
+        flags[0].contains("model_outside_its_range: the Langevin model's N⟨ε²⟩ is Eq. (4.5), -33%")
+    );
+    assert!(!flags[1].contains("model_outside_its_range"));
 }
 
 /// A warm-up shorter than 5 relaxation times of the measured decay rate is flagged (here
@@ -294,25 +292,13 @@ fn the_langevin_model_is_flagged_where_its_theory_is_off() {
 /// (10 relaxation times of the predicted rate) is not.
 #[test]
 fn a_warm_up_too_short_for_the_measured_relaxation_is_flagged() {
-    let dir = scratch("warmup-short");
-    let config = dir.join("c.toml");
-    std::fs::write(
-        &config,
+    let flags = scene_flags(
+        "warmup-short",
+        "warm",
         "name = \"warm\"\nseed = 6\n[defaults]\nmodel = \"dsmc\"\nparticles = 500\nalpha = 0.9\n\
          trajectories = 8\nmeasure = 3000\n[[scene]]\nwarmup = 10\n[[scene]]\n",
-    )
-    .unwrap();
-    let (code, _, err) = usf(&[
-        "run",
-        config.to_str().unwrap(),
-        "--out",
-        dir.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert_eq!(code, 0, "{err}");
-    let s = summary(&dir, "warm");
-    let flags = |k: usize| s["scenes"][k]["flags"].to_string();
-    println!("warm-up 10: {}\ndefault warm-up: {}", flags(0), flags(1));
-    assert!(flags(0).contains("warmup_short: the warm-up of 10.0 collisions per particle"));
-    assert!(!flags(1).contains("warmup_short"));
+    );
+    println!("warm-up 10: {}\ndefault warm-up: {}", flags[0], flags[1]);
+    assert!(flags[0].contains("warmup_short: the warm-up of 10.0 collisions per particle"));
+    assert!(!flags[1].contains("warmup_short"));
 }

@@ -145,6 +145,22 @@ fn alpha_range(alphas: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     Some(((lo - pad).max(0.0), (hi + pad).min(1.0)))
 }
 
+/// The prediction at (α, d), computed once per `usf plot`: every theory line of every
+/// figure samples the same α grid, and in d = 3 a prediction (its fluctuating-moment part)
+/// takes milliseconds.
+fn prediction(alpha: f64, d: Dim) -> Option<Prediction> {
+    thread_local! {
+        static MEMO: std::cell::RefCell<std::collections::HashMap<(u64, Dim), Option<Prediction>>> =
+            Default::default();
+    }
+    MEMO.with(|m| {
+        m.borrow_mut()
+            .entry((alpha.to_bits(), d))
+            .or_insert_with(|| Prediction::new(alpha, d).ok())
+            .clone()
+    })
+}
+
 /// A theory curve of α over a range, for dimension `dim`.
 fn curve(dim: u32, range: (f64, f64), f: impl Fn(&Prediction) -> f64) -> Vec<(f64, f64)> {
     let Ok(d) = Dim::new(dim) else {
@@ -154,7 +170,7 @@ fn curve(dim: u32, range: (f64, f64), f: impl Fn(&Prediction) -> f64) -> Vec<(f6
     (0..=n)
         .map(|k| range.0 + (range.1 - range.0) * k as f64 / n as f64)
         .filter(|&a| a > 0.0 && a < 1.0)
-        .filter_map(|a| Prediction::new(a, d).ok().map(|p| (a, f(&p))))
+        .filter_map(|a| prediction(a, d).map(|p| (a, f(&p))))
         .filter(|(_, y)| y.is_finite())
         .collect()
 }
@@ -257,6 +273,16 @@ fn points<'s, 'a>(
 
 /// A theory line: points, style, dash length (none: solid), legend label.
 type Line = (Vec<(f64, f64)>, ShapeStyle, Option<i32>, String);
+
+/// The lowest and highest y of the points with their error bars and of the lines.
+fn extent(data: &SeriesPoints, lines: &[Line]) -> (f64, f64) {
+    data.iter()
+        .flat_map(|(_, p)| p.iter().flat_map(|q| [q.1 - q.2, q.1 + q.2]))
+        .chain(lines.iter().flat_map(|l| l.0.iter().map(|p| p.1)))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), y| {
+            (l.min(y), h.max(y))
+        })
+}
 
 /// A quantity against α: theory lines under each series' points with error bars (figures 1
 /// and 3).
@@ -389,13 +415,7 @@ impl Figure for NEps2<'_> {
                 ));
             }
         }
-        let ys = data
-            .iter()
-            .flat_map(|(_, p)| p.iter().flat_map(|q| [q.1 - q.2, q.1 + q.2]))
-            .chain(lines.iter().flat_map(|l| l.0.iter().map(|p| p.1)));
-        let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), y| {
-            (l.min(y), h.max(y))
-        });
+        let (y0, y1) = extent(&data, &lines);
         let pad = (y1 - y0) * 0.06;
         let frame = AlphaFrame {
             caption: "Total energy fluctuations (paper Fig. 1)",
@@ -430,8 +450,7 @@ impl Figure for TheoryRatio<'_> {
                     .iter()
                     .filter_map(|p| {
                         let e = p.summary.n_eps2?;
-                        let th = Prediction::new(p.summary.alpha, Dim::new(p.summary.dim).ok()?)
-                            .ok()?
+                        let th = prediction(p.summary.alpha, Dim::new(p.summary.dim).ok()?)?
                             .n_eps2_moments;
                         Some((
                             p.summary.alpha,
@@ -488,13 +507,7 @@ impl Figure for TheoryRatio<'_> {
                 format!("Eq. (4.6), Grad's η (rheological){sfx}"),
             ));
         }
-        let ys = data
-            .iter()
-            .flat_map(|(_, p)| p.iter().flat_map(|q| [q.1 - q.2, q.1 + q.2]))
-            .chain(lines.iter().flat_map(|l| l.0.iter().map(|p| p.1)));
-        let (y0, y1) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), y| {
-            (l.min(y), h.max(y))
-        });
+        let (y0, y1) = extent(&data, &lines);
         // The data sit near 0 and the paper's lines fall towards small α: the legend goes
         // to the lower right, below where the lines rise towards α = 1.
         let pad = (y1 - y0) * 0.06;
@@ -708,6 +721,7 @@ impl Figure for Correlation<'_> {
             .y_label_formatter(&tick)
             .draw()
             .drawn()?;
+        let mut drew_theory = false;
         for (k, p) in self.0.scenes.iter().enumerate() {
             let color = PALETTE[k % PALETTE.len()];
             let pts: Vec<(f64, f64, f64)> = p
@@ -741,6 +755,7 @@ impl Figure for Correlation<'_> {
                 ))
                 .legend(move |(x, y)| Circle::new((x, y), 4, color.filled()));
             if let Some(theory) = moments_correlation(series, p) {
+                drew_theory = true;
                 let line: Vec<(f64, f64)> = (0..=80)
                     .map(|i| x1 * i as f64 / 80.0)
                     .map(|s| (s, theory.correlation(s)))
@@ -765,12 +780,7 @@ impl Figure for Correlation<'_> {
             .drawn()?
             .label("fitted A e^(−γ s) over its fit window")
             .legend(legend_line(BLACK.stroke_width(2)));
-        if self
-            .0
-            .scenes
-            .iter()
-            .any(|p| moments_correlation(series, p).is_some())
-        {
+        if drew_theory {
             chart
                 .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
                 .drawn()?

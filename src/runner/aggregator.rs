@@ -3,7 +3,7 @@
 //! sees records, not processes: the coordinator feeds it and asks for snapshots.
 
 use super::protocol::{BLOCK_SAMPLES, Block, FORMAT_VERSION, KIND_END, KIND_SAMPLES};
-use crate::results::{Partial, SceneRecord, TrajectoryAccumulator};
+use crate::results::{Partial, SceneRecord, TrajectoryAccumulator, TrajectoryRecord};
 use crate::scene::Scene;
 use crate::stats::{Ensemble, Estimate, SeriesStats};
 use crate::trajectory::TrajectoryEnd;
@@ -27,6 +27,18 @@ struct SceneState {
     record: SceneRecord,
     /// Samples each trajectory delivers.
     samples_expected: u64,
+    /// Wall seconds of the longest finished trajectory (the scale a hung one is judged by).
+    longest_wall: Option<f64>,
+}
+
+impl SceneState {
+    fn finished(&mut self, trajectory: u64, t: TrajectoryRecord) {
+        self.longest_wall = Some(
+            self.longest_wall
+                .map_or(t.end.wall_seconds, |w| w.max(t.end.wall_seconds)),
+        );
+        self.record.done.insert(trajectory, t);
+    }
 }
 
 /// What the aggregator learned from one record.
@@ -108,6 +120,7 @@ impl Aggregator {
                     open: BTreeMap::new(),
                     record: SceneRecord::default(),
                     samples_expected: s.plan().samples,
+                    longest_wall: None,
                 })
                 .collect(),
             traffic: Traffic::default(),
@@ -281,7 +294,7 @@ impl Aggregator {
                 if failed {
                     s.record.failed.insert(b.trajectory, end);
                 } else {
-                    s.record.done.insert(b.trajectory, open.acc.finish(end));
+                    s.finished(b.trajectory, open.acc.finish(end));
                 }
                 Accepted::End {
                     worker: b.worker,
@@ -322,7 +335,7 @@ impl Aggregator {
     pub fn restore(&mut self, scene: u32, trajectory: u64, from: &SceneRecord) {
         if let Some(s) = self.scenes.get_mut(scene as usize) {
             if let Some(t) = from.done.get(&trajectory) {
-                s.record.done.insert(trajectory, t.clone());
+                s.finished(trajectory, t.clone());
             } else if let Some(t) = from.failed.get(&trajectory) {
                 s.record.failed.insert(trajectory, t.clone());
             }
@@ -331,13 +344,7 @@ impl Aggregator {
 
     /// Wall seconds of the longest finished trajectory of `scene`, if any finished.
     pub fn longest_wall(&self, scene: u32) -> Option<f64> {
-        self.scenes
-            .get(scene as usize)?
-            .record
-            .done
-            .values()
-            .map(|t| t.end.wall_seconds)
-            .reduce(f64::max)
+        self.scenes.get(scene as usize)?.longest_wall
     }
 
     /// Trajectories ended for good (finished or failed), over all scenes.

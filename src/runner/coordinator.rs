@@ -77,11 +77,7 @@ struct Slot {
 
 /// Whether process `pid` is stopped by a signal (state T in /proc/PID/stat).
 fn is_stopped(pid: u32) -> bool {
-    std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
-        stat.rfind(')')
-            .and_then(|k| stat[k + 1..].split_whitespace().next())
-            .is_some_and(|state| state == "T")
-    })
+    registry::stat_fields(pid).is_some_and(|f| f.first().is_some_and(|s| s == "T"))
 }
 
 /// Why a worker with a job must be replaced although it lives: stopped for too long, or

@@ -82,13 +82,18 @@ pub fn register(entry: &Entry) -> Result<Registration> {
     })
 }
 
-/// The start time of a live, non-zombie process, from /proc/PID/stat.
-pub fn start_time(pid: u32) -> Option<u64> {
+/// The fields of /proc/PID/stat after the command name, from the state (field 3) on.
+pub fn stat_fields(pid: u32) -> Option<Vec<String>> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // The command name (field 2) is in parentheses and may hold spaces: split after it.
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    if fields.first() == Some(&"Z") || fields.first() == Some(&"X") {
+    let rest = stat.get(stat.rfind(')')? + 2..)?;
+    Some(rest.split_whitespace().map(String::from).collect())
+}
+
+/// The start time of a live, non-zombie process, from /proc/PID/stat.
+pub fn start_time(pid: u32) -> Option<u64> {
+    let fields = stat_fields(pid)?;
+    if matches!(fields.first().map(String::as_str), Some("Z" | "X")) {
         return None;
     }
     fields.get(19)?.parse().ok()

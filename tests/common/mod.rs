@@ -24,3 +24,22 @@ pub fn scratch(name: &str) -> std::path::PathBuf {
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
+
+/// The worker processes (`usf worker`, already exec'd) whose parent is coordinator `pid`.
+#[allow(dead_code)] // not every test binary that shares this module uses it
+pub fn workers_of(pid: u32) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().to_string_lossy().parse::<u32>().ok())
+        .filter(|p| {
+            std::fs::read(format!("/proc/{p}/cmdline"))
+                .is_ok_and(|c| c.split(|&b| b == 0).any(|a| a == b"worker"))
+        })
+        .filter(|p| {
+            // The parent pid follows the state in /proc/PID/stat.
+            usf::runner::registry::stat_fields(*p).and_then(|f| f.get(1)?.parse::<u32>().ok())
+                == Some(pid)
+        })
+        .collect()
+}
