@@ -49,6 +49,17 @@ fn tick(v: &f64) -> String {
 const DESC: i32 = 19;
 /// The fluctuating-moment theory's line: a purple outside the series' palette.
 const MOMENTS: RGBColor = RGBColor(110, 40, 150);
+
+/// The theory lines' colours for the k-th dimension a figure shows (paper's lines, the
+/// fluctuating-moment line): black and purple, then grey and a light purple, so that the
+/// lines of d = 2 and d = 3 can be told apart.
+fn inks(k: usize) -> (RGBColor, RGBColor) {
+    if k == 0 {
+        (BLACK, MOMENTS)
+    } else {
+        (PALETTE[6], RGBColor(185, 150, 215))
+    }
+}
 const CAPTION: i32 = 21;
 
 fn no_data<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, what: &str) -> Result<()> {
@@ -360,7 +371,8 @@ impl Figure for NEps2<'_> {
         };
         let dims = dims(self.series);
         let mut lines: Vec<Line> = Vec::new();
-        for &d in &dims {
+        for (k, &d) in dims.iter().enumerate() {
+            let (ink, moments) = inks(k);
             let sfx = dim_suffix(&dims, d);
             if has(self.series, d, true) {
                 lines.push(hcs_line(d, range, |p| p.hcs_n_eps2, "4 a₃₃", &sfx));
@@ -381,19 +393,19 @@ impl Figure for NEps2<'_> {
             let (dns, dg) = (differ(&ns, &ns_u), differ(&g, &g_u));
             lines.push((
                 curve(d, range, |p| p.n_eps2_moments),
-                MOMENTS.stroke_width(3),
+                moments.stroke_width(3),
                 None,
                 format!("fluctuating moment equations{sfx}"),
             ));
             lines.push((
                 ns,
-                BLACK.stroke_width(2),
+                ink.stroke_width(2),
                 None,
                 format!("Eq. (4.6), Navier–Stokes η{sfx}"),
             ));
             lines.push((
                 g,
-                BLACK.stroke_width(2),
+                ink.stroke_width(2),
                 Some(10),
                 format!("Eq. (4.6), Grad's η (rheological){sfx}"),
             ));
@@ -492,8 +504,7 @@ impl Figure for TheoryRatio<'_> {
             let rel = |f: fn(&Prediction) -> f64| {
                 curve(d, range, move |p| 100.0 * (f(p) / p.n_eps2_moments - 1.0))
             };
-            // The second dimension's lines in grey, so the two pairs can be told apart.
-            let ink = if k == 0 { BLACK } else { PALETTE[6] };
+            let (ink, _) = inks(k);
             lines.push((
                 rel(|p| p.n_eps2_ns),
                 ink.stroke_width(2),
@@ -542,7 +553,8 @@ impl Figure for DecayRate<'_> {
         };
         let dims = dims(self.series);
         let mut lines = Vec::new();
-        for &d in &dims {
+        for (k, &d) in dims.iter().enumerate() {
+            let (ink, _) = inks(k);
             let sfx = dim_suffix(&dims, d);
             if has(self.series, d, true) {
                 lines.push(hcs_line(d, range, |p| p.hcs_decay_rate, "ζ̄0/2", &sfx));
@@ -552,13 +564,13 @@ impl Figure for DecayRate<'_> {
             }
             lines.push((
                 curve(d, range, |p| p.zeta0_bar),
-                BLACK.stroke_width(2),
+                ink.stroke_width(2),
                 None,
                 format!("ζ̄0 (the paper's rate){sfx}"),
             ));
             lines.push((
                 curve(d, range, |p| p.moment_rate),
-                BLACK.stroke_width(2),
+                ink.stroke_width(2),
                 Some(10),
                 format!("slowest rate of the moment equations{sfx}"),
             ));
@@ -1033,14 +1045,6 @@ impl Figure for SpeedAccuracy<'_> {
             )
             .drawn()?;
         let (_, h) = root.dim_in_pixel();
-        let (grid, strip) = root.split_vertically(h - 44);
-        let panels = grid.split_evenly((2, self.alphas.len()));
-        for (row, q) in [Quantity::NEps2, Quantity::Rate].into_iter().enumerate() {
-            for (col, &alpha) in self.alphas.iter().enumerate() {
-                let panel = &panels[row * self.alphas.len() + col];
-                self.panel(panel, q, alpha)?;
-            }
-        }
         // One legend for all panels, below them, where it hides no point.
         let grey = PALETTE[6];
         let mut entries: Vec<(String, Swatch)> = self
@@ -1055,6 +1059,17 @@ impl Figure for SpeedAccuracy<'_> {
             "2σ bound on an unresolved bias".into(),
             Swatch::Line(grey, 3),
         ));
+        let rows = legend_layout(&root, &entries)?
+            .last()
+            .map_or(1, |p| p.1 + 1);
+        let (grid, strip) = root.split_vertically(h - 18 - LEGEND_ROW * rows as u32);
+        let panels = grid.split_evenly((2, self.alphas.len()));
+        for (row, q) in [Quantity::NEps2, Quantity::Rate].into_iter().enumerate() {
+            for (col, &alpha) in self.alphas.iter().enumerate() {
+                let panel = &panels[row * self.alphas.len() + col];
+                self.panel(panel, q, alpha)?;
+            }
+        }
         legend_strip(&strip, &entries)
     }
 }
@@ -1065,15 +1080,39 @@ enum Swatch {
     Line(RGBColor, i32),
 }
 
-/// A one-row legend across a strip of its own.
+/// Height of one row of a legend strip, in pixels.
+const LEGEND_ROW: u32 = 26;
+
+/// Where each legend entry goes: (x of its swatch, row), wrapping to a new row where the
+/// next entry would run past the right edge.
+fn legend_layout<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[(String, Swatch)],
+) -> Result<Vec<(i32, usize)>> {
+    let font: TextStyle = (FONT, LABEL).into();
+    let width = area.dim_in_pixel().0 as i32;
+    let (mut x, mut row) = (30, 0);
+    let mut out = Vec::new();
+    for (label, _) in entries {
+        let (w, _) = area.estimate_text_size(label, &font).drawn()?;
+        let advance = 30 + w as i32 + 28;
+        if x > 30 && x + advance - 28 > width - 10 {
+            (x, row) = (30, row + 1);
+        }
+        out.push((x, row));
+        x += advance;
+    }
+    Ok(out)
+}
+
+/// A legend across a strip of its own, in as many rows as its entries need.
 fn legend_strip<DB: DrawingBackend>(
     strip: &DrawingArea<DB, Shift>,
     entries: &[(String, Swatch)],
 ) -> Result<()> {
     let font: TextStyle = (FONT, LABEL).into();
-    let y = 20;
-    let mut x = 30;
-    for (label, swatch) in entries {
+    for ((label, swatch), (x, row)) in entries.iter().zip(legend_layout(strip, entries)?) {
+        let y = 20 + (LEGEND_ROW as usize * row) as i32;
         match *swatch {
             Swatch::Marker(m, c) => {
                 strip
@@ -1100,11 +1139,9 @@ fn legend_strip<DB: DrawingBackend>(
                 }
             }
         }
-        let (w, _) = strip.estimate_text_size(label, &font).drawn()?;
         strip
             .draw(&Text::new(label.clone(), (x + 30, y - 9), font.clone()))
             .drawn()?;
-        x += 30 + w as i32 + 28;
     }
     Ok(())
 }

@@ -206,6 +206,9 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
     files.extend(render(&figures::DecayRate { series: &all }, out)?);
     files.extend(render(&figures::Distribution::new(&all), out)?);
     files.extend(render(&figures::SpeedAccuracy::new(&all), out)?);
-    files.extend(render(&figures::TheoryRatio { series: &all }, out)?);
+    // The fluctuating-moment theory is of the sheared gas: no figure for the cooling state.
+    if all.iter().any(|s| !s.hcs) {
+        files.extend(render(&figures::TheoryRatio { series: &all }, out)?);
+    }
     Ok(files)
 }
