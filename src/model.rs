@@ -58,6 +58,25 @@ pub trait Model {
     fn time_unit(&self) -> TimeUnit {
         TimeUnit::Physical
     }
+    /// The lowest Fourier modes of the density and the flow now, if the model has
+    /// positions (MD): what shows layering, clusters and shear bands.
+    fn modes(&self) -> Option<Modes> {
+        None
+    }
+}
+
+/// The lowest Fourier modes of a particle configuration, one per axis a (x, y, z; z is 0
+/// in d = 2), each over its value in an ideal homogeneous gas, so that 1 means no
+/// structure at the scale of the box:
+/// - `density[a]` = |Σ_j e^{ik·r_j}|²/N with k the box's lowest wave vector along a (the
+///   structure factor S(k); along x, the sheared wave vector k(x̂ − s ŷ) that Lees–Edwards
+///   images share, s the strain mod 1 in [−½, ½));
+/// - `velocity[a]` = |Σ_j V⊥_j e^{ik·r_j}|²/Σ_j V⊥_j², with V⊥ the peculiar velocity
+///   across k (V_x for k along y or z, V_y for k along x): shear bands and vortices.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Modes {
+    pub density: [f64; 3],
+    pub velocity: [f64; 3],
 }
 
 /// How a model counts time.

@@ -17,7 +17,8 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
-pub const PARTIAL_VERSION: u32 = 3;
+/// 4: the trajectories' Fourier modes (`TrajectoryEnd::structure`); format 3 still reads.
+pub const PARTIAL_VERSION: u32 = 4;
 /// Histogram of z = √N (E/E_ref − 1): bins of 0.2 over ±12, wide enough for the few-percent
 /// offset between the predicted and the measured steady energy.
 const BINS: usize = 120;
@@ -273,17 +274,16 @@ impl Partial {
                 body
             }
             // Written before checksums (format 3 without the magic line): no check.
-            None if bytes.first() == Some(&(PARTIAL_VERSION as u8)) => bytes,
+            None if bytes.first() == Some(&3) => bytes,
             None => bail!("not a usf partial (no usf-partial header)"),
         };
-        let p: Partial = postcard::from_bytes(body)
-            .map_err(|e| anyhow::anyhow!("not a usf partial, or of another version ({e})"))?;
-        if p.version != PARTIAL_VERSION {
-            bail!(
-                "partial format {}, this usf reads {PARTIAL_VERSION}",
-                p.version
-            );
-        }
+        let not_ours = |e: postcard::Error| anyhow::anyhow!("not a usf partial ({e})");
+        let (version, _) = postcard::take_from_bytes::<u32>(body).map_err(not_ours)?;
+        let p: Partial = match version {
+            PARTIAL_VERSION => postcard::from_bytes(body).map_err(not_ours)?,
+            3 => v3::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
+            v => bail!("partial format {v}, this usf reads {PARTIAL_VERSION} and 3"),
+        };
         p.validate()
             .map_err(|e| anyhow::anyhow!("inconsistent: {e}"))?;
         Ok(p)
@@ -540,6 +540,26 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             flags.push(format!("guard {name}: fired {count} times"));
         }
     }
+    let collapsed = rec
+        .failed
+        .values()
+        .filter(|e| e.error.as_deref().is_some_and(|m| m.contains(COLLAPSE)))
+        .count();
+    if collapsed > 0 {
+        flags.push(format!(
+            "inelastic_collapse: {collapsed} of {} trajectories collapsed (not averaged in); the TC guard (tc_guard) or a higher α avoids it",
+            rec.failed.len() + rec.done.len()
+        ));
+    }
+    let structure = structure(rec);
+    if let Some(s) = &structure
+        && s.max.value > INHOMOGENEOUS
+    {
+        flags.push(format!(
+            "inhomogeneous: the {} Fourier mode is {:.1} ± {:.1} times its value in a homogeneous gas (the flow layers, clusters or bands; the theory and the dilute models assume it does not)",
+            s.max_name, s.max.value, s.max.error
+        ));
+    }
     let theory = json!({
         "N_eps2_NS": th.n_eps2_ns,
         "N_eps2_etaG": th.n_eps2_eta_g,
@@ -575,6 +595,10 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         "samples": units.iter().map(|u| u.count).sum::<u64>(),
         "collisions": collisions,
         "theory": theory,
+        "structure": structure.as_ref().map(Structure::json),
+        "tc_guard": {"fired": guards.get("tc_elastic").copied().unwrap_or(0),
+                     "per_collision": guards.get("tc_elastic").copied().unwrap_or(0) as f64
+                         / collisions.max(1) as f64},
     });
     let computed = (|| -> Result<(Value, String, String), String> {
         if units.len() < 2 {
@@ -779,6 +803,91 @@ fn reached(t: &crate::scene::Target, summary: &serde_json::Map<String, Value>) -
     ok(t.n_eps2, "N_eps2") && ok(t.rate, "decay_rate")
 }
 
+/// How a collapsed trajectory's error reads (`ModelError::Collapse`).
+const COLLAPSE: &str = "inelastic collapse";
+
+/// A mode ratio beyond which a scene is flagged inhomogeneous. A homogeneous gas gives
+/// about 1 (S(k) of the hard-disk fluid at n = 0.02 is 0.94; the sheared gas' long-range
+/// correlations raise the lowest modes somewhat); a cluster or band of the box's size
+/// gives tens to hundreds.
+const INHOMOGENEOUS: f64 = 3.0;
+
+/// The ensemble's Fourier modes: per axis and kind, the mean over trajectories with its
+/// standard error, and the largest.
+struct Structure {
+    density: Vec<Estimate>,
+    velocity: Vec<Estimate>,
+    looks: u64,
+    max: Estimate,
+    max_name: String,
+}
+
+impl Structure {
+    fn json(&self) -> Value {
+        json!({
+            "density": self.density.iter().map(|e| est(*e)).collect::<Vec<_>>(),
+            "velocity": self.velocity.iter().map(|e| est(*e)).collect::<Vec<_>>(),
+            "looks": self.looks,
+            "max_ratio": est(self.max),
+            "max_mode": self.max_name,
+            "threshold": INHOMOGENEOUS,
+        })
+    }
+}
+
+/// The Fourier modes over the finished trajectories that measured them; `None` for models
+/// without positions.
+fn structure(rec: &SceneRecord) -> Option<Structure> {
+    let rows: Vec<&crate::trajectory::Structure> = rec
+        .done
+        .values()
+        .filter_map(|t| t.end.structure.as_ref())
+        .collect();
+    if rows.is_empty() {
+        return None;
+    }
+    let dims = if rows.iter().any(|r| r.mean.density[2] != 0.0) {
+        3
+    } else {
+        2
+    };
+    let m = rows.len() as f64;
+    let of = |x: &dyn Fn(&crate::trajectory::Structure) -> f64| {
+        let mean = rows.iter().map(|r| x(r)).sum::<f64>() / m;
+        let var = if rows.len() > 1 {
+            rows.iter().map(|r| (x(r) - mean).powi(2)).sum::<f64>() / (m - 1.0)
+        } else {
+            f64::NAN
+        };
+        Estimate {
+            value: mean,
+            error: (var / m).sqrt(),
+        }
+    };
+    let density: Vec<Estimate> = (0..dims).map(|a| of(&|r| r.mean.density[a])).collect();
+    let velocity: Vec<Estimate> = (0..dims).map(|a| of(&|r| r.mean.velocity[a])).collect();
+    const AXES: [&str; 3] = ["x (sheared)", "y", "z"];
+    let (max_name, max) = density
+        .iter()
+        .enumerate()
+        .map(|(a, e)| (format!("density along {}", AXES[a]), *e))
+        .chain(
+            velocity
+                .iter()
+                .enumerate()
+                .map(|(a, e)| (format!("velocity along {}", AXES[a]), *e)),
+        )
+        .max_by(|a, b| a.1.value.total_cmp(&b.1.value))
+        .expect("at least two modes");
+    Some(Structure {
+        density,
+        velocity,
+        looks: rows.iter().map(|r| r.samples).sum(),
+        max,
+        max_name,
+    })
+}
+
 /// Beyond this many standard errors the two halves of the measurement disagree (a false
 /// alarm in 16 000 healthy scenes).
 const STATIONARITY_SIGMAS: f64 = 4.0;
@@ -880,4 +989,102 @@ pub fn write(dir: &Path, partial: &Partial) -> Result<Vec<SceneResult>> {
     }
     partial.write(&dir.join("partial.postcard"))?;
     Ok(results)
+}
+
+/// Format 3, read and upgraded: the same records without the Fourier modes, which were not
+/// measured then.
+mod v3 {
+    use super::{Histogram, Partial, SceneRecord, TrajectoryRecord};
+    use crate::model::Sym3;
+    use crate::scene::Scene;
+    use crate::stats::SeriesStats;
+    use crate::trajectory::TrajectoryEnd;
+    use serde::Deserialize;
+    use std::collections::BTreeMap;
+
+    #[derive(Deserialize)]
+    pub struct PartialV3 {
+        version: u32,
+        code: String,
+        name: String,
+        seed: u64,
+        config_hash: u64,
+        scenes: Vec<Scene>,
+        records: Vec<SceneRecordV3>,
+    }
+
+    #[derive(Deserialize)]
+    struct SceneRecordV3 {
+        done: BTreeMap<u64, TrajectoryRecordV3>,
+        failed: BTreeMap<u64, EndV3>,
+    }
+
+    #[derive(Deserialize)]
+    struct TrajectoryRecordV3 {
+        units: Vec<SeriesStats>,
+        half_means: [f64; 2],
+        histogram: Histogram,
+        end: EndV3,
+    }
+
+    #[derive(Deserialize)]
+    struct EndV3 {
+        scene: u32,
+        trajectory: u64,
+        samples: u64,
+        collisions: u64,
+        measured_collisions: u64,
+        events: u64,
+        pressure_over_density: Sym3,
+        guards: Vec<(String, u64)>,
+        cpu_seconds: f64,
+        wall_seconds: f64,
+        error: Option<String>,
+    }
+
+    impl From<EndV3> for TrajectoryEnd {
+        fn from(e: EndV3) -> TrajectoryEnd {
+            TrajectoryEnd {
+                scene: e.scene,
+                trajectory: e.trajectory,
+                samples: e.samples,
+                collisions: e.collisions,
+                measured_collisions: e.measured_collisions,
+                events: e.events,
+                pressure_over_density: e.pressure_over_density,
+                guards: e.guards,
+                structure: None,
+                cpu_seconds: e.cpu_seconds,
+                wall_seconds: e.wall_seconds,
+                error: e.error,
+            }
+        }
+    }
+
+    pub fn upgrade(p: PartialV3) -> Partial {
+        debug_assert_eq!(p.version, 3);
+        let records = p
+            .records
+            .into_iter()
+            .map(|r| SceneRecord {
+                done: r
+                    .done
+                    .into_iter()
+                    .map(|(k, t)| {
+                        let record = TrajectoryRecord {
+                            units: t.units,
+                            half_means: t.half_means,
+                            histogram: t.histogram,
+                            end: t.end.into(),
+                        };
+                        (k, record)
+                    })
+                    .collect(),
+                failed: r.failed.into_iter().map(|(k, e)| (k, e.into())).collect(),
+            })
+            .collect();
+        let mut out = Partial::new(&p.name, p.seed, p.config_hash, p.scenes, records);
+        out.code = p.code;
+        out
+    }
 }

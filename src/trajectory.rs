@@ -3,7 +3,7 @@
 //! whatever carries samples away (a test's vector, a worker's shared-memory block); this
 //! module knows nothing of processes.
 
-use crate::model::{Model, ModelError, Sym3};
+use crate::model::{Model, ModelError, Modes, Sym3};
 use crate::scene::Scene;
 use serde::{Deserialize, Serialize};
 
@@ -36,12 +36,27 @@ pub struct TrajectoryEnd {
     /// plus the collisional transfer per unit time.
     pub pressure_over_density: Sym3,
     pub guards: Vec<(String, u64)>,
+    /// The lowest Fourier modes over the sampled part (models with positions).
+    pub structure: Option<Structure>,
     /// CPU and wall time the trajectory took (not part of any physics result).
     pub cpu_seconds: f64,
     pub wall_seconds: f64,
     /// Why the trajectory stopped early, if it did. Such a trajectory is never averaged in.
     pub error: Option<String>,
 }
+
+/// The lowest Fourier modes ([`Modes`]) averaged over the sampling times at which they were
+/// taken.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Structure {
+    pub samples: u64,
+    pub mean: Modes,
+}
+
+/// Collisions per particle between two looks at the Fourier modes: an O(N) sum of d
+/// sines per look costs about 1% of the collisions in between, and the modes that matter
+/// (clusters, bands) change over many collision times.
+const MODES_EVERY: f64 = 10.0;
 
 /// Runs trajectory `trajectory` of `scene`.
 pub fn run(
@@ -87,6 +102,8 @@ fn sample(
     let plan = scene.plan();
     let mut pressure = [0.0; 6];
     let mut first: Option<First> = None;
+    let mut modes = ModeSums::default();
+    let modes_every = (MODES_EVERY * scene.particles as f64) as u64;
     for k in 0..plan.samples {
         // Times from the index, never accumulated: no drift of the sampling grid.
         let t = plan.start + k as f64 * plan.interval;
@@ -103,6 +120,9 @@ fn sample(
         for (p, q) in pressure.iter_mut().zip(d.pressure_over_density) {
             *p += q;
         }
+        if modes.last.is_none_or(|c| d.collisions >= c + modes_every) {
+            modes.add(model.as_ref(), d.collisions);
+        }
         let e = model.energy_per_particle();
         if !e.is_finite() {
             record(end, model.as_ref(), first.as_ref(), &pressure);
@@ -115,7 +135,40 @@ fn sample(
         end.samples += 1;
     }
     record(end, model.as_ref(), first.as_ref(), &pressure);
+    end.structure = modes.finish();
     Ok(Ok(()))
+}
+
+/// Running sums of the Fourier modes, and the collision count at the last look.
+#[derive(Default)]
+struct ModeSums {
+    last: Option<u64>,
+    samples: u64,
+    sum: Modes,
+}
+
+impl ModeSums {
+    fn add(&mut self, model: &dyn Model, collisions: u64) {
+        self.last = Some(collisions);
+        if let Some(m) = model.modes() {
+            for ax in 0..3 {
+                self.sum.density[ax] += m.density[ax];
+                self.sum.velocity[ax] += m.velocity[ax];
+            }
+            self.samples += 1;
+        }
+    }
+
+    fn finish(&self) -> Option<Structure> {
+        let n = self.samples as f64;
+        (self.samples > 0).then(|| Structure {
+            samples: self.samples,
+            mean: Modes {
+                density: self.sum.density.map(|x| x / n),
+                velocity: self.sum.velocity.map(|x| x / n),
+            },
+        })
+    }
 }
 
 /// The model at the first sampling time.

@@ -1149,6 +1149,16 @@ impl<const D: usize> Model for CellMd<D> {
             ],
         }
     }
+
+    fn modes(&self) -> Option<crate::model::Modes> {
+        Some(super::peculiar::modes(
+            self.body.iter().map(|b| (&b.r, &b.v, b.clock)),
+            self.t,
+            self.p.shear_rate,
+            self.l,
+            self.strain(self.t),
+        ))
+    }
 }
 
 #[cfg(test)]

@@ -88,4 +88,7 @@ impl Model for Md {
     fn diagnostics(&self) -> Diagnostics {
         dispatch!(self, s => s.diagnostics())
     }
+    fn modes(&self) -> Option<crate::model::Modes> {
+        dispatch!(self, s => s.modes())
+    }
 }

@@ -57,3 +57,52 @@ pub fn momentum_per_particle<'a, const D: usize>(
     }
     m.map(|x| x / n as f64)
 }
+
+/// The lowest Fourier modes ([`crate::model::Modes`]) of particles in a box of side `l` at
+/// time t, with `strain` the Lees–Edwards strain a t reduced to [−½, ½): the sheared wave
+/// vector along x is the one every image of a particle agrees on.
+pub fn modes<'a, const D: usize>(
+    particles: impl Iterator<Item = (&'a [f64; D], &'a [f64; D], f64)>,
+    t: f64,
+    a: f64,
+    l: f64,
+    strain: f64,
+) -> crate::model::Modes {
+    let k = std::f64::consts::TAU / l;
+    // Per axis: Σ e^{iθ}, Σ V⊥ e^{iθ} (as re, im) and Σ V⊥².
+    let mut rho = [[0.0; 2]; 3];
+    let mut flow = [[0.0; 2]; 3];
+    let mut norm = [0.0; 3];
+    let mut n = 0usize;
+    for (r, v, c) in particles {
+        let dt = t - c;
+        let x = r[0] + v[0] * dt;
+        let y = r[1] + v[1] * dt;
+        let u = peculiar(r, v, c, t, a);
+        let mut phase = [k * (x - strain * y), k * y, 0.0];
+        let mut across = [u[1], u[0], 0.0];
+        if D == 3 {
+            phase[2] = k * (r[2] + v[2] * dt);
+            across[2] = u[0];
+        }
+        for ax in 0..D {
+            let (s, co) = phase[ax].sin_cos();
+            rho[ax][0] += co;
+            rho[ax][1] += s;
+            flow[ax][0] += across[ax] * co;
+            flow[ax][1] += across[ax] * s;
+            norm[ax] += across[ax] * across[ax];
+        }
+        n += 1;
+    }
+    let mut m = crate::model::Modes::default();
+    for ax in 0..D {
+        m.density[ax] = (rho[ax][0].powi(2) + rho[ax][1].powi(2)) / n as f64;
+        m.velocity[ax] = if norm[ax] > 0.0 {
+            (flow[ax][0].powi(2) + flow[ax][1].powi(2)) / norm[ax]
+        } else {
+            0.0
+        };
+    }
+    m
+}

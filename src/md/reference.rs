@@ -405,4 +405,16 @@ impl<const D: usize> Model for ReferenceMd<D> {
             guards: vec![("tc_elastic".into(), self.tc.elastic())],
         }
     }
+
+    fn modes(&self) -> Option<crate::model::Modes> {
+        // The strain a t mod 1 in [−½, ½), as the image offset `offset` places it.
+        let at = self.p.shear_rate * self.t;
+        Some(super::peculiar::modes(
+            self.particles(),
+            self.t,
+            self.p.shear_rate,
+            self.l,
+            at - at.round(),
+        ))
+    }
 }

@@ -5,8 +5,9 @@ use crate::trajectory::TrajectoryEnd;
 use anyhow::{Result, bail};
 use iceoryx2::prelude::ZeroCopySend;
 
-/// Bumped whenever the layout or meaning of [`Block`] changes (2: the run's token).
-pub const FORMAT_VERSION: u32 = 2;
+/// Bumped whenever the layout or meaning of [`Block`] changes (2: the run's token; 3: the
+/// Fourier modes in the end record).
+pub const FORMAT_VERSION: u32 = 3;
 /// Samples per block: 2 KiB of payload, well inside what the transport moves fastest.
 pub const BLOCK_SAMPLES: usize = 256;
 const DATA_BYTES: usize = BLOCK_SAMPLES * 8;
