@@ -540,11 +540,7 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             flags.push(format!("guard {name}: fired {count} times"));
         }
     }
-    let collapsed = rec
-        .failed
-        .values()
-        .filter(|e| e.error.as_deref().is_some_and(|m| m.contains(COLLAPSE)))
-        .count();
+    let collapsed = collapsed(rec);
     if collapsed > 0 {
         flags.push(format!(
             "inelastic_collapse: {collapsed} of {} trajectories collapsed (not averaged in); the TC guard (tc_guard) or a higher α avoids it",
@@ -803,6 +799,65 @@ fn reached(t: &crate::scene::Target, summary: &serde_json::Map<String, Value>) -
     ok(t.n_eps2, "N_eps2") && ok(t.rate, "decay_rate")
 }
 
+/// Beyond this many standard errors the curvature of ln C* over the window rejects one
+/// exponential.
+const FIT_REJECTED_SIGMAS: f64 = 4.0;
+/// ... and beyond this κ/γ²: over the window's 2.5/γ the local rate −d ln C*/ds then
+/// changes by more than 10% (5κ). Smaller curvatures, such as the −0.004 that the pooled
+/// mean's bias leaves on the exact Langevin model at 0.1% precision, are no reason to doubt γ.
+const FIT_REJECTED_CURVATURE: f64 = 0.02;
+
+/// The detectors a running scene can already show (`usf monitor`), from its finished
+/// trajectories: the largest Fourier-mode ratio, collapsed trajectories, the share of
+/// collisions the TC guard made elastic, and the halves' difference in σ. Each item is
+/// marked with "!" where the summary would flag it.
+pub fn live_detectors(rec: &SceneRecord) -> Vec<String> {
+    let mut out = Vec::new();
+    if let Some(s) = structure(rec) {
+        let mark = if s.max.value > INHOMOGENEOUS { "!" } else { "" };
+        out.push(format!("{mark}modes {:.1}×", s.max.value));
+    }
+    let collapsed = collapsed(rec);
+    if collapsed > 0 {
+        out.push(format!("!collapsed {collapsed}"));
+    }
+    let (fired, collisions) = rec.done.values().fold((0u64, 0u64), |(f, c), t| {
+        let tc = t
+            .end
+            .guards
+            .iter()
+            .find(|g| g.0 == "tc_elastic")
+            .map_or(0, |g| g.1);
+        (f + tc, c + t.end.collisions)
+    });
+    if fired > 0 {
+        out.push(format!(
+            "!TC {:.2}%",
+            100.0 * fired as f64 / collisions.max(1) as f64
+        ));
+    }
+    if let Some(d) = half_difference(rec)
+        && d.error > 0.0
+    {
+        let sigmas = d.value / d.error;
+        let mark = if rec.done.len() >= 8 && sigmas.abs() > STATIONARITY_SIGMAS {
+            "!"
+        } else {
+            ""
+        };
+        out.push(format!("{mark}halves {sigmas:+.1}σ"));
+    }
+    out
+}
+
+/// Trajectories that stopped in an inelastic collapse.
+fn collapsed(rec: &SceneRecord) -> usize {
+    rec.failed
+        .values()
+        .filter(|e| e.error.as_deref().is_some_and(|m| m.contains(COLLAPSE)))
+        .count()
+}
+
 /// How a collapsed trajectory's error reads (`ModelError::Collapse`).
 const COLLAPSE: &str = "inelastic collapse";
 
@@ -943,11 +998,26 @@ fn decay_rate(e: &Ensemble, expected: ExpectedRates, flags: &mut Vec<String>) ->
             f.window[1]
         ));
     }
+    // The data reject one exponential over the window: its logarithm is curved beyond its
+    // jackknife error (which carries the correlations between lags), and by enough to matter.
+    if let Some(k) = f.curvature
+        && k.sigmas_from(0.0) > FIT_REJECTED_SIGMAS
+        && k.value.abs() > FIT_REJECTED_CURVATURE
+    {
+        flags.push(format!(
+            "fit_rejected: ln C*(s) is curved over the fit window, κ/γ² = {:.3} ± {:.3} ({:.1}σ): {}",
+            k.value,
+            k.error,
+            k.value / k.error,
+            "more than one exponential in the window (a fast mode left at its start, or a tail that drifts from the slow one)"
+        ));
+    }
     json!({"value": f.rate.value, "error": f.rate.error, "method": "log_linear",
            "window": f.window, "points": f.points,
            "window_scale_rate": f.scale_rate, "recentred": f.recentred,
            "noise_limited": f.noise_limited,
            "chi2_per_dof": f.chi2_per_dof,
+           "curvature": f.curvature.map(est),
            "log_linear": est(f.rate),
            "gauss_newton": f.nonlinear.map(est)})
 }
@@ -1086,5 +1156,94 @@ mod v3 {
         let mut out = Partial::new(&p.name, p.seed, p.config_hash, p.scenes, records);
         out.code = p.code;
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::decay_rate;
+    use crate::rng::seeded;
+    use crate::stats::{Ensemble, ExpectedRates, SeriesStats};
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// `units` series of `len` samples: the sum of independent AR(1) processes, one per
+    /// (weight, rate) mode, each with C(k) = e^{−rate k} (unit interval), around 1.
+    fn units(seed: u64, units: usize, len: usize, modes: &[(f64, f64)]) -> Vec<SeriesStats> {
+        let mut rng = seeded(seed);
+        (0..units)
+            .map(|_| {
+                let mut s = SeriesStats::new(1.0, 60);
+                let mut x: Vec<f64> = modes.iter().map(|_| 0.0).collect();
+                for _ in 0..len {
+                    let mut e = 1.0;
+                    for (m, &(w, r)) in modes.iter().enumerate() {
+                        let phi = (-r).exp();
+                        let z: f64 = StandardNormal.sample(&mut rng);
+                        x[m] = phi * x[m] + (1.0 - phi * phi).sqrt() * z;
+                        e += 0.01 * w.sqrt() * x[m];
+                    }
+                    s.push(e);
+                }
+                s.finish();
+                s
+            })
+            .collect()
+    }
+
+    fn fit_flags(units: &[SeriesStats], expected: ExpectedRates) -> Vec<String> {
+        let e = Ensemble::new(units, 1000, 1.0).unwrap();
+        let mut flags = Vec::new();
+        decay_rate(&e, expected, &mut flags);
+        flags
+    }
+
+    /// White noise where the theory expects a rate of 0.2: no seed may pass a clean rate.
+    #[test]
+    fn a_fit_on_pure_noise_is_flagged() {
+        let expected = ExpectedRates {
+            slow: 0.2,
+            fast: None,
+        };
+        let mut kinds = std::collections::BTreeMap::<String, usize>::new();
+        for seed in 0..20 {
+            let flags = fit_flags(&units(seed, 40, 2000, &[(1.0, 50.0)]), expected);
+            assert!(
+                !flags.is_empty(),
+                "seed {seed}: a rate from pure noise passed unflagged"
+            );
+            for f in flags {
+                *kinds
+                    .entry(f.split(':').next().unwrap().to_string())
+                    .or_default() += 1;
+            }
+        }
+        println!("pure noise, 20 seeds: {kinds:?}");
+    }
+
+    /// Two modes of equal weight at rates 0.2 and 0.6, fitted as if the slow one were alone
+    /// (no fast rate known): the window starts at s = 2.5, where the fast mode still holds
+    /// 1/3 of C*, and the curvature test rejects the fit. One mode alone passes.
+    #[test]
+    fn a_window_on_two_modes_is_rejected_and_one_mode_passes() {
+        let expected = ExpectedRates {
+            slow: 0.2,
+            fast: None,
+        };
+        let (mut rejected, mut false_alarms) = (0, 0);
+        for seed in 0..10 {
+            let two = fit_flags(
+                &units(seed, 40, 20_000, &[(1.0, 0.2), (1.0, 0.6)]),
+                expected,
+            );
+            rejected += two.iter().any(|f| f.starts_with("fit_rejected")) as usize;
+            let one = fit_flags(&units(100 + seed, 40, 20_000, &[(1.0, 0.2)]), expected);
+            false_alarms += one.iter().any(|f| f.starts_with("fit_rejected")) as usize;
+        }
+        println!("two modes: {rejected}/10 rejected; one mode: {false_alarms}/10 rejected");
+        assert!(rejected >= 9, "two modes rejected only {rejected}/10 times");
+        assert!(
+            false_alarms <= 1,
+            "one mode rejected {false_alarms}/10 times"
+        );
     }
 }

@@ -398,6 +398,12 @@ pub struct DecayFit {
     /// exact single-exponential data at 40 × 400 correlation times); the error bar of γ
     /// itself comes from the jackknife, which needs no such model.
     pub chi2_per_dof: f64,
+    /// The test that does account for the correlations between lags: the curvature κ of
+    /// ln C*(s) = c − γ (s − s̄) + κ (s − s̄)² over the window, in units of γ², with its
+    /// jackknife error over units (which carries the lags' covariance). A single
+    /// exponential has κ = 0; a fast mode left at the window's start makes κ > 0, a noise
+    /// floor or a drift in the tail makes it either sign. `None` with fewer than 4 points.
+    pub curvature: Option<Estimate>,
     /// The same window fitted by Gauss–Newton on C* itself (not its logarithm), with its
     /// jackknife error, bias-corrected likewise; `None` if it did not converge.
     pub nonlinear: Option<Estimate>,
@@ -481,9 +487,16 @@ fn fit_window(
     let start = (s_start / dt).ceil() as usize;
     let nominal_end = ((s_end / dt).floor() as usize).min(last);
     if start + 2 > nominal_end {
+        let why = if (s_end / dt).floor() as usize <= last {
+            format!("it holds fewer than 3 lags at the sample interval {dt:.4}: sample more often")
+        } else {
+            format!(
+                "the lags end at s = {:.3} with sample interval {dt:.4}: raise max_lag or sample more often",
+                last as f64 * dt
+            )
+        };
         return Err(StatsError::NoWindow(format!(
-            "is needed from s = {s_start:.3} to {s_end:.3} (for an expected rate {scale:.4}), but the lags end at s = {:.3} with sample interval {dt:.4}: raise max_lag or sample more often",
-            last as f64 * dt
+            "is needed from s = {s_start:.3} to {s_end:.3} (for an expected rate {scale:.4}), but {why}"
         )));
     }
     let top = c[start].value;
@@ -543,6 +556,7 @@ fn fit_window(
         loo.push(solve(&|k| jc[k])?.0);
     }
     let rate = jackknife_of(gamma, &loo);
+    let curvature = curvature(ens, &s, &weights, start, gamma);
     let sigma: Vec<f64> = (start..=end).map(|k| c[k].error.max(1e-300)).collect();
     let nonlinear = (|| {
         let gn = |corr: &dyn Fn(usize) -> f64| {
@@ -565,8 +579,46 @@ fn fit_window(
         recentred: false,
         noise_limited: end < nominal_end,
         chi2_per_dof: chi2 / (points as f64 - 2.0),
+        curvature,
         nonlinear,
     })
+}
+
+/// κ/γ² of the weighted quadratic fit of ln C* over the window (see `DecayFit::curvature`),
+/// jackknifed over units; `None` with fewer than 4 points or a non-positive C* in a sample.
+fn curvature(
+    ens: &Ensemble,
+    s: &[f64],
+    weights: &[f64],
+    start: usize,
+    gamma: f64,
+) -> Option<Estimate> {
+    let points = s.len();
+    if points < 4 || gamma.is_nan() || gamma <= 0.0 {
+        return None;
+    }
+    let mid = s.iter().sum::<f64>() / points as f64;
+    let a = Mat::from_fn(points, 3, |i, j| {
+        let u = s[i] - mid;
+        weights[i] * [1.0, -u, u * u][j]
+    });
+    let qr = a.qr();
+    let kappa = |corr: &dyn Fn(usize) -> f64| -> Option<f64> {
+        let b = Mat::from_fn(points, 1, |i, _| {
+            let v = corr(start + i);
+            weights[i] * if v > 0.0 { v.ln() } else { f64::NAN }
+        });
+        let x = qr.solve_lstsq(&b);
+        let k = x[(2, 0)] / (gamma * gamma);
+        k.is_finite().then_some(k)
+    };
+    let full = kappa(&|k| ens.full_correlation[k])?;
+    let loo: Vec<f64> = ens
+        .jackknife_correlation
+        .iter()
+        .map(|jc| kappa(&|k| jc[k]))
+        .collect::<Option<_>>()?;
+    Some(jackknife_of(full, &loo))
 }
 
 /// Weighted least squares of y = A e^{−γ s} by Gauss–Newton steps (each a faer least-squares

@@ -53,9 +53,10 @@ pub struct Structure {
     pub mean: Modes,
 }
 
-/// Collisions per particle between two looks at the Fourier modes: an O(N) sum of d
-/// sines per look costs about 1% of the collisions in between, and the modes that matter
-/// (clusters, bands) change over many collision times.
+/// Binary collisions per particle (20 collisions per particle, each collision counting for
+/// both) between two looks at the Fourier modes: an O(N) sum of d sines per look costs
+/// about 1% of the collisions in between, and the modes that matter (clusters, bands)
+/// change over many collision times.
 const MODES_EVERY: f64 = 10.0;
 
 /// Runs trajectory `trajectory` of `scene`.

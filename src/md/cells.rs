@@ -801,7 +801,7 @@ impl<const D: usize> CellMd<D> {
         let limit = COLLAPSE_RATE_FACTOR * expected * span;
         if per_particle > limit {
             self.failure = Some(ModelError::Collapse {
-                time: self.t,
+                time: self.base + self.t,
                 span,
                 collisions: self.collisions - c0,
                 limit: (limit * n / 2.0).floor() as u64,

@@ -106,3 +106,94 @@ pub fn modes<'a, const D: usize>(
     }
     m
 }
+
+#[cfg(test)]
+mod tests {
+    use super::modes;
+    use rand::RngExt;
+
+    type Particle = ([f64; 2], [f64; 2], f64);
+
+    /// Uniform positions; lab velocities the shear profile a y x̂ plus uniform noise.
+    fn gas(n: usize, l: f64, a: f64, seed: u64) -> Vec<Particle> {
+        let mut rng = crate::rng::seeded(seed);
+        (0..n)
+            .map(|_| {
+                let r = [rng.random::<f64>() * l, rng.random::<f64>() * l];
+                let v = [
+                    a * r[1] + rng.random::<f64>() - 0.5,
+                    rng.random::<f64>() - 0.5,
+                ];
+                (r, v, 0.0)
+            })
+            .collect()
+    }
+
+    fn of(p: &[Particle], a: f64, l: f64, strain: f64) -> crate::model::Modes {
+        modes(p.iter().map(|(r, v, c)| (r, v, *c)), 0.0, a, l, strain)
+    }
+
+    /// Uncorrelated positions and velocities: every mode is an exponential variable of mean
+    /// 1, so the mean of 400 configurations is 1 within 4 × 1/√400.
+    #[test]
+    fn an_ideal_gas_has_every_ratio_one() {
+        let (n, l, a) = (1000, 100.0, 0.01);
+        let mut sum = crate::model::Modes::default();
+        let m = 400;
+        for seed in 0..m {
+            let x = of(&gas(n, l, a, seed), a, l, 0.3);
+            for ax in 0..2 {
+                sum.density[ax] += x.density[ax] / m as f64;
+                sum.velocity[ax] += x.velocity[ax] / m as f64;
+            }
+        }
+        println!("ideal gas, mean of {m}: {sum:?}");
+        for ax in 0..2 {
+            assert!((sum.density[ax] - 1.0).abs() < 0.2, "{sum:?}");
+            assert!((sum.velocity[ax] - 1.0).abs() < 0.2, "{sum:?}");
+        }
+        assert_eq!(sum.density[2], 0.0);
+    }
+
+    /// A particle moved to a Lees–Edwards image (y + L, x + Δ, v_x + aL) is the same
+    /// particle: no mode may change.
+    #[test]
+    fn lees_edwards_images_give_the_same_modes() {
+        let (n, l, a, strain) = (500, 50.0, 0.02, -0.37);
+        let mut p = gas(n, l, a, 9);
+        let before = of(&p, a, l, strain);
+        for (k, (r, v, _)) in p.iter_mut().enumerate() {
+            let ky = [1.0, -1.0, 0.0][k % 3];
+            r[1] += ky * l;
+            r[0] += ky * strain * l + [0.0, l, -2.0 * l][k % 3];
+            v[0] += ky * a * l;
+        }
+        let after = of(&p, a, l, strain);
+        for ax in 0..2 {
+            assert!((before.density[ax] - after.density[ax]).abs() < 1e-9 * n as f64);
+            assert!((before.velocity[ax] - after.velocity[ax]).abs() < 1e-9 * n as f64);
+        }
+    }
+
+    /// Layers along y (density ∝ 1 + cos ky) and a sinusoidal band u_x ∝ sin ky: the y
+    /// modes grow with N (|ρ_k|²/N = N/4 for the layers), the others stay near 1.
+    #[test]
+    fn layers_and_bands_show_in_the_y_modes() {
+        let (n, l) = (4000, 200.0);
+        let k = std::f64::consts::TAU / l;
+        let mut rng = crate::rng::seeded(4);
+        let mut p = Vec::new();
+        while p.len() < n {
+            let y = rng.random::<f64>() * l;
+            if rng.random::<f64>() < 0.5 * (1.0 + (k * y).cos()) {
+                let x = rng.random::<f64>() * l;
+                let vx = (rng.random::<f64>() - 0.5) + 0.5 * (k * y).sin();
+                p.push(([x, y], [vx, rng.random::<f64>() - 0.5], 0.0));
+            }
+        }
+        let m = of(&p, 0.0, l, 0.0);
+        println!("layers and a band: {m:?}");
+        assert!((m.density[1] / (n as f64 / 4.0) - 1.0).abs() < 0.1, "{m:?}");
+        assert!(m.velocity[1] > 100.0 && m.density[0] < 10.0, "{m:?}");
+    }
+}

@@ -397,6 +397,7 @@ impl Aggregator {
                     samples_total: s.samples_expected * planned,
                     collisions,
                     n_eps2,
+                    detectors: crate::results::live_detectors(&s.record),
                 }
             })
             .collect()
@@ -435,6 +436,9 @@ pub struct SceneProgress {
     pub collisions: u64,
     #[serde(rename = "N_eps2")]
     pub n_eps2: Option<Estimate>,
+    /// `results::live_detectors` of the finished trajectories.
+    #[serde(default)]
+    pub detectors: Vec<String>,
 }
 
 #[cfg(test)]

@@ -651,8 +651,13 @@ pub fn scene_line(sc: &SceneProgress) -> String {
     let est = sc.n_eps2.map_or("—".to_string(), |e| {
         format!("{:.4} ± {:.4}", e.value, e.error)
     });
+    let detectors = if sc.detectors.is_empty() {
+        String::new()
+    } else {
+        format!(" [{}]", sc.detectors.join(", "))
+    };
     format!(
-        "{}: {}/{} done, {} running, {} failed, {:.3e} collisions, N<eps^2> = {est}",
+        "{}: {}/{} done, {} running, {} failed, {:.3e} collisions, N<eps^2> = {est}{detectors}",
         sc.label, sc.done, sc.trajectories, sc.running, sc.failed, sc.collisions as f64
     )
 }
