@@ -451,6 +451,19 @@ fn jackknife(rows: &[Vec<f64>], f: impl Fn(&[f64]) -> f64) -> Estimate {
     }
 }
 
+/// The ensemble estimates of a scene's units with the lags in the paper's s (at the
+/// measured steady temperature), that temperature and the sample interval in s.
+pub fn ensemble(scene: &Scene, units: &[SeriesStats]) -> Result<(Ensemble, f64, f64), String> {
+    let probe = Ensemble::new(units, scene.particles, 1.0).map_err(|e| e.to_string())?;
+    let temperature = 2.0 * probe.mean_energy.value / scene.dim.f();
+    let interval_s = match scene.model {
+        ModelKind::Langevin => scene.sample_every,
+        _ => scene.plan().interval * (2.0 * temperature).sqrt() / scene.mean_free_path(),
+    };
+    let e = Ensemble::new(units, scene.particles, interval_s).map_err(|e| e.to_string())?;
+    Ok((e, temperature, interval_s))
+}
+
 /// One scene's computed results: the summary entry and its CSV files.
 pub struct SceneResult {
     pub summary: Value,
@@ -592,7 +605,8 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         "collisions": collisions,
         "theory": theory,
         "structure": structure.as_ref().map(Structure::json),
-        "tc_guard": {"fired": guards.get("tc_elastic").copied().unwrap_or(0),
+        "tc_guard": {"t_c": scene.tc_guard,
+                     "fired": guards.get("tc_elastic").copied().unwrap_or(0),
                      "per_collision": guards.get("tc_elastic").copied().unwrap_or(0) as f64
                          / collisions.max(1) as f64},
     });
@@ -600,14 +614,8 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         if units.len() < 2 {
             return Err("fewer than 2 finished trajectories: no estimates".into());
         }
-        let probe = Ensemble::new(&units, scene.particles, 1.0).map_err(|e| e.to_string())?;
+        let (e, temperature, interval_s) = ensemble(scene, &units)?;
         let d = scene.dim.f();
-        let temperature = 2.0 * probe.mean_energy.value / d;
-        let interval_s = match scene.model {
-            ModelKind::Langevin => scene.sample_every,
-            _ => scene.plan().interval * (2.0 * temperature).sqrt() / scene.mean_free_path(),
-        };
-        let e = Ensemble::new(&units, scene.particles, interval_s).map_err(|e| e.to_string())?;
         let decay = decay_rate(&e, scene.expected_decay_rates(), &mut flags);
         // The warm-up against the relaxation time actually measured: fewer than 5 of them
         // leave more than e^-5 of the initial offset in the first samples. (The Langevin

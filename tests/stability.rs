@@ -207,3 +207,56 @@ fn the_monitor_shows_the_detectors_of_a_running_scene() {
     println!("{seen}");
     assert!(seen.contains("halves "));
 }
+
+/// `usf refit`: the default window reproduces the summary's decay rate exactly, every
+/// other window gives a finite rate or says why not, and a bad --start is refused.
+#[test]
+fn refit_reproduces_the_summary_and_moves_the_window() {
+    let dir = scratch("refit");
+    let config = dir.join("c.toml");
+    std::fs::write(
+        &config,
+        "name = \"refit\"\nseed = 8\n[[scene]]\nmodel = \"langevin\"\nparticles = 1000\n\
+         alpha = [0.7, 0.9]\ntrajectories = 16\n",
+    )
+    .unwrap();
+    let (code, _, err) = usf(&[
+        "run",
+        config.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let results = dir.join("refit");
+    let (code, out, err) = usf(&["refit", results.to_str().unwrap(), "--start", "0.5,1"]);
+    assert_eq!(code, 0, "{err}");
+    println!("{out}");
+    let s = summary(&dir, "refit");
+    let rows: Vec<Vec<&str>> = out
+        .lines()
+        .skip(1)
+        .map(|l| l.split('\t').collect())
+        .collect();
+    assert_eq!(rows.len(), 2 * 3);
+    for (k, scene) in s["scenes"].as_array().unwrap().iter().enumerate() {
+        let default = &rows[3 * k];
+        assert_eq!(default[6], "default");
+        let rate: f64 = default[11].parse().unwrap();
+        let want = scene["decay_rate"]["value"].as_f64().unwrap();
+        assert!(
+            (rate / want - 1.0).abs() < 1e-4,
+            "refit {rate} vs summary {want}"
+        );
+        for row in &rows[3 * k + 1..3 * k + 3] {
+            assert_eq!(row[6], "start");
+            assert!(row[11].parse::<f64>().is_ok_and(f64::is_finite), "{row:?}");
+        }
+    }
+    let (code, _, err) = usf(&["refit", results.to_str().unwrap(), "--start=-1"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(
+        err.contains("--start values must be finite and ≥ 0"),
+        "{err}"
+    );
+}

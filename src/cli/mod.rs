@@ -19,6 +19,7 @@ pub mod merge;
 pub mod monitor;
 pub mod plot;
 pub mod range;
+pub mod refit;
 pub mod run;
 pub mod sweep;
 pub mod theory;
@@ -53,6 +54,8 @@ pub enum Command {
     Plot(plot::PlotArgs),
     /// Every theory line against the measured N⟨ε²⟩ and decay rates of results folders.
     Compare(compare::CompareArgs),
+    /// The decay rate of each scene refitted on other windows (from partial.postcard).
+    Refit(refit::RefitArgs),
     /// A worker process of `usf run` (started by the coordinator).
     #[command(hide = true)]
     Worker(run::WorkerArgs),
@@ -85,6 +88,7 @@ where
         Command::Merge(args) => merge::run(&args, &mut out)?,
         Command::Plot(args) => plot::run(&args, &mut out)?,
         Command::Compare(args) => compare::run(&args, &mut out)?,
+        Command::Refit(args) => refit::run(&args, &mut out)?,
         Command::Worker(args) => run::worker(&args)?,
     }
     Ok(ExitCode::SUCCESS)

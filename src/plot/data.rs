@@ -45,6 +45,32 @@ pub struct SceneSummary {
     pub excess_kurtosis: Option<Est>,
     #[serde(default)]
     pub flags: Vec<String>,
+    /// The lowest Fourier modes over their homogeneous values (MD, format 4 on).
+    #[serde(default)]
+    pub structure: Option<StructureSummary>,
+    #[serde(default)]
+    pub tc_guard: Option<TcGuardSummary>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct StructureSummary {
+    pub max_ratio: Est,
+    pub max_mode: String,
+    pub threshold: f64,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize)]
+pub struct TcGuardSummary {
+    #[serde(default)]
+    pub t_c: f64,
+    pub per_collision: f64,
+}
+
+impl SceneSummary {
+    /// Whether the scene ran with the TC guard on.
+    pub fn guarded(&self) -> bool {
+        self.tc_guard.is_some_and(|g| g.t_c > 0.0)
+    }
 }
 
 #[derive(Deserialize)]

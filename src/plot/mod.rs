@@ -143,7 +143,8 @@ pub struct Series<'a> {
     pub scenes: Vec<&'a ScenePlot>,
 }
 
-/// Groups every folder's scenes into series.
+/// Groups every folder's scenes into series: by model, dimension, shear and TC guard, and
+/// by N where one folder holds the same α at several N (a box-size study).
 pub fn series(sets: &[ResultsSet]) -> Vec<Series<'_>> {
     let dims: std::collections::BTreeSet<u32> = sets
         .iter()
@@ -151,37 +152,53 @@ pub fn series(sets: &[ResultsSet]) -> Vec<Series<'_>> {
         .collect();
     let mut out: Vec<Series> = Vec::new();
     for set in sets {
-        let key = |p: &ScenePlot| (p.summary.model.clone(), p.summary.dim, p.is_hcs());
-        let mut keys: Vec<(String, u32, bool)> = Vec::new();
+        let by_n = set.scenes.iter().any(|p| {
+            set.scenes.iter().any(|q| {
+                q.summary.particles != p.summary.particles
+                    && q.summary.alpha == p.summary.alpha
+                    && q.summary.model == p.summary.model
+                    && q.summary.dim == p.summary.dim
+            })
+        });
+        let key = |p: &ScenePlot| SeriesKey {
+            model: p.summary.model.clone(),
+            dim: p.summary.dim,
+            hcs: p.is_hcs(),
+            guarded: p.summary.guarded(),
+            particles: by_n.then_some(p.summary.particles),
+        };
+        let mut keys: Vec<SeriesKey> = Vec::new();
         for p in &set.scenes {
             if !keys.contains(&key(p)) {
                 keys.push(key(p));
             }
         }
-        for (model, dim, hcs) in keys {
-            let mut scenes: Vec<&ScenePlot> = set
-                .scenes
-                .iter()
-                .filter(|p| key(p) == (model.clone(), dim, hcs))
-                .collect();
+        for k in keys {
+            let mut scenes: Vec<&ScenePlot> = set.scenes.iter().filter(|p| key(p) == k).collect();
             scenes.sort_by(|a, b| a.summary.alpha.total_cmp(&b.summary.alpha));
-            let mut label = model.clone();
+            let mut label = k.model.clone();
             if sets.len() > 1 {
                 label = format!("{label} ({})", set.name);
             }
             if dims.len() > 1 {
-                label = format!("{label}, d = {dim}");
+                label = format!("{label}, d = {}", k.dim);
             }
-            if hcs {
+            if let Some(n) = k.particles {
+                label = format!("{label}, N = {n}");
+            }
+            if k.guarded {
+                label = format!("{label}, TC guard");
+            }
+            if k.hcs {
                 label = format!("{label}, HCS");
             }
             let color = PALETTE[out.len() % PALETTE.len()];
             out.push(Series {
                 set,
-                marker: Marker::of_model(&model),
-                model,
-                dim,
-                hcs,
+                marker: Marker::of_model(&k.model),
+                model: k.model,
+                dim: k.dim,
+                hcs: k.hcs,
                 label,
                 color,
                 scenes,
@@ -189,6 +206,15 @@ pub fn series(sets: &[ResultsSet]) -> Vec<Series<'_>> {
         }
     }
     out
+}
+
+#[derive(Clone, PartialEq)]
+struct SeriesKey {
+    model: String,
+    dim: u32,
+    hcs: bool,
+    guarded: bool,
+    particles: Option<u64>,
 }
 
 /// Draws every figure of `dirs` into `out`; returns the files written.
@@ -209,6 +235,26 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
     // The fluctuating-moment theory is of the sheared gas: no figure for the cooling state.
     if all.iter().any(|s| !s.hcs) {
         files.extend(render(&figures::TheoryRatio { series: &all }, out)?);
+    }
+    // The Fourier modes exist for MD scenes (format 4 on): against α, and against N where
+    // a folder holds the same α at several N.
+    let modes = |p: &&ScenePlot| p.summary.structure.is_some();
+    if all.iter().any(|s| s.scenes.iter().any(modes)) {
+        let by_n = sets.iter().any(|set| {
+            set.scenes.iter().filter(modes).any(|p| {
+                set.scenes.iter().filter(modes).any(|q| {
+                    q.summary.particles != p.summary.particles && q.summary.alpha == p.summary.alpha
+                })
+            })
+        });
+        files.extend(render(
+            &figures::Structure {
+                sets: &sets,
+                series: &all,
+                by_n,
+            },
+            out,
+        )?);
     }
     Ok(files)
 }
