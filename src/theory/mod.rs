@@ -15,6 +15,7 @@
 
 pub mod fluctuations;
 pub mod relaxation;
+pub mod stability;
 
 use serde::Serialize;
 use std::f64::consts::PI;
@@ -49,7 +50,7 @@ impl Dim {
     }
 
     /// Γ(d/2).
-    fn gamma_half(self) -> f64 {
+    pub(crate) fn gamma_half(self) -> f64 {
         match self {
             Dim::Two => 1.0,
             Dim::Three => PI.sqrt() / 2.0,
@@ -57,7 +58,7 @@ impl Dim {
     }
 
     /// π^{(d−1)/2}, the solid-angle factor of the collision integrals.
-    fn pi_power(self) -> f64 {
+    pub(crate) fn pi_power(self) -> f64 {
         PI.powf((self.f() - 1.0) / 2.0)
     }
 }

@@ -1,0 +1,151 @@
+//! Linear stability of the homogeneous states against the box's longest waves, from the
+//! Navier–Stokes hydrodynamics of the dilute gas (first Sonine approximation): the box side
+//! beyond which the longest wave of the box grows instead of decaying. What the detectors
+//! of an inhomogeneous flow (`results`, the Fourier modes) are set beside.
+//!
+//! Units: σ = m = 1 at the steady (USF) or current (HCS) temperature T = 1; every length
+//! here scales as 1/(n σ^{d−1}), the mean free path.
+
+use super::{Dim, a2, cooling_rate_star, viscosity_star};
+use faer::Mat;
+use std::f64::consts::PI;
+
+/// The elastic viscosity η0 = C_d √(mT)/σ^{d−1}: C_d = (d+2)Γ(d/2)/(8π^{(d−1)/2}).
+fn eta0(d: Dim) -> f64 {
+    (d.f() + 2.0) * d.gamma_half() / (8.0 * d.pi_power())
+}
+
+/// Reduced thermal conductivity κ* = κ/κ0 and diffusive heat conductivity μ* = nμ/(Tκ0)
+/// of the dilute granular gas (Brey, Dufty, Kim & Santos 1998; Garzó & Dufty 1999), with
+/// κ0 = d(d+2)/(2(d−1)) η0/m.
+fn heat_conductivities(alpha: f64, d: Dim) -> (f64, f64) {
+    let (df, c, zeta) = (d.f(), a2(alpha, d), cooling_rate_star(alpha, d));
+    let nu_k = (1.0 + alpha) / df
+        * ((df - 1.0) / 2.0
+            + 3.0 * (df + 8.0) * (1.0 - alpha) / 16.0
+            + (4.0 + 5.0 * df - 3.0 * (4.0 - df) * alpha) * c / 512.0);
+    let kappa = (df - 1.0) / df * (1.0 + 2.0 * c) / (nu_k - 2.0 * zeta);
+    let mu = if zeta > 0.0 {
+        2.0 * zeta * (kappa + (df - 1.0) * c / (2.0 * df * zeta)) / (2.0 * nu_k - 3.0 * zeta)
+    } else {
+        0.0
+    };
+    (kappa, mu)
+}
+
+/// The side of a box beyond which the homogeneous cooling state's transverse (shear) mode
+/// of the longest wavelength grows: in the gas' own time, its velocity decays as ηk²/ρ
+/// while the thermal speed falls as ζ/2, so waves with k² < ρζ/(2η) grow relative to the
+/// thermal motion: L_c = 2π C_d/(nσ^{d−1}) √(2η*/ζ*). `None` at α = 1 (no instability).
+pub fn hcs_critical_side(alpha: f64, d: Dim, density: f64) -> Option<f64> {
+    let zeta = cooling_rate_star(alpha, d);
+    (zeta > 0.0)
+        .then(|| 2.0 * PI * eta0(d) / density * (2.0 * viscosity_star(alpha, d) / zeta).sqrt())
+}
+
+/// Growth rate (largest real part of the eigenvalues, in units of √T/σ) of the linear
+/// Navier–Stokes waves of the uniform shear flow with wave vector k ŷ along the gradient
+/// (layers), around the Navier–Stokes steady state (viscous heating η a² = cooling
+/// (d/2) n T ζ). The fields δn, δu_x, δu_y, δT ∝ e^{iky + λt}; the velocities are written
+/// as i·(real) so that the matrix is real.
+///
+/// What it shows (tests below): no layer grows, but the slowest one decays only as k⁴. A
+/// denser layer cools more (ζ ∝ n) under a viscous heating that does not depend on n, which
+/// alone would make it draw in more gas (λ ≈ k√T, the clustering of the cooling state);
+/// but as it is compressed, the momentum it carries across the gradient (−a δu_y) shears
+/// it faster by exactly a δn/n, and the extra viscous heating 2a²η δn/n cancels the extra
+/// cooling. Left marginal at order k², such a wave is only weakly damped, and its
+/// fluctuations grow with the box: at fixed noise per mode ∝ k², the intensity of the
+/// longest one goes as 1/k², as L² (∝ N in d = 2).
+///
+/// Below α ≈ 0.35 in d = 2 the heat flux driven by density gradients (μ*, as large as κ*
+/// there) makes these equations unstable at every wavelength, down to a fraction of a mean
+/// free path where Navier–Stokes does not apply: an artifact of the hydrodynamics at that
+/// inelasticity, not a prediction (without μ they stay marginal).
+pub fn usf_growth_rate(alpha: f64, d: Dim, density: f64, k: f64) -> f64 {
+    let (df, n, t) = (d.f(), density, 1.0f64);
+    let eta = viscosity_star(alpha, d) * eta0(d) * t.sqrt();
+    let kappa0 = df * (df + 2.0) / (2.0 * (df - 1.0)) * eta0(d) * t.sqrt();
+    let (ks, ms) = heat_conductivities(alpha, d);
+    let (kappa, mu) = (ks * kappa0, ms * t * kappa0 / n);
+    let zeta = cooling_rate_star(alpha, d) * n * t / (eta0(d) * t.sqrt());
+    let a = (df / 2.0 * n * t * zeta / eta).sqrt();
+    let heat = eta * a * a;
+    let e = 2.0 / (df * n);
+    // Rows: λ δn, λ X, λ Y, λ δT with δu_x = iX, δu_y = iY.
+    let m = [
+        [0.0, 0.0, k * n, 0.0],
+        [0.0, -eta * k * k / n, -a, k * a * eta / (2.0 * n * t)],
+        [
+            -k * t / n,
+            0.0,
+            -2.0 * eta * (1.0 - 1.0 / df) * k * k / n,
+            -k,
+        ],
+        [
+            e * (-2.0 * heat / n - mu * k * k),
+            e * (-2.0 * eta * a * k),
+            e * (k * n * t),
+            e * (-heat / t - kappa * k * k),
+        ],
+    ];
+    let mat = Mat::from_fn(4, 4, |i, j| m[i][j]);
+    match mat.eigenvalues() {
+        Ok(ev) => ev.iter().map(|z| z.re).fold(f64::NEG_INFINITY, f64::max),
+        Err(_) => f64::NAN,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The HCS critical sides at the paper's n = 0.02 in d = 2 (the values the stability
+    /// issue quotes: about 410σ at α = 0.9, 260σ at α = 0.7), growing as α → 1.
+    #[test]
+    fn hcs_critical_sides_of_the_paper_density() {
+        let l9 = hcs_critical_side(0.9, Dim::Two, 0.02).unwrap();
+        let l7 = hcs_critical_side(0.7, Dim::Two, 0.02).unwrap();
+        println!("HCS, d = 2, n = 0.02: L_c = {l9:.1}σ (α = 0.9), {l7:.1}σ (α = 0.7)");
+        assert!((l9 - 410.0).abs() < 10.0 && (l7 - 260.0).abs() < 5.0);
+        assert!(hcs_critical_side(0.99, Dim::Two, 0.02).unwrap() > 3.0 * l9);
+        assert!(hcs_critical_side(1.0, Dim::Two, 0.02).is_none());
+        // Lengths scale with the mean free path, 1/n.
+        let half = hcs_critical_side(0.9, Dim::Two, 0.01).unwrap();
+        assert!((half / l9 - 2.0).abs() < 1e-12);
+    }
+
+    /// The sheared gas's layers at the Navier–Stokes level: short waves decay at the rate
+    /// of viscosity and conduction, none grows at any α from 0.4 to 0.99, and the slowest
+    /// decays as k⁴ at long wavelengths (halving k divides its rate by 16).
+    #[test]
+    fn the_uniform_shear_flows_layers_are_marginal_not_unstable() {
+        for d in [Dim::Two, Dim::Three] {
+            for alpha in [0.4, 0.5, 0.7, 0.9, 0.99] {
+                let mfp = 1.0 / 0.02;
+                let worst = (0..200)
+                    .map(|j| 2.0 * PI / (mfp * 10f64.powf(-1.0 + 4.0 * j as f64 / 200.0)))
+                    .map(|k| usf_growth_rate(alpha, d, 0.02, k))
+                    .fold(f64::NEG_INFINITY, f64::max);
+                assert!(
+                    worst < 1e-11,
+                    "d = {} α = {alpha}: a layer grows at {worst:e}",
+                    d.get()
+                );
+            }
+            let k = 2.0 * PI / 1e4;
+            let (r1, r2) = (
+                usf_growth_rate(0.9, d, 0.02, k),
+                usf_growth_rate(0.9, d, 0.02, k / 2.0),
+            );
+            let short = usf_growth_rate(0.9, d, 0.02, 2.0 * PI / 5.0);
+            println!(
+                "USF, d = {}, α = 0.9, n = 0.02: slowest layer rate {r1:.3e} at L = 10⁴σ, {r2:.3e} at 2·10⁴σ (ratio {:.2}); {short:.3e} at L = 5σ",
+                d.get(),
+                r1 / r2
+            );
+            assert!(r1 < 0.0 && (r1 / r2 / 16.0 - 1.0).abs() < 0.05);
+            assert!(short < 100.0 * r1);
+        }
+    }
+}
