@@ -282,7 +282,20 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
         bail!("warmup must be a finite number ≥ 0 collisions per particle, got {warmup}");
     }
     let sample_every = positive("sample_every", spec.sample_every.unwrap_or(tau / 20.0))?;
-    let max_lag = positive("max_lag", spec.max_lag.unwrap_or(6.0 * tau))?;
+    // Six correlation times, and at least 10% beyond the end of the fit window the theory's
+    // rates place: at small α the fast mode is close to the slow one and the window starts
+    // late (d = 3, α = 0.3: it ends at 1.8/ζ̄0).
+    let expected = crate::stats::ExpectedRates {
+        slow: crate::scene::expected_slow_rate(model, shear_rate, &prediction),
+        fast: Some(-prediction.lambda4_bar),
+    };
+    let window_end = if expected.slow > 0.0 {
+        crate::stats::WindowRule::default().place(expected)[1]
+    } else {
+        0.0
+    };
+    let max_lag_default = (6.0 * tau).max(1.1 * window_end);
+    let max_lag = positive("max_lag", spec.max_lag.unwrap_or(max_lag_default))?;
     let measure = positive("measure", spec.measure.unwrap_or(400.0 * tau * nu).max(0.0))?;
     let measure_s = measure / nu;
     if measure_s < 2.0 * max_lag {

@@ -364,6 +364,21 @@ pub struct WindowRule {
     pub recentre: f64,
 }
 
+impl WindowRule {
+    /// The nominal window [s_start, s_end] for the `expected` rates (before the noise floor
+    /// may end it early).
+    pub fn place(&self, expected: ExpectedRates) -> [f64; 2] {
+        let scale = expected.slow;
+        let start = match expected.fast {
+            Some(fast) if fast > scale => {
+                (self.start / scale).max(self.fast_clear / (fast - scale))
+            }
+            _ => self.start / scale,
+        };
+        [start, start + self.span / scale]
+    }
+}
+
 impl Default for WindowRule {
     fn default() -> Self {
         WindowRule {
@@ -479,11 +494,7 @@ fn fit_window(
     let dt = ens.interval;
     let last = c.len() - 1;
     let scale = expected.slow;
-    let s_start = match expected.fast {
-        Some(fast) if fast > scale => (rule.start / scale).max(rule.fast_clear / (fast - scale)),
-        _ => rule.start / scale,
-    };
-    let s_end = s_start + rule.span / scale;
+    let [s_start, s_end] = rule.place(expected);
     let start = (s_start / dt).ceil() as usize;
     let nominal_end = ((s_end / dt).floor() as usize).min(last);
     if start + 2 > nominal_end {

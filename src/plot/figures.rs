@@ -295,6 +295,9 @@ fn extent(data: &SeriesPoints, lines: &[Line]) -> (f64, f64) {
         })
 }
 
+/// Legend entries beyond which an α chart's legend goes below it.
+const STRIP_LEGEND: usize = 9;
+
 /// A quantity against α: theory lines under each series' points with error bars (figures 1
 /// and 3).
 struct AlphaFrame {
@@ -304,7 +307,8 @@ struct AlphaFrame {
     y: std::ops::Range<f64>,
     /// Where error bars are cut (0 for a rate).
     floor: f64,
-    legend: SeriesLabelPosition,
+    /// Where the legend goes; `None`: the corner with the fewest points.
+    legend: Option<SeriesLabelPosition>,
 }
 
 impl AlphaFrame {
@@ -315,7 +319,32 @@ impl AlphaFrame {
         data: &SeriesPoints,
     ) -> Result<()> {
         let range = self.alpha;
-        let mut chart = ChartBuilder::on(root)
+        // More entries than fit beside the data (an overlay of both dimensions): the legend
+        // goes below the chart, in a strip of its own.
+        let strip_entries: Vec<(String, Swatch)> = if lines.len() + data.len() > STRIP_LEGEND {
+            let rgb = |c: RGBAColor| RGBColor(c.0, c.1, c.2);
+            lines
+                .iter()
+                .map(|l| (l.3.clone(), Swatch::Line(rgb(l.1.color), l.2.unwrap_or(0))))
+                .chain(
+                    data.iter()
+                        .map(|(s, _)| (s.label.clone(), Swatch::Marker(s.marker, s.color))),
+                )
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let (area, strip) = if strip_entries.is_empty() {
+            (root.clone(), None)
+        } else {
+            let rows = legend_layout(root, &strip_entries)?
+                .last()
+                .map_or(1, |p| p.1 + 1);
+            let h = root.dim_in_pixel().1;
+            let (a, b) = root.split_vertically(h - 18 - LEGEND_ROW * rows as u32);
+            (a, Some(b))
+        };
+        let mut chart = ChartBuilder::on(&area)
             .caption(self.caption, (FONT, CAPTION))
             .margin(15)
             .x_label_area_size(50)
@@ -334,6 +363,7 @@ impl AlphaFrame {
             .y_label_formatter(&tick)
             .draw()
             .drawn()?;
+        let lines_count = lines.len();
         for (pts, style, dash, label) in lines {
             theory_line(&mut chart, pts, style, dash, label)?;
         }
@@ -348,8 +378,55 @@ impl AlphaFrame {
                 draw_points(&mut chart, s, &pts, self.floor, true)?;
             }
         }
-        finish_legend(&mut chart, self.legend.clone())
+        // Legend rows of about 21 pixels in a plot area of about 580.
+        let entries = (lines_count + data.len()) as f64 * 21.0 / 580.0;
+        if let Some(strip) = strip {
+            return legend_strip(&strip, &strip_entries);
+        }
+        let legend = self
+            .legend
+            .clone()
+            .unwrap_or_else(|| emptiest_corner(range, &self.y, data, entries));
+        finish_legend(&mut chart, legend)
     }
+}
+
+/// The corner of an α chart whose box (45% of the width, `height` of the height: the
+/// legend's) holds the fewest points, upper right first on a tie: where a legend hides the
+/// least data.
+fn emptiest_corner(
+    alpha: (f64, f64),
+    y: &std::ops::Range<f64>,
+    data: &SeriesPoints,
+    height: f64,
+) -> SeriesLabelPosition {
+    let height = height.clamp(0.2, 0.95);
+    let (w, h) = (alpha.1 - alpha.0, y.end - y.start);
+    let count = |right: bool, upper: bool| {
+        data.iter()
+            .flat_map(|(_, p)| p.iter())
+            .filter(|q| {
+                let fx = (q.0 - alpha.0) / w;
+                let fy = (q.1 - y.start) / h;
+                (if right { fx > 0.55 } else { fx < 0.45 })
+                    && (if upper {
+                        fy > 1.0 - height
+                    } else {
+                        fy < height
+                    })
+            })
+            .count()
+    };
+    [
+        (SeriesLabelPosition::UpperRight, count(true, true)),
+        (SeriesLabelPosition::UpperLeft, count(false, true)),
+        (SeriesLabelPosition::LowerLeft, count(false, false)),
+        (SeriesLabelPosition::LowerRight, count(true, false)),
+    ]
+    .into_iter()
+    .min_by_key(|c| c.1)
+    .map(|c| c.0)
+    .expect("four corners")
 }
 
 /// Paper Fig. 1: N⟨ε²⟩ against α with the theory's lines.
@@ -435,7 +512,7 @@ impl Figure for NEps2<'_> {
             alpha: range,
             y: (y0 - pad).min(1.0)..y1 + pad,
             floor: f64::NEG_INFINITY,
-            legend: SeriesLabelPosition::UpperRight,
+            legend: None,
         };
         frame.draw(root, lines, &data)
     }
@@ -528,7 +605,7 @@ impl Figure for TheoryRatio<'_> {
             alpha: range,
             y: y0 - (2.5 + 4.0 * (dims.len() - 1) as f64) * pad..y1 + pad,
             floor: f64::NEG_INFINITY,
-            legend: SeriesLabelPosition::LowerRight,
+            legend: Some(SeriesLabelPosition::LowerRight),
         };
         frame.draw(root, lines, &data)
     }
@@ -586,7 +663,7 @@ impl Figure for DecayRate<'_> {
             alpha: range,
             y: 0.0..y1 * 1.08,
             floor: 0.0,
-            legend: SeriesLabelPosition::UpperRight,
+            legend: None,
         };
         frame.draw(root, lines, &data)
     }
