@@ -67,7 +67,7 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
         }
     }
     if args.tsv {
-        let mut head = vec!["results", "model", "d", "alpha", "N_eps2", "error"]
+        let mut head = vec!["results", "model", "d", "N", "tc_guard", "alpha", "N_eps2", "error"]
             .into_iter()
             .map(String::from)
             .collect::<Vec<_>>();
@@ -89,6 +89,8 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
                 r.set.clone(),
                 r.scene.model.clone(),
                 r.scene.dim.to_string(),
+                r.scene.particles.to_string(),
+                r.scene.guarded().to_string(),
                 r.scene.alpha.to_string(),
                 e.value.to_string(),
                 e.error.to_string(),
@@ -118,8 +120,8 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
     )?;
     write!(
         out,
-        "{:<12} {:<8} {:>1} {:>5} {:>16}",
-        "results", "model", "d", "α", "N⟨ε²⟩"
+        "{:<12} {:<8} {:>1} {:>6} {:>5} {:>16}",
+        "results", "model", "d", "N", "α", "N⟨ε²⟩"
     )?;
     for (_, name, _) in LINES {
         write!(out, " {name:>20}")?;
@@ -129,10 +131,15 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
         let e = r.scene.n_eps2.expect("kept with an estimate");
         write!(
             out,
-            "{:<12} {:<8} {:>1} {:>5} {:>16}",
+            "{:<12} {:<8} {:>1} {:>6} {:>5} {:>16}",
             r.set,
-            r.scene.model,
+            if r.scene.guarded() {
+                format!("{}+TC", r.scene.model)
+            } else {
+                r.scene.model.clone()
+            },
             r.scene.dim,
+            r.scene.particles,
             r.scene.alpha,
             format!("{:.4} ± {:.4}", e.value, e.error)
         )?;

@@ -325,6 +325,7 @@ impl AlphaFrame {
             let rgb = |c: RGBAColor| RGBColor(c.0, c.1, c.2);
             lines
                 .iter()
+                .filter(|l| !l.3.is_empty())
                 .map(|l| (l.3.clone(), Swatch::Line(rgb(l.1.color), l.2.unwrap_or(0))))
                 .chain(
                     data.iter()
