@@ -260,3 +260,31 @@ fn refit_reproduces_the_summary_and_moves_the_window() {
         "{err}"
     );
 }
+
+/// Disks at α = 0.7 in a box of 632σ (N = 8000 at n = 0.02), 2.4 times the cooling state's
+/// critical side and 4 times the paper's box area: the shear band along the gradient is
+/// many times its homogeneous value and the scene is flagged; the paper's box at α = 0.9
+/// (`the_paper_scene_at_alpha_0_9_raises_no_flag`) is not.
+#[test]
+fn a_box_far_beyond_the_critical_size_is_flagged_inhomogeneous() {
+    let scenes = run_flags(
+        "big-box",
+        "big",
+        "name = \"big\"\nseed = 5\n[[scene]]\nmodel = \"md\"\nparticles = 8000\n\
+         density = 0.02\nshear_rate = 6.32e-3\nalpha = 0.7\ntrajectories = 4\nmeasure = 200\n",
+        0,
+    );
+    let s = &scenes[0];
+    let ratio = s["structure"]["max_ratio"]["value"].as_f64().unwrap();
+    println!(
+        "N = 8000, α = 0.7: largest mode {} ({}), flags {}",
+        s["structure"]["max_ratio"], s["structure"]["max_mode"], s["flags"]
+    );
+    assert!(ratio > 10.0, "largest mode ratio {ratio}");
+    assert_eq!(s["structure"]["max_mode"], "velocity along y");
+    assert!(
+        s["flags"]
+            .to_string()
+            .contains("inhomogeneous: the velocity along y Fourier mode")
+    );
+}

@@ -67,10 +67,12 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
         }
     }
     if args.tsv {
-        let mut head = vec!["results", "model", "d", "N", "tc_guard", "alpha", "N_eps2", "error"]
-            .into_iter()
-            .map(String::from)
-            .collect::<Vec<_>>();
+        let mut head = vec![
+            "results", "model", "d", "N", "tc_guard", "alpha", "N_eps2", "error",
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>();
         for (stem, _, _) in LINES {
             head.extend([
                 format!("N_eps2_{stem}"),
