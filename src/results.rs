@@ -560,7 +560,7 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             rec.failed.len() + rec.done.len()
         ));
     }
-    let structure = structure(rec);
+    let structure = structure(rec, scene.dim.get());
     if let Some(s) = &structure
         && s.max.value > INHOMOGENEOUS
     {
@@ -819,9 +819,9 @@ const FIT_REJECTED_CURVATURE: f64 = 0.02;
 /// trajectories: the largest Fourier-mode ratio, collapsed trajectories, the share of
 /// collisions the TC guard made elastic, and the halves' difference in σ. Each item is
 /// marked with "!" where the summary would flag it.
-pub fn live_detectors(rec: &SceneRecord) -> Vec<String> {
+pub fn live_detectors(scene: &Scene, rec: &SceneRecord) -> Vec<String> {
     let mut out = Vec::new();
-    if let Some(s) = structure(rec) {
+    if let Some(s) = structure(rec, scene.dim.get()) {
         let mark = if s.max.value > INHOMOGENEOUS { "!" } else { "" };
         out.push(format!("{mark}modes {:.1}×", s.max.value));
     }
@@ -900,7 +900,7 @@ impl Structure {
 
 /// The Fourier modes over the finished trajectories that measured them; `None` for models
 /// without positions.
-fn structure(rec: &SceneRecord) -> Option<Structure> {
+fn structure(rec: &SceneRecord, dims: usize) -> Option<Structure> {
     let rows: Vec<&crate::trajectory::Structure> = rec
         .done
         .values()
@@ -909,11 +909,6 @@ fn structure(rec: &SceneRecord) -> Option<Structure> {
     if rows.is_empty() {
         return None;
     }
-    let dims = if rows.iter().any(|r| r.mean.density[2] != 0.0) {
-        3
-    } else {
-        2
-    };
     let m = rows.len() as f64;
     let of = |x: &dyn Fn(&crate::trajectory::Structure) -> f64| {
         let mean = rows.iter().map(|r| x(r)).sum::<f64>() / m;

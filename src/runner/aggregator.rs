@@ -397,7 +397,7 @@ impl Aggregator {
                     samples_total: s.samples_expected * planned,
                     collisions,
                     n_eps2,
-                    detectors: crate::results::live_detectors(&s.record),
+                    detectors: crate::results::live_detectors(&s.scene, &s.record),
                 }
             })
             .collect()
