@@ -54,9 +54,9 @@ pub struct Structure {
 }
 
 /// Binary collisions per particle (20 collisions per particle, each collision counting for
-/// both) between two looks at the Fourier modes: an O(N) sum of d sines per look costs
-/// about 1% of the collisions in between, and the modes that matter (clusters, bands)
-/// change over many collision times.
+/// both) between two looks at the Fourier modes: an O(N) sweep per look costs MD about 2%
+/// in d = 2 and under 1% in d = 3 (BENCHMARKS.md), and the modes that matter (clusters,
+/// bands) change over many collision times.
 const MODES_EVERY: f64 = 10.0;
 
 /// Runs trajectory `trajectory` of `scene`.
