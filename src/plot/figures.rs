@@ -19,10 +19,19 @@ const LABEL: i32 = 17;
 /// Ticks at 1, 2 and 5 per decade within [lo, hi] (plotters' own log ticks label only the
 /// decades when a panel spans a few of them, and nothing when it spans less than one).
 fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    // Over many decades 1-2-5 labels run into each other: fewer per decade.
+    let decades = (hi / lo).log10();
+    let per_decade: &[f64] = if decades > 3.5 {
+        &[1.0]
+    } else if decades > 2.2 {
+        &[1.0, 3.0]
+    } else {
+        &[1.0, 2.0, 5.0]
+    };
     let mut out = Vec::new();
     let mut decade = 10f64.powf(lo.log10().floor());
     while decade <= hi {
-        for m in [1.0, 2.0, 5.0] {
+        for &m in per_decade {
             let t = m * decade;
             if t >= lo && t <= hi {
                 out.push(t);
