@@ -285,10 +285,7 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
     // Six correlation times, and at least 10% beyond the end of the fit window the theory's
     // rates place: at small α the fast mode is close to the slow one and the window starts
     // late (d = 3, α = 0.3: it ends at 1.8/ζ̄0).
-    let expected = crate::stats::ExpectedRates {
-        slow: crate::scene::expected_slow_rate(model, shear_rate, &prediction),
-        fast: Some(-prediction.lambda4_bar),
-    };
+    let expected = crate::scene::expected_rates(model, shear_rate, &prediction);
     let window_end = if expected.slow > 0.0 {
         crate::stats::WindowRule::default().place(expected)[1]
     } else {

@@ -109,6 +109,14 @@ pub fn expected_slow_rate(model: ModelKind, shear_rate: f64, p: &Prediction) -> 
     }
 }
 
+/// The rates the theory expects for C*(s) of a scene (see [`Scene::expected_decay_rates`]).
+pub fn expected_rates(model: ModelKind, shear_rate: f64, p: &Prediction) -> ExpectedRates {
+    ExpectedRates {
+        slow: expected_slow_rate(model, shear_rate, p),
+        fast: Some(-p.lambda4_bar),
+    }
+}
+
 impl Scene {
     /// The most trajectories the scene may run.
     pub fn max_trajectories(&self) -> u64 {
@@ -169,11 +177,7 @@ impl Scene {
     /// The fast rate is the pressure tensor's relaxation |λ̄4| (Eq. 3.12), which rounds the
     /// top of C*.
     pub fn expected_decay_rates(&self) -> ExpectedRates {
-        let p = self.prediction();
-        ExpectedRates {
-            slow: expected_slow_rate(self.model, self.shear_rate, &p),
-            fast: Some(-p.lambda4_bar),
-        }
+        expected_rates(self.model, self.shear_rate, &self.prediction())
     }
 
     /// A short human label: "md d=2 N=2000 α=0.9".

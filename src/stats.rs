@@ -544,11 +544,7 @@ fn fit_window(
     });
     let qr = a.qr();
     let solve = |corr: &dyn Fn(usize) -> f64| -> Result<(f64, f64), StatsError> {
-        let b = Mat::from_fn(points, 1, |i, _| {
-            let v = corr(start + i);
-            weights[i] * if v > 0.0 { v.ln() } else { f64::NAN }
-        });
-        let x = qr.solve_lstsq(&b);
+        let x = qr.solve_lstsq(&weighted_log(corr, start, &weights));
         let (c0, gamma) = (x[(0, 0)], x[(1, 0)]);
         if !(gamma.is_finite() && c0.is_finite()) {
             return Err(StatsError::Fit(
@@ -595,6 +591,15 @@ fn fit_window(
     })
 }
 
+/// The right-hand side of the weighted log-linear fits: w_i ln C*(start + i), NaN where C*
+/// is not positive (the fit then fails, as it must).
+fn weighted_log(corr: &dyn Fn(usize) -> f64, start: usize, weights: &[f64]) -> Mat<f64> {
+    Mat::from_fn(weights.len(), 1, |i, _| {
+        let v = corr(start + i);
+        weights[i] * if v > 0.0 { v.ln() } else { f64::NAN }
+    })
+}
+
 /// κ/γ² of the weighted quadratic fit of ln C* over the window (see `DecayFit::curvature`),
 /// jackknifed over units; `None` with fewer than 4 points or a non-positive C* in a sample.
 fn curvature(
@@ -615,11 +620,7 @@ fn curvature(
     });
     let qr = a.qr();
     let kappa = |corr: &dyn Fn(usize) -> f64| -> Option<f64> {
-        let b = Mat::from_fn(points, 1, |i, _| {
-            let v = corr(start + i);
-            weights[i] * if v > 0.0 { v.ln() } else { f64::NAN }
-        });
-        let x = qr.solve_lstsq(&b);
+        let x = qr.solve_lstsq(&weighted_log(corr, start, weights));
         let k = x[(2, 0)] / (gamma * gamma);
         k.is_finite().then_some(k)
     };

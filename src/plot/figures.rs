@@ -101,6 +101,25 @@ macro_rules! legend_dashed {
     }};
 }
 
+/// The figures' mesh: axis descriptions, fonts, faint grid lines, compact tick labels.
+/// (A macro: the chart's coordinate types differ between figures.)
+macro_rules! styled_mesh {
+    ($chart:expr, $x_desc:expr, $y_desc:expr) => {
+        $chart
+            .configure_mesh()
+            .x_desc($x_desc)
+            .y_desc($y_desc)
+            .label_style((FONT, LABEL))
+            .axis_desc_style((FONT, DESC))
+            .light_line_style(BLACK.mix(0.03))
+            .bold_line_style(BLACK.mix(0.12))
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
+            .draw()
+            .drawn()?
+    };
+}
+
 /// Points with vertical error bars and the series' marker; labelled once.
 fn draw_points<'a, DB, CT>(
     chart: &mut ChartContext<'a, DB, CT>,
@@ -304,8 +323,11 @@ fn extent(data: &SeriesPoints, lines: &[Line]) -> (f64, f64) {
         })
 }
 
-/// Legend entries beyond which an α chart's legend goes below it.
-const STRIP_LEGEND: usize = 9;
+/// Whether an α chart with these many theory lines and series puts its legend in a strip
+/// below it (more than 9 entries) rather than inside.
+fn strip_legend(lines: usize, series: usize) -> bool {
+    lines + series > 9
+}
 
 /// A quantity against α: theory lines under each series' points with error bars (figures 1
 /// and 3).
@@ -330,7 +352,7 @@ impl AlphaFrame {
         let range = self.alpha;
         // More entries than fit beside the data (an overlay of both dimensions): the legend
         // goes below the chart, in a strip of its own.
-        let strip_entries: Vec<(String, Swatch)> = if lines.len() + data.len() > STRIP_LEGEND {
+        let strip_entries: Vec<(String, Swatch)> = if strip_legend(lines.len(), data.len()) {
             let rgb = |c: RGBAColor| RGBColor(c.0, c.1, c.2);
             lines
                 .iter()
@@ -361,18 +383,7 @@ impl AlphaFrame {
             .y_label_area_size(70)
             .build_cartesian_2d(range.0..range.1, self.y.clone())
             .drawn()?;
-        chart
-            .configure_mesh()
-            .x_desc("restitution coefficient α")
-            .y_desc(self.y_desc)
-            .label_style((FONT, LABEL))
-            .axis_desc_style((FONT, DESC))
-            .light_line_style(BLACK.mix(0.03))
-            .bold_line_style(BLACK.mix(0.12))
-            .x_label_formatter(&tick)
-            .y_label_formatter(&tick)
-            .draw()
-            .drawn()?;
+        styled_mesh!(chart, "restitution coefficient α", self.y_desc);
         let lines_count = lines.len();
         for (pts, style, dash, label) in lines {
             theory_line(&mut chart, pts, style, dash, label)?;
@@ -608,12 +619,18 @@ impl Figure for TheoryRatio<'_> {
         let (y0, y1) = extent(&data, &lines);
         // The data sit near 0 and the paper's lines fall towards small α: the legend goes
         // to the lower right, below where the lines rise towards α = 1.
+        // (Room below only for a legend inside the chart.)
         let pad = (y1 - y0) * 0.06;
+        let below = if strip_legend(lines.len(), data.len()) {
+            1.0
+        } else {
+            2.5 + 4.0 * (dims.len() - 1) as f64
+        };
         let frame = AlphaFrame {
             caption: "N⟨ε²⟩ against the fluctuating moment equations",
             y_desc: "N⟨ε²⟩ / fluctuating-moment value − 1  (%)",
             alpha: range,
-            y: y0 - (2.5 + 4.0 * (dims.len() - 1) as f64) * pad..y1 + pad,
+            y: y0 - below * pad..y1 + pad,
             floor: f64::NEG_INFINITY,
             legend: Some(SeriesLabelPosition::LowerRight),
         };
@@ -1137,15 +1154,23 @@ impl Figure for SpeedAccuracy<'_> {
         let mut entries: Vec<(String, Swatch)> = self
             .series
             .iter()
-            .filter(|s| s.scenes.iter().any(|p| p.convergence.len() >= 2))
+            .filter(|s| s.scenes.iter().any(|p| !p.convergence.is_empty()))
             .map(|s| (s.label.clone(), Swatch::Marker(s.marker, s.color)))
             .collect();
         entries.push(("1/√t through the full run".into(), Swatch::Line(grey, 0)));
-        entries.push(("|bias| (> 2σ)".into(), Swatch::Line(grey, 7)));
-        entries.push((
-            "2σ bound on an unresolved bias".into(),
-            Swatch::Line(grey, 3),
-        ));
+        // Bias lines exist only against a reference other than the scene itself.
+        let biased = self.series.iter().any(|s| {
+            s.scenes
+                .iter()
+                .any(|p| reference(self.series, p).is_some_and(|(r, _)| !std::ptr::eq(r, *p)))
+        });
+        if biased {
+            entries.push(("|bias| (> 2σ)".into(), Swatch::Line(grey, 7)));
+            entries.push((
+                "2σ bound on an unresolved bias".into(),
+                Swatch::Line(grey, 3),
+            ));
+        }
         let rows = legend_layout(&root, &entries)?
             .last()
             .map_or(1, |p| p.1 + 1);
@@ -1492,17 +1517,7 @@ impl Figure for Structure<'_> {
                     (y0..y1).log_scale().with_key_points(log_ticks(y0, y1)),
                 )
                 .drawn()?;
-            c.configure_mesh()
-                .x_desc("particles N (box side L ∝ N^(1/d) at fixed n)")
-                .y_desc(y_desc)
-                .label_style((FONT, LABEL))
-                .axis_desc_style((FONT, DESC))
-                .light_line_style(BLACK.mix(0.03))
-                .bold_line_style(BLACK.mix(0.12))
-                .x_label_formatter(&tick)
-                .y_label_formatter(&tick)
-                .draw()
-                .drawn()?;
+            styled_mesh!(c, "particles N (box side L ∝ N^(1/d) at fixed n)", y_desc);
             structure_lines(&mut c, (x0, x1), threshold)?;
             for (s, pts) in &data {
                 draw_points(&mut c, s, pts, y0, true)?;
@@ -1514,25 +1529,14 @@ impl Figure for Structure<'_> {
             }
             finish_legend(&mut c, SeriesLabelPosition::UpperLeft)
         } else {
-            let pad = ((hi - lo) * 0.05).max(0.01);
-            let (x0, x1) = ((lo - pad).max(0.0), (hi + pad).min(1.0));
+            let (x0, x1) = alpha_range([lo, hi].into_iter()).expect("finite extent");
             let mut c = chart
                 .build_cartesian_2d(
                     x0..x1,
                     (y0..y1).log_scale().with_key_points(log_ticks(y0, y1)),
                 )
                 .drawn()?;
-            c.configure_mesh()
-                .x_desc("restitution coefficient α")
-                .y_desc(y_desc)
-                .label_style((FONT, LABEL))
-                .axis_desc_style((FONT, DESC))
-                .light_line_style(BLACK.mix(0.03))
-                .bold_line_style(BLACK.mix(0.12))
-                .x_label_formatter(&tick)
-                .y_label_formatter(&tick)
-                .draw()
-                .drawn()?;
+            styled_mesh!(c, "restitution coefficient α", y_desc);
             structure_lines(&mut c, (x0, x1), threshold)?;
             let n = data.len() as f64;
             let step = 0.008 * (x1 - x0);
