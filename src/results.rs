@@ -1015,7 +1015,12 @@ fn decay_rate(e: &Ensemble, expected: ExpectedRates, flags: &mut Vec<String>) ->
             "more than one exponential in the window (a fast mode left at its start, or a tail that drifts from the slow one)"
         ));
     }
+    // JSON has no ∞: an open upper end is null.
+    let interval = f
+        .rate_interval()
+        .map(|[lo, hi]| json!([lo, hi.is_finite().then_some(hi)]));
     json!({"value": f.rate.value, "error": f.rate.error, "method": "log_linear",
+           "interval": interval, "correlation_time": f.time.map(est),
            "window": f.window, "points": f.points,
            "window_scale_rate": f.scale_rate, "recentred": f.recentred,
            "noise_limited": f.noise_limited,

@@ -23,6 +23,13 @@ use std::f64::consts::PI;
 /// With fewer trajectories than this, error bars come from batch means within them.
 pub const MIN_TRAJECTORIES_FOR_SPREAD: u64 = 8;
 
+/// Batch-means units a scene of few trajectories aims at. A jackknife error from m units
+/// makes z a Student t with m − 1 degrees of freedom: with 16 units (the first choice) its
+/// standard deviation is 1.07 and |z| > 4 comes once in 900 — on 400 seeds of 4 long
+/// Langevin trajectories, N⟨ε²⟩, γ and the skewness each showed one (4.4–4.7). 32 units
+/// (t₃₁: 1.03, once in 2800) keep blocks of 125 correlation times at 4 × 1000.
+pub const BATCH_UNITS: u64 = 32;
+
 /// Which model runs a scene.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -149,13 +156,14 @@ impl Scene {
 
     /// Units of statistics per trajectory: 1 when there are enough trajectories for their
     /// spread to give the error bars, otherwise batch means — blocks of at least 5 × the
-    /// longest lag (≈ 30 correlation times with the default lags), aiming at 16 units in all.
+    /// longest lag (≈ 30 correlation times with the default lags), aiming at
+    /// `BATCH_UNITS` units in all.
     pub fn batches(&self) -> (usize, u64) {
         let samples = self.plan().samples;
         if self.trajectories >= MIN_TRAJECTORIES_FOR_SPREAD {
             return (1, samples);
         }
-        let wanted = 16u64.div_ceil(self.trajectories);
+        let wanted = BATCH_UNITS.div_ceil(self.trajectories);
         let longest = samples / (5 * self.lags.max(1) as u64).max(1);
         let blocks = wanted.min(longest).max(1);
         (blocks as usize, samples / blocks)

@@ -397,6 +397,18 @@ pub struct DecayFit {
     /// γ with its jackknife error; the value is jackknife bias-corrected (the subtraction of
     /// the ensemble mean lowers the tail of C* by O(1/(γ M T)) with M units of length T).
     pub rate: Estimate,
+    /// The correlation time τ = 1/γ, jackknifed from the same leave-one-out fits; `None`
+    /// where a fit gave γ ≤ 0. Its symmetric error bar is the one that covers, so the
+    /// interval of γ is the image of τ ± σ_τ (see `rate_interval`): the jackknife error of γ
+    /// grows faster than γ itself (as γ^1.1–1.8 over 400 seeds of exact Langevin scenes: a
+    /// fit whose tail fluctuates low gets both a larger γ and larger relative errors of
+    /// ln C* there), so γ̂ ± σ_γ is too short on the low side and z = (γ̂ − γ)/σ_γ has a
+    /// negative mean of about the relative error (−0.26 at α = 0.6, −0.34 with 24
+    /// trajectories of 14 correlation times). On the scale of τ the error bar no longer
+    /// follows the fluctuation: z means −0.07 to −0.13 there, |z| ≤ 3.6 (`tests/coverage.rs`).
+    /// ln γ, the other candidate, halves the bias only (−0.16 to −0.22).
+    #[serde(default)]
+    pub time: Option<Estimate>,
     /// [s_start, s_end] of the window, in the unit of the sample interval.
     pub window: [f64; 2],
     pub points: usize,
@@ -422,6 +434,20 @@ pub struct DecayFit {
     /// The same window fitted by Gauss–Newton on C* itself (not its logarithm), with its
     /// jackknife error, bias-corrected likewise; `None` if it did not converge.
     pub nonlinear: Option<Estimate>,
+}
+
+impl DecayFit {
+    /// The 1σ interval of γ: the image [1/(τ + σ_τ), 1/(τ − σ_τ)] of the correlation time's
+    /// (see `time`), with an open upper end (∞) where τ − σ_τ ≤ 0; `None` without a τ.
+    pub fn rate_interval(&self) -> Option<[f64; 2]> {
+        let t = self.time?;
+        let hi = if t.value > t.error {
+            1.0 / (t.value - t.error)
+        } else {
+            f64::INFINITY
+        };
+        Some([1.0 / (t.value + t.error), hi])
+    }
 }
 
 /// The rates the theory expects for C*(s): the slow γ_p that is measured, and the fast κ_p
@@ -518,10 +544,19 @@ fn fit_window(
         )));
     }
     let smooth = |k: usize| top * (-scale * (k - start) as f64 * dt).exp();
+    // The logarithm needs C* > 0 in every leave-one-out sample too: with many short units
+    // one unit can hold C* up by more than its jackknife error, and a fit that reached that
+    // lag failed outright (1 seed in 400 of 200 trajectories of 12 correlation times).
+    let positive = |k: usize| {
+        ens.full_correlation[k] > 0.0 && ens.jackknife_correlation.iter().all(|jc| jc[k] > 0.0)
+    };
     let mut end = start;
     while end < nominal_end {
         let e = c[end + 1];
-        if e.value <= 0.0 || e.error > rule.max_relative_error * smooth(end + 1) {
+        if e.value <= 0.0
+            || e.error > rule.max_relative_error * smooth(end + 1)
+            || !positive(end + 1)
+        {
             break;
         }
         end += 1;
@@ -563,6 +598,10 @@ fn fit_window(
         loo.push(solve(&|k| jc[k])?.0);
     }
     let rate = jackknife_of(gamma, &loo);
+    let time = (gamma > 0.0 && loo.iter().all(|&g| g > 0.0)).then(|| {
+        let inverse: Vec<f64> = loo.iter().map(|g| 1.0 / g).collect();
+        jackknife_of(1.0 / gamma, &inverse)
+    });
     let curvature = curvature(ens, &s, &weights, start, gamma);
     let sigma: Vec<f64> = (start..=end).map(|k| c[k].error.max(1e-300)).collect();
     let nonlinear = (|| {
@@ -580,6 +619,7 @@ fn fit_window(
     })();
     Ok(DecayFit {
         rate,
+        time,
         window: [s[0], s[points - 1]],
         points,
         scale_rate: scale,
@@ -714,6 +754,52 @@ mod tests {
         assert!(e.n_eps2.sigmas_from(0.25) < 3.0);
         assert!(e.correlation[1].sigmas_from(0.0) < 3.0);
         assert!(e.excess_kurtosis.sigmas_from(-1.2) < 3.0);
+    }
+
+    #[test]
+    fn correlation_time_and_the_rate_interval() {
+        // AR(1) with C*(k) = φ^k, γ = −ln φ per sample: 12 short units, so that the
+        // relative error is large enough (≈ 10%) for the interval's asymmetry to show.
+        let (phi, units) = (0.8f64, 12);
+        let mut rng = seeded(5);
+        let normal = |rng: &mut crate::rng::TrajectoryRng| {
+            let (u, v): (f64, f64) = (rng.random(), rng.random());
+            (-2.0 * (1.0 - u).ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+        };
+        let all: Vec<SeriesStats> = (0..units)
+            .map(|_| {
+                let mut x = 0.0;
+                let mut s = SeriesStats::new(10.0, 30);
+                for _ in 0..600 {
+                    x = phi * x + (1.0 - phi * phi).sqrt() * normal(&mut rng);
+                    s.push(10.0 + 0.1 * x);
+                }
+                s.finish();
+                s
+            })
+            .collect();
+        let e = Ensemble::new(&all, 100, 1.0).unwrap();
+        let gamma = -phi.ln();
+        let expected = ExpectedRates {
+            slow: gamma,
+            fast: None,
+        };
+        let f = fit_decay(&e, WindowRule::default(), expected).unwrap();
+        let t = f.time.expect("every γ positive");
+        let [lo, hi] = f.rate_interval().unwrap();
+        let r = f.rate.error / f.rate.value;
+        println!(
+            "γ = {:?} (exact {gamma:.4}), τ = {t:?}, interval [{lo:.4}, {hi:.4}], relative error {r:.3}",
+            f.rate
+        );
+        // τ is jackknifed from the same fits as γ: 1/τ and γ differ only at second order
+        // in the relative error, and so do the two error bars.
+        assert!((t.value * f.rate.value - 1.0).abs() < 2.0 * r * r);
+        assert!((t.error / t.value / r - 1.0).abs() < 2.0 * r);
+        // The interval holds γ̂, reaches further up than down, and covers the exact rate.
+        assert!(lo < f.rate.value && f.rate.value < hi);
+        assert!(hi - f.rate.value > f.rate.value - lo);
+        assert!(lo - 3.0 * (f.rate.value - lo) < gamma && gamma < hi + 3.0 * (hi - f.rate.value));
     }
 
     #[test]

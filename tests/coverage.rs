@@ -3,6 +3,11 @@
 //! skewness must look like draws of a standard normal — at the run lengths the shipped
 //! configs use (a couple of dozen trajectories of 14 correlation times), not only at long ones.
 //!
+//! The decay rate's error bar is the interval the summary gives, the image of the
+//! correlation time's τ ± σ_τ (`DecayFit::time` says why), so its z is that of τ = 1/γ. The
+//! symmetric γ̂ ± σ_γ is printed beside it: its z mean runs to −0.34 where the relative error
+//! is 20% and more, because σ_γ grows with the fluctuation of γ̂.
+//!
 //! The criteria (the estimator issue's): z mean within ±0.2, standard deviation in [0.8, 1.2],
 //! no |z| > 4. With n seeds the mean is uncertain by 1/√n, so 50 seeds would test ±0.2 at
 //! only 1.4σ; `cargo test --release --test coverage` runs 400 seeds per case (±0.2 is 4σ,
@@ -77,6 +82,7 @@ impl Zs {
 /// and how many fits carried flags.
 fn coverage(case: Case, seeds: u32) -> [Zs; 3] {
     let mut zs: [Zs; 3] = Default::default();
+    let mut symmetric = Zs::default();
     let mut flagged = std::collections::BTreeMap::<String, usize>::new();
     let mut windows = Vec::new();
     for k in 0..seeds {
@@ -85,8 +91,9 @@ fn coverage(case: Case, seeds: u32) -> [Zs; 3] {
         let rec = run_in_process(&sc, 20261216, 0..sc.trajectories).unwrap();
         let r = scene_result(&sc, &rec).summary;
         zs[0].push(&r["N_eps2"], p.n_eps2_untruncated);
-        zs[1].push(&r["decay_rate"], p.zeta0_bar);
+        zs[1].push(&r["decay_rate"]["correlation_time"], 1.0 / p.zeta0_bar);
         zs[2].push(&r["skewness"], 0.0);
+        symmetric.push(&r["decay_rate"], p.zeta0_bar);
         if let Some(w) = r["decay_rate"]["window"].as_array() {
             windows.push(w[1].as_f64().unwrap() * p.zeta0_bar);
         }
@@ -100,13 +107,17 @@ fn coverage(case: Case, seeds: u32) -> [Zs; 3] {
         "α = {}, d = {}, {} trajectories × {} correlation times, {seeds} seeds; window ends at {mean_end:.2}/ζ̄0 on average; flags {flagged:?}",
         case.alpha, case.dim, case.trajectories, case.taus
     );
-    for (name, z) in ["N<eps^2>", "decay rate", "skewness"].iter().zip(&zs) {
+    for (name, z) in NAMES
+        .iter()
+        .chain(["γ ± σ_γ"].iter())
+        .zip(zs.iter().chain([&symmetric]))
+    {
         let (mean, sd, worst) = z.summary();
         let n = z.relative.len().max(1) as f64;
         let bias = z.relative.iter().map(|r| r.0).sum::<f64>() / n;
         let err = z.relative.iter().map(|r| r.1).sum::<f64>() / n;
         println!(
-            "  {name:>10}: z mean {mean:+.3} (± {:.3}), sd {sd:.3}, max |z| {worst:.2}, {} without an estimate; mean deviation {:+.2}% (± {:.2}%), mean error {:.2}%",
+            "  {name:>12}: z mean {mean:+.3} (± {:.3}), sd {sd:.3}, max |z| {worst:.2}, {} without an estimate; mean deviation {:+.2}% (± {:.2}%), mean error {:.2}%",
             sd / (z.values.len() as f64).sqrt(),
             z.missing,
             100.0 * bias,
@@ -120,7 +131,7 @@ fn coverage(case: Case, seeds: u32) -> [Zs; 3] {
 /// The criteria: mean within ±0.2, standard deviation in [0.8, 1.2], no |z| > 4,
 /// and an estimate for every seed — for the quantities named in `asserted`.
 fn check(case: Case, zs: &[Zs; 3], asserted: &[&str]) {
-    for (name, z) in ["N<eps^2>", "decay rate", "skewness"].iter().zip(zs) {
+    for (name, z) in NAMES.iter().zip(zs) {
         if !asserted.contains(name) {
             continue;
         }
@@ -135,16 +146,13 @@ fn check(case: Case, zs: &[Zs; 3], asserted: &[&str]) {
 /// With n seeds the z mean is uncertain by 1/√n: 400 test ±0.2 at 4σ.
 const SEEDS: u32 = 400;
 
-const ALL: [&str; 3] = ["N<eps^2>", "decay rate", "skewness"];
-/// Where the decay rate misses the criteria (printed, not asserted; see `CASES`).
-const NOT_GAMMA: [&str; 2] = ["N<eps^2>", "skewness"];
+/// What is asserted: N⟨ε²⟩, the decay rate's interval (τ = 1/γ) and the skewness.
+const NAMES: [&str; 3] = ["N<eps^2>", "decay rate", "skewness"];
 
-/// Long trajectories (100 correlation times) and short ones (14, the length
-/// `configs/quick.toml` used) in numbers that make a decay fit possible: every criterion
-/// holds (with 400 seeds the decay rate's z mean is −0.15 ± 0.05 for the short ones: a bias
-/// of −0.3 ± 0.3% and the correlation of the error bar with the value). α = 0.6, where the
-/// fast mode is close to the slow one and the window starts late (2.3/ζ̄0), misses for the
-/// decay rate: z mean −0.26 and one |z| of 5.3 in 400 seeds, at 14% relative error.
+/// Long trajectories (100 correlation times), many short ones (14, the length
+/// `configs/quick.toml` once used) and α = 0.6, where the fast mode is close to the slow one
+/// and the window starts late (2.3/ζ̄0): every criterion holds for every quantity. (The
+/// symmetric γ ± σ_γ missed at α = 0.6: z mean −0.26 and one |z| of 5.3 in 400 seeds.)
 const CASES: [(Case, &[&str]); 5] = [
     (
         Case {
@@ -153,7 +161,7 @@ const CASES: [(Case, &[&str]); 5] = [
             trajectories: 40,
             taus: 100.0,
         },
-        &ALL,
+        &NAMES,
     ),
     (
         Case {
@@ -162,7 +170,7 @@ const CASES: [(Case, &[&str]); 5] = [
             trajectories: 40,
             taus: 100.0,
         },
-        &ALL,
+        &NAMES,
     ),
     (
         Case {
@@ -171,7 +179,7 @@ const CASES: [(Case, &[&str]); 5] = [
             trajectories: 400,
             taus: 14.0,
         },
-        &NOT_GAMMA,
+        &NAMES,
     ),
     (
         Case {
@@ -180,7 +188,7 @@ const CASES: [(Case, &[&str]); 5] = [
             trajectories: 400,
             taus: 14.0,
         },
-        &NOT_GAMMA,
+        &NAMES,
     ),
     (
         Case {
@@ -189,7 +197,7 @@ const CASES: [(Case, &[&str]); 5] = [
             trajectories: 40,
             taus: 400.0,
         },
-        &NOT_GAMMA,
+        &NAMES,
     ),
 ];
 
@@ -234,7 +242,7 @@ fn error_bars_cover_over_many_seeds_and_run_lengths() {
     let mut failed = Vec::new();
     for case in cases {
         let zs = coverage(case, SEEDS);
-        for (name, z) in ["N<eps^2>", "decay rate", "skewness"].iter().zip(&zs) {
+        for (name, z) in NAMES.iter().zip(&zs) {
             let (mean, sd, worst) = z.summary();
             if z.missing > 0 || mean.abs() > 0.2 || !(0.8..=1.2).contains(&sd) || worst > 4.0 {
                 failed.push(format!("{case:?} {name}"));

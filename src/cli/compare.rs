@@ -107,7 +107,7 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
                     v.extend([g.value.to_string(), g.error.to_string()]);
                     for (_, f) in RATES {
                         let t = f(&r.theory);
-                        v.extend([t.to_string(), format!("{:.3}", (t - g.value) / g.error)]);
+                        v.extend([t.to_string(), format!("{:.3}", g.sigmas_to(t))]);
                     }
                 }
                 None => v.extend(std::iter::repeat_n(String::new(), 2 + 2 * RATES.len())),
@@ -159,7 +159,7 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
                     format!(
                         "{:+.1}% {:+.1}σ",
                         100.0 * (t / g.value - 1.0),
-                        (t - g.value) / g.error
+                        g.sigmas_to(t)
                     )
                 )?;
             }

@@ -25,6 +25,32 @@ pub struct DecayFit {
     pub value: f64,
     pub error: f64,
     pub window: [f64; 2],
+    /// The 1σ interval (the correlation time's image; null upper end: open). Absent in
+    /// summaries written before it existed.
+    #[serde(default)]
+    pub interval: Option<[Option<f64>; 2]>,
+}
+
+impl DecayFit {
+    /// The error bar's ends: the interval where there is one, else value ± error. An open
+    /// upper end is drawn at twice the value.
+    pub fn bar(&self) -> [f64; 2] {
+        match self.interval {
+            Some([Some(lo), hi]) => [lo, hi.unwrap_or(2.0 * self.value)],
+            _ => [self.value - self.error, self.value + self.error],
+        }
+    }
+
+    /// How many error bars `other` lies from the value, signed, measured with the interval's
+    /// half on `other`'s side (∞ past an open upper end).
+    pub fn sigmas_to(&self, other: f64) -> f64 {
+        match self.interval {
+            Some([Some(lo), _]) if other < self.value => (other - self.value) / (self.value - lo),
+            Some([Some(_), Some(hi)]) => (other - self.value) / (hi - self.value),
+            Some([Some(_), None]) => 0.0,
+            _ => (other - self.value) / self.error,
+        }
+    }
 }
 
 /// One scene's entry of summary.json, the fields the figures use.
@@ -256,5 +282,33 @@ impl ResultsSet {
             scenes,
             convergence_note,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_decay_rate_bar_is_its_interval() {
+        let fit = |interval| DecayFit {
+            value: 0.5,
+            error: 0.05,
+            window: [1.0, 3.0],
+            interval,
+        };
+        // τ = 2 ± 0.2: γ in [1/2.2, 1/1.8], further up than down.
+        let f = fit(Some([Some(1.0 / 2.2), Some(1.0 / 1.8)]));
+        assert_eq!(f.bar(), [1.0 / 2.2, 1.0 / 1.8]);
+        assert!((f.sigmas_to(1.0 / 1.8) - 1.0).abs() < 1e-12);
+        assert!((f.sigmas_to(1.0 / 2.2) + 1.0).abs() < 1e-12);
+        // A summary from before the interval: the symmetric error.
+        let old = fit(None);
+        assert_eq!(old.bar(), [0.45, 0.55]);
+        assert!((old.sigmas_to(0.6) - 2.0).abs() < 1e-12);
+        // An open upper end: nothing above is excluded.
+        let open = fit(Some([Some(0.3), None]));
+        assert_eq!(open.sigmas_to(10.0), 0.0);
+        assert_eq!(open.bar(), [0.3, 1.0]);
     }
 }

@@ -120,11 +120,39 @@ macro_rules! styled_mesh {
     };
 }
 
+/// A plotted value at x with its 1σ bar [lo, hi] (asymmetric where the estimate's interval
+/// is: the decay rate's).
+#[derive(Clone, Copy, Debug)]
+struct Pt {
+    x: f64,
+    y: f64,
+    lo: f64,
+    hi: f64,
+}
+
+impl Pt {
+    fn symmetric(x: f64, y: f64, e: f64) -> Pt {
+        Pt {
+            x,
+            y,
+            lo: y - e,
+            hi: y + e,
+        }
+    }
+
+    fn shifted(self, dx: f64) -> Pt {
+        Pt {
+            x: self.x + dx,
+            ..self
+        }
+    }
+}
+
 /// Points with vertical error bars and the series' marker; labelled once.
 fn draw_points<'a, DB, CT>(
     chart: &mut ChartContext<'a, DB, CT>,
     s: &Series,
-    points: &[(f64, f64, f64)],
+    points: &[Pt],
     floor: f64,
     label: bool,
 ) -> Result<()>
@@ -134,8 +162,8 @@ where
 {
     let style = s.color.filled();
     chart
-        .draw_series(points.iter().map(|&(x, y, e)| {
-            ErrorBar::new_vertical(x, (y - e).max(floor), y, y + e, s.color.stroke_width(2), 8)
+        .draw_series(points.iter().map(|p| {
+            ErrorBar::new_vertical(p.x, p.lo.max(floor), p.y, p.hi, s.color.stroke_width(2), 8)
         }))
         .drawn()?;
     let marker = s.marker;
@@ -144,7 +172,7 @@ where
         .draw_series(
             points
                 .iter()
-                .map(|&(x, y, _)| EmptyElement::at((x, y)) + Polygon::new(outline.clone(), style)),
+                .map(|p| EmptyElement::at((p.x, p.y)) + Polygon::new(outline.clone(), style)),
         )
         .drawn()?;
     if label {
@@ -289,13 +317,14 @@ fn theory_line<'a, DB: DrawingBackend + 'a>(
     Ok(())
 }
 
-/// Each series with its (α, value, error) points.
-type SeriesPoints<'s, 'a> = Vec<(&'s Series<'a>, Vec<(f64, f64, f64)>)>;
+/// Each series with its points against α.
+type SeriesPoints<'s, 'a> = Vec<(&'s Series<'a>, Vec<Pt>)>;
 
-/// Each series' (α, value, error) of the scenes that have the quantity.
+/// Each series' point (α, value and its bar) of the scenes that have the quantity; `value`
+/// gives the value and its bar's ends.
 fn points<'s, 'a>(
     series: &'s [Series<'a>],
-    value: impl Fn(&ScenePlot) -> Option<(f64, f64)>,
+    value: impl Fn(&ScenePlot) -> Option<(f64, [f64; 2])>,
 ) -> SeriesPoints<'s, 'a> {
     series
         .iter()
@@ -303,7 +332,14 @@ fn points<'s, 'a>(
             let pts = s
                 .scenes
                 .iter()
-                .filter_map(|p| value(p).map(|(v, e)| (p.summary.alpha, v, e)))
+                .filter_map(|p| {
+                    value(p).map(|(y, [lo, hi])| Pt {
+                        x: p.summary.alpha,
+                        y,
+                        lo,
+                        hi,
+                    })
+                })
                 .collect();
             (s, pts)
         })
@@ -316,7 +352,7 @@ type Line = (Vec<(f64, f64)>, ShapeStyle, Option<i32>, String);
 /// The lowest and highest y of the points with their error bars and of the lines.
 fn extent(data: &SeriesPoints, lines: &[Line]) -> (f64, f64) {
     data.iter()
-        .flat_map(|(_, p)| p.iter().flat_map(|q| [q.1 - q.2, q.1 + q.2]))
+        .flat_map(|(_, p)| p.iter().flat_map(|q| [q.lo, q.hi]))
         .chain(lines.iter().flat_map(|l| l.0.iter().map(|p| p.1)))
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), y| {
             (l.min(y), h.max(y))
@@ -393,8 +429,7 @@ impl AlphaFrame {
         let step = 0.008 * (range.1 - range.0);
         for (k, (s, pts)) in data.iter().enumerate() {
             let shift = step * (k as f64 - (n - 1.0) / 2.0);
-            let pts: Vec<(f64, f64, f64)> =
-                pts.iter().map(|&(a, y, e)| (a + shift, y, e)).collect();
+            let pts: Vec<Pt> = pts.iter().map(|p| p.shifted(shift)).collect();
             if !pts.is_empty() {
                 draw_points(&mut chart, s, &pts, self.floor, true)?;
             }
@@ -427,8 +462,8 @@ fn emptiest_corner(
         data.iter()
             .flat_map(|(_, p)| p.iter())
             .filter(|q| {
-                let fx = (q.0 - alpha.0) / w;
-                let fy = (q.1 - y.start) / h;
+                let fx = (q.x - alpha.0) / w;
+                let fy = (q.y - y.start) / h;
                 (if right { fx > 0.55 } else { fx < 0.45 })
                     && (if upper {
                         fy > 1.0 - height
@@ -462,9 +497,11 @@ impl Figure for NEps2<'_> {
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
         let data = points(self.series, |p| {
-            p.summary.n_eps2.map(|e| (e.value, e.error))
+            p.summary
+                .n_eps2
+                .map(|e| (e.value, [e.value - e.error, e.value + e.error]))
         });
-        let Some(range) = alpha_range(data.iter().flat_map(|(_, p)| p.iter().map(|q| q.0))) else {
+        let Some(range) = alpha_range(data.iter().flat_map(|(_, p)| p.iter().map(|q| q.x))) else {
             return no_data(root, "No N⟨ε²⟩ estimates in these results.");
         };
         let dims = dims(self.series);
@@ -562,7 +599,7 @@ impl Figure for TheoryRatio<'_> {
                         let e = p.summary.n_eps2?;
                         let th = prediction(p.summary.alpha, Dim::new(p.summary.dim).ok()?)?
                             .n_eps2_moments;
-                        Some((
+                        Some(Pt::symmetric(
                             p.summary.alpha,
                             100.0 * (e.value / th - 1.0),
                             100.0 * e.error / th,
@@ -572,7 +609,7 @@ impl Figure for TheoryRatio<'_> {
                 (*s, pts)
             })
             .collect();
-        let Some(range) = alpha_range(data.iter().flat_map(|(_, p)| p.iter().map(|q| q.0))) else {
+        let Some(range) = alpha_range(data.iter().flat_map(|(_, p)| p.iter().map(|q| q.x))) else {
             return no_data(
                 root,
                 "No N⟨ε²⟩ estimates of sheared scenes in these results.",
@@ -650,9 +687,9 @@ impl Figure for DecayRate<'_> {
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
         let data = points(self.series, |p| {
-            p.summary.decay_rate.as_ref().map(|f| (f.value, f.error))
+            p.summary.decay_rate.as_ref().map(|f| (f.value, f.bar()))
         });
-        let Some(range) = alpha_range(data.iter().flat_map(|(_, p)| p.iter().map(|q| q.0))) else {
+        let Some(range) = alpha_range(data.iter().flat_map(|(_, p)| p.iter().map(|q| q.x))) else {
             return no_data(root, "No decay-rate fits in these results.");
         };
         let dims = dims(self.series);
@@ -681,7 +718,7 @@ impl Figure for DecayRate<'_> {
         }
         let y1 = data
             .iter()
-            .flat_map(|(_, p)| p.iter().map(|q| q.1 + q.2))
+            .flat_map(|(_, p)| p.iter().map(|q| q.hi))
             .chain(lines.iter().flat_map(|l| l.0.iter().map(|p| p.1)))
             .fold(0.0, f64::max);
         let frame = AlphaFrame {
@@ -1475,7 +1512,7 @@ impl Figure for Structure<'_> {
                     .filter_map(|p| {
                         let m = p.summary.structure.as_ref()?.max_ratio;
                         let e = if m.error.is_finite() { m.error } else { 0.0 };
-                        Some((x_of(p), m.value, e))
+                        Some(Pt::symmetric(x_of(p), m.value, e))
                     })
                     .collect::<Vec<_>>();
                 (s, pts)
@@ -1487,14 +1524,14 @@ impl Figure for Structure<'_> {
             .flat_map(|s| s.scenes.iter())
             .find_map(|p| p.summary.structure.as_ref().map(|s| s.threshold))
             .unwrap_or(3.0);
-        let ys = data.iter().flat_map(|(_, p)| p.iter().map(|q| q.1 + q.2));
+        let ys = data.iter().flat_map(|(_, p)| p.iter().map(|q| q.hi));
         let y1 = ys.fold(threshold, f64::max) * 2.0;
         let y0 = data
             .iter()
-            .flat_map(|(_, p)| p.iter().map(|q| q.1))
+            .flat_map(|(_, p)| p.iter().map(|q| q.y))
             .fold(1.0, f64::min)
             * 0.5;
-        let xs = data.iter().flat_map(|(_, p)| p.iter().map(|q| q.0));
+        let xs = data.iter().flat_map(|(_, p)| p.iter().map(|q| q.x));
         let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
             (l.min(x), h.max(x))
         });
@@ -1522,7 +1559,7 @@ impl Figure for Structure<'_> {
             for (s, pts) in &data {
                 draw_points(&mut c, s, pts, y0, true)?;
                 c.draw_series(LineSeries::new(
-                    pts.iter().map(|p| (p.0, p.1)),
+                    pts.iter().map(|p| (p.x, p.y)),
                     s.color.stroke_width(1),
                 ))
                 .drawn()?;
@@ -1542,8 +1579,7 @@ impl Figure for Structure<'_> {
             let step = 0.008 * (x1 - x0);
             for (k, (s, pts)) in data.iter().enumerate() {
                 let shift = step * (k as f64 - (n - 1.0) / 2.0);
-                let pts: Vec<(f64, f64, f64)> =
-                    pts.iter().map(|&(a, y, e)| (a + shift, y, e)).collect();
+                let pts: Vec<Pt> = pts.iter().map(|p| p.shifted(shift)).collect();
                 draw_points(&mut c, s, &pts, y0, true)?;
             }
             finish_legend(&mut c, SeriesLabelPosition::UpperRight)
