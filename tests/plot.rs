@@ -185,6 +185,20 @@ fn compare_tabulates_every_line(results: &Path) {
             assert!((num(&format!("{stem}_pct")) - pct).abs() < 1e-3);
             assert!((num(&format!("{stem}_sigma")) - sigma).abs() < 1e-3);
         }
+        // The decay rate's bar is the correlation time's interval, and the theory's distance
+        // is counted in the half of it on the theory's side.
+        let fit = &scene["decay_rate"];
+        let interval = fit["interval"].as_array().unwrap();
+        let (lo, hi) = (interval[0].as_f64().unwrap(), interval[1].as_f64().unwrap());
+        let g = fit["value"].as_f64().unwrap();
+        assert_eq!((num("decay_rate_low"), num("decay_rate_high")), (lo, hi));
+        assert!(
+            lo < g && g < hi && hi - g > g - lo,
+            "[{lo}, {hi}] around {g}"
+        );
+        let t = num("moments_slow_rate");
+        let half = if t > g { hi - g } else { g - lo };
+        assert!((num("moments_slow_rate_sigma") - (t - g) / half).abs() < 1e-3);
         if r[col("model")] == "dsmc" {
             let (m, ns) = (num("moments_sigma"), num("NS_sigma"));
             println!("dsmc α = {alpha}: fluctuating moments {m:+.2}σ, Eq. (4.6) {ns:+.2}σ");

@@ -80,7 +80,15 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
                 format!("{stem}_sigma"),
             ]);
         }
-        head.extend(["decay_rate".into(), "decay_rate_error".into()]);
+        head.extend(
+            [
+                "decay_rate",
+                "decay_rate_error",
+                "decay_rate_low",
+                "decay_rate_high",
+            ]
+            .map(String::from),
+        );
         for (stem, _) in RATES {
             head.extend([stem.to_string(), format!("{stem}_sigma")]);
         }
@@ -104,13 +112,14 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
             }
             match &r.scene.decay_rate {
                 Some(g) => {
-                    v.extend([g.value.to_string(), g.error.to_string()]);
+                    let [lo, hi] = g.bar();
+                    v.extend([g.value, g.error, lo, hi].map(|x| x.to_string()));
                     for (_, f) in RATES {
                         let t = f(&r.theory);
                         v.extend([t.to_string(), format!("{:.3}", g.sigmas_to(t))]);
                     }
                 }
-                None => v.extend(std::iter::repeat_n(String::new(), 2 + 2 * RATES.len())),
+                None => v.extend(std::iter::repeat_n(String::new(), 4 + 2 * RATES.len())),
             }
             writeln!(out, "{}", v.join("\t"))?;
         }
@@ -128,7 +137,7 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
     for (_, name, _) in LINES {
         write!(out, " {name:>20}")?;
     }
-    writeln!(out, " {:>16} {:>14}", "γ", "moments γ")?;
+    writeln!(out, " {:>22} {:>14}", "γ (1σ interval)", "moments γ")?;
     for r in &rows {
         let e = r.scene.n_eps2.expect("kept with an estimate");
         write!(
@@ -152,10 +161,11 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
         match &r.scene.decay_rate {
             Some(g) => {
                 let t = r.theory.moments_slow_rate;
+                let [lo, hi] = g.bar();
                 writeln!(
                     out,
-                    " {:>16} {:>14}",
-                    format!("{:.4} ± {:.4}", g.value, g.error),
+                    " {:>22} {:>14}",
+                    format!("{:.4} +{:.4} −{:.4}", g.value, hi - g.value, g.value - lo),
                     format!(
                         "{:+.1}% {:+.1}σ",
                         100.0 * (t / g.value - 1.0),
@@ -163,7 +173,7 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
                     )
                 )?;
             }
-            None => writeln!(out, " {:>16} {:>14}", "—", "—")?,
+            None => writeln!(out, " {:>22} {:>14}", "—", "—")?,
         }
     }
     if skipped > 0 {
