@@ -405,8 +405,9 @@ pub struct DecayFit {
     /// ln C* there), so γ̂ ± σ_γ is too short on the low side and z = (γ̂ − γ)/σ_γ has a
     /// negative mean of about the relative error (−0.26 at α = 0.6, −0.34 with 24
     /// trajectories of 14 correlation times). On the scale of τ the error bar no longer
-    /// follows the fluctuation: z means −0.07 to −0.13 there, |z| ≤ 3.6 (`tests/coverage.rs`).
-    /// ln γ, the other candidate, halves the bias only (−0.16 to −0.22).
+    /// follows the fluctuation: over 13 cases of 400 seeds the z means of τ are −0.13 to
+    /// +0.11 and |z| ≤ 3.6 but for one seed at 4.1 (`results/coverage.txt`). ln γ, the other
+    /// candidate, only halves the bias (z means −0.10 to −0.22 on the same seeds).
     #[serde(default)]
     pub time: Option<Estimate>,
     /// [s_start, s_end] of the window, in the unit of the sample interval.
