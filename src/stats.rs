@@ -407,7 +407,8 @@ pub struct DecayFit {
     /// trajectories of 14 correlation times). On the scale of τ the error bar no longer
     /// follows the fluctuation: over 13 cases of 400 seeds the z means of τ are −0.13 to
     /// +0.11 and |z| ≤ 3.6 but for one seed at 4.1 (`results/coverage.txt`). ln γ, the other
-    /// candidate, only halves the bias (z means −0.10 to −0.22 on the same seeds).
+    /// candidate, only halves the bias (z means −0.05 to −0.22 on the same seeds, −0.20 at
+    /// α = 0.6).
     #[serde(default)]
     pub time: Option<Estimate>,
     /// [s_start, s_end] of the window, in the unit of the sample interval.
