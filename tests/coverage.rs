@@ -246,7 +246,7 @@ fn error_bars_cover_over_many_seeds_and_run_lengths() {
     for case in cases {
         let sc = scene(case, 0);
         let units = sc.trajectories * sc.batches().0 as u64;
-        let p = student_t_tail(4.0, (units - 1) as f64);
+        let p = student_t_tail(4.0, (units - 1) as u32);
         expected += 3.0 * (1.0 - (1.0 - p).powi(SEEDS as i32));
         expected_50 += 3.0 * (1.0 - (1.0 - p).powi(50));
         checks += 3;
@@ -269,10 +269,10 @@ fn error_bars_cover_over_many_seeds_and_run_lengths() {
 }
 
 /// P(|t| > a) for a Student t with ν degrees of freedom, by the midpoint rule on [a, a + 200].
-fn student_t_tail(a: f64, nu: f64) -> f64 {
+fn student_t_tail(a: f64, nu: u32) -> f64 {
     let ln_norm =
-        ln_gamma((nu + 1.0) / 2.0) - ln_gamma(nu / 2.0) - 0.5 * (nu * std::f64::consts::PI).ln();
-    let (n, h) = (200_000, 200.0 / 200_000.0);
+        ln_gamma_half(nu + 1) - ln_gamma_half(nu) - 0.5 * (nu as f64 * std::f64::consts::PI).ln();
+    let (n, h, nu) = (200_000, 200.0 / 200_000.0, nu as f64);
     let sum: f64 = (0..n)
         .map(|i| {
             let x = a + (i as f64 + 0.5) * h;
@@ -282,30 +282,19 @@ fn student_t_tail(a: f64, nu: f64) -> f64 {
     2.0 * sum * h
 }
 
-/// ln Γ(x) for x > 0 (Lanczos, g = 7, 9 terms: 15 digits).
-fn ln_gamma(x: f64) -> f64 {
-    const C: [f64; 9] = [
-        0.999_999_999_999_809_9,
-        676.520_368_121_885_1,
-        -1_259.139_216_722_402_8,
-        771.323_428_777_653_1,
-        -176.615_029_162_140_6,
-        12.507_343_278_686_905,
-        -0.138_571_095_265_720_12,
-        9.984_369_578_019_572e-6,
-        1.505_632_735_149_311_6e-7,
-    ];
-    if x < 0.5 {
-        let pi = std::f64::consts::PI;
-        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
+/// ln Γ(k/2) for a positive integer k, down the recursion Γ(x + 1) = x Γ(x) to Γ(1) = 1 or
+/// Γ(1/2) = √π (in logarithms: Γ of a few hundred overflows).
+fn ln_gamma_half(k: u32) -> f64 {
+    let (mut x, mut sum) = (k as f64 / 2.0, 0.0);
+    while x > 1.0 {
+        x -= 1.0;
+        sum += x.ln();
     }
-    let x = x - 1.0;
-    let t = x + 7.5;
-    let s = C[1..]
-        .iter()
-        .enumerate()
-        .fold(C[0], |s, (i, c)| s + c / (x + i as f64 + 1.0));
-    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + s.ln()
+    if x == 1.0 {
+        sum
+    } else {
+        sum + 0.5 * std::f64::consts::PI.ln()
+    }
 }
 
 #[test]
@@ -313,8 +302,9 @@ fn the_student_t_tail_is_right() {
     // ν = 1 is the Cauchy: P(|t| > 4) = 1 − 2 atan(4)/π, minus the tail past 204 (≈ 0.0031).
     let cauchy =
         1.0 - 2.0 * 4f64.atan() / std::f64::consts::PI - 2.0 / (std::f64::consts::PI * 204.0);
-    assert!((student_t_tail(4.0, 1.0) - cauchy).abs() < 1e-6);
+    assert!((student_t_tail(4.0, 1) - cauchy).abs() < 1e-6);
     // Large ν is the normal: P(|z| > 4) = 6.334e-5.
-    assert!((student_t_tail(4.0, 1e6) / 6.334e-5 - 1.0).abs() < 1e-3);
-    assert!((ln_gamma(5.0) - 24f64.ln()).abs() < 1e-12);
+    assert!((student_t_tail(4.0, 1_000_000) / 6.334e-5 - 1.0).abs() < 1e-3);
+    assert!((ln_gamma_half(10) - 24f64.ln()).abs() < 1e-12);
+    assert!((ln_gamma_half(5) - (0.75 * std::f64::consts::PI.sqrt()).ln()).abs() < 1e-12);
 }

@@ -161,11 +161,10 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
         match &r.scene.decay_rate {
             Some(g) => {
                 let t = r.theory.moments_slow_rate;
-                let [lo, hi] = g.bar();
                 writeln!(
                     out,
                     " {:>22} {:>14}",
-                    format!("{:.4} +{:.4} −{:.4}", g.value, hi - g.value, g.value - lo),
+                    g.quoted(),
                     format!(
                         "{:+.1}% {:+.1}σ",
                         100.0 * (t / g.value - 1.0),

@@ -41,6 +41,17 @@ impl DecayFit {
         }
     }
 
+    /// The value with its bar's reach above and below, as it is quoted in legends and tables.
+    pub fn quoted(&self) -> String {
+        let [lo, hi] = self.bar();
+        format!(
+            "{:.4} +{:.4} −{:.4}",
+            self.value,
+            hi - self.value,
+            self.value - lo
+        )
+    }
+
     /// How many error bars `other` lies from the value, signed, measured with the interval's
     /// half on `other`'s side (∞ past an open upper end).
     pub fn sigmas_to(&self, other: f64) -> f64 {

@@ -862,18 +862,7 @@ impl Figure for Correlation<'_> {
                 (y0..1.1).log_scale().with_key_points(log_ticks(y0, 1.1)),
             )
             .drawn()?;
-        chart
-            .configure_mesh()
-            .x_desc("s = v0 t / λ")
-            .y_desc("C*(s) = ⟨ε(s) ε(0)⟩ / ⟨ε²⟩")
-            .label_style((FONT, LABEL))
-            .axis_desc_style((FONT, DESC))
-            .light_line_style(BLACK.mix(0.03))
-            .bold_line_style(BLACK.mix(0.12))
-            .x_label_formatter(&tick)
-            .y_label_formatter(&tick)
-            .draw()
-            .drawn()?;
+        styled_mesh!(chart, "s = v0 t / λ", "C*(s) = ⟨ε(s) ε(0)⟩ / ⟨ε²⟩");
         let mut drew_theory = false;
         for (k, p) in self.0.scenes.iter().enumerate() {
             let color = PALETTE[k % PALETTE.len()];
@@ -902,10 +891,7 @@ impl Figure for Correlation<'_> {
                         .map(|&(s, c, _)| Circle::new((s, c), 3, color.filled())),
                 )
                 .drawn()?
-                .label(format!(
-                    "α = {}: γ = {:.4} ± {:.4}",
-                    p.summary.alpha, f.value, f.error
-                ))
+                .label(format!("α = {}: γ = {}", p.summary.alpha, f.quoted()))
                 .legend(move |(x, y)| Circle::new((x, y), 4, color.filled()));
             if let Some(theory) = moments_correlation(series, p) {
                 drew_theory = true;
