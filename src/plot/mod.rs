@@ -2,13 +2,25 @@
 //!
 //! - [`data`]: what a results folder holds for the figures (summary.json, the CSVs, and the
 //!   partial's per-trajectory records for the speed chart).
-//! - [`figures`]: the five figures, each drawn once for any plotters backend.
+//! - [`frame`]: what the figures share: the α chart's frame, theory lines, error bars,
+//!   legends, ticks.
+//! - One file per figure, each drawn once for any plotters backend: [`n_eps2`] (Fig. 1 of
+//!   the paper), [`correlation`] (Fig. 2), [`decay_rate`] (Fig. 3), [`distribution`] (the
+//!   energy distribution), [`speed_accuracy`] (speed against accuracy), [`theory_ratio`]
+//!   (N⟨ε²⟩ against the fluctuating-moment line), [`structure`] (the Fourier-mode detector).
 //!
 //! Text is set in DejaVu Sans compiled into the binary (the `dejavu` crate), registered with
 //! plotters' ab_glyph renderer: a machine without system fonts draws the same figures.
 
+pub mod correlation;
 pub mod data;
-pub mod figures;
+pub mod decay_rate;
+pub mod distribution;
+mod frame;
+pub mod n_eps2;
+pub mod speed_accuracy;
+pub mod structure;
+pub mod theory_ratio;
 
 use anyhow::{Result, anyhow};
 use data::{ResultsSet, ScenePlot};
@@ -227,14 +239,14 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(out).map_err(|e| anyhow!("cannot create {}: {e}", out.display()))?;
     let all = series(&sets);
     let mut files = Vec::new();
-    files.extend(render(&figures::NEps2 { series: &all }, out)?);
-    files.extend(render(&figures::Correlation::new(&all), out)?);
-    files.extend(render(&figures::DecayRate { series: &all }, out)?);
-    files.extend(render(&figures::Distribution::new(&all), out)?);
-    files.extend(render(&figures::SpeedAccuracy::new(&all), out)?);
+    files.extend(render(&n_eps2::NEps2 { series: &all }, out)?);
+    files.extend(render(&correlation::Correlation::new(&all), out)?);
+    files.extend(render(&decay_rate::DecayRate { series: &all }, out)?);
+    files.extend(render(&distribution::Distribution::new(&all), out)?);
+    files.extend(render(&speed_accuracy::SpeedAccuracy::new(&all), out)?);
     // The fluctuating-moment theory is of the sheared gas: no figure for the cooling state.
     if all.iter().any(|s| !s.hcs) {
-        files.extend(render(&figures::TheoryRatio { series: &all }, out)?);
+        files.extend(render(&theory_ratio::TheoryRatio { series: &all }, out)?);
     }
     // The Fourier modes exist for MD scenes (format 4 on): against α, and against N where
     // a folder holds the same α at several N.
@@ -248,7 +260,7 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
             })
         });
         files.extend(render(
-            &figures::Structure {
+            &structure::Structure {
                 sets: &sets,
                 series: &all,
                 by_n,

@@ -1,0 +1,66 @@
+//! What a run leaves behind, and how it is computed from the per-trajectory records.
+//!
+//! - [`partial`]: [`Partial`], every finished trajectory's sufficient statistics, its
+//!   histogram and its end record, keyed by (scene, trajectory), with the config hash.
+//!   Versioned postcard. Partials of the same configuration merge exactly (disjoint
+//!   trajectory sets), so a Slurm shard, a whole run and a merge of shards all give the
+//!   same summary.
+//! - [`accumulator`]: [`TrajectoryAccumulator`], a trajectory's statistics in flight.
+//! - [`summary`]: [`scene_result`], a scene's summary.json entry and its CSV files (C*(s),
+//!   the energy distribution), reduced in trajectory order; [`target_reached`].
+//! - [`detectors`]: the Fourier modes, collapses and halves behind the flags, and
+//!   [`live_detectors`] for `usf monitor`.
+//! - [`write`]: all of it into a results folder.
+
+mod accumulator;
+mod detectors;
+mod partial;
+mod summary;
+
+pub use accumulator::{TrajectoryAccumulator, run_in_process};
+pub use detectors::live_detectors;
+pub use partial::{Histogram, PARTIAL_VERSION, Partial, SceneRecord, TrajectoryRecord};
+pub use summary::{SceneResult, ensemble, scene_result, target_reached};
+
+use anyhow::{Context, Result};
+use serde_json::json;
+use std::path::Path;
+
+/// Writes summary.json, the CSVs and the partial into `dir`.
+pub fn write(dir: &Path, partial: &Partial) -> Result<Vec<SceneResult>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let results: Vec<SceneResult> = partial
+        .scenes
+        .iter()
+        .zip(&partial.records)
+        .map(|(s, r)| scene_result(s, r))
+        .collect();
+    let summary = json!({
+        "name": partial.name,
+        "seed": partial.seed,
+        "config_hash": format!("{:016x}", partial.config_hash),
+        "format": PARTIAL_VERSION,
+        "scenes": results.iter().map(|r| r.summary.clone()).collect::<Vec<_>>(),
+    });
+    let text = serde_json::to_string_pretty(&summary)? + "\n";
+    // The CSVs of an earlier run with more scenes (or one whose scene now failed) must not
+    // stand beside the new ones.
+    for entry in std::fs::read_dir(dir)?.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with("scene-") && name.ends_with(".csv") {
+            std::fs::remove_file(entry.path())
+                .with_context(|| format!("cannot remove the stale {}", entry.path().display()))?;
+        }
+    }
+    std::fs::write(dir.join("summary.json"), text)?;
+    for (s, r) in partial.scenes.iter().zip(&results) {
+        if let Some(c) = &r.correlation_csv {
+            std::fs::write(dir.join(format!("scene-{:02}-correlation.csv", s.index)), c)?;
+        }
+        if let Some(h) = &r.histogram_csv {
+            std::fs::write(dir.join(format!("scene-{:02}-histogram.csv", s.index)), h)?;
+        }
+    }
+    partial.write(&dir.join("partial.postcard"))?;
+    Ok(results)
+}

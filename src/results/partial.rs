@@ -1,0 +1,441 @@
+//! The mergeable record of a run: every finished trajectory's sufficient statistics, its
+//! histogram and its end record, keyed by (scene, trajectory), with the config hash.
+//! Versioned postcard, checksummed; format 3 still reads (`v3`).
+
+use crate::scene::Scene;
+use crate::stats::SeriesStats;
+use crate::trajectory::TrajectoryEnd;
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// 4: the trajectories' Fourier modes (`TrajectoryEnd::structure`); format 3 still reads.
+pub const PARTIAL_VERSION: u32 = 4;
+/// Histogram of z = √N (E/E_ref − 1): bins of 0.2 over ±12, wide enough for the few-percent
+/// offset between the predicted and the measured steady energy.
+pub(super) const BINS: usize = 120;
+pub(super) const Z_MAX: f64 = 12.0;
+
+/// Counts of the energy per particle, in bins of z = √N (E/E_ref − 1).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Histogram {
+    pub reference: f64,
+    pub particles: u64,
+    pub counts: Vec<u64>,
+    pub below: u64,
+    pub above: u64,
+}
+
+impl Histogram {
+    pub fn new(reference: f64, particles: u64) -> Histogram {
+        Histogram {
+            reference,
+            particles,
+            counts: vec![0; BINS],
+            below: 0,
+            above: 0,
+        }
+    }
+
+    pub fn push(&mut self, energy: f64) {
+        let z = (self.particles as f64).sqrt() * (energy / self.reference - 1.0);
+        let k = ((z + Z_MAX) / (2.0 * Z_MAX) * BINS as f64).floor();
+        if k < 0.0 {
+            self.below += 1;
+        } else if k >= BINS as f64 {
+            self.above += 1;
+        } else {
+            self.counts[k as usize] += 1;
+        }
+    }
+
+    pub(super) fn add(&mut self, o: &Histogram) {
+        for (a, b) in self.counts.iter_mut().zip(&o.counts) {
+            *a += b;
+        }
+        self.below += o.below;
+        self.above += o.above;
+    }
+
+    pub(super) fn total(&self) -> u64 {
+        self.counts.iter().sum::<u64>() + self.below + self.above
+    }
+}
+
+/// A finished trajectory.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryRecord {
+    /// The trajectory's statistics: one unit, or its batches (see `Scene::batches`).
+    pub units: Vec<SeriesStats>,
+    /// Mean energy per particle over the first and the second half of the samples: a
+    /// trajectory still relaxing when sampling began shows a difference.
+    pub half_means: [f64; 2],
+    pub histogram: Histogram,
+    pub end: TrajectoryEnd,
+}
+
+/// A scene's finished and failed trajectories.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SceneRecord {
+    pub done: BTreeMap<u64, TrajectoryRecord>,
+    pub failed: BTreeMap<u64, TrajectoryEnd>,
+}
+
+/// The mergeable result of a run or of a shard of one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Partial {
+    pub version: u32,
+    /// The code that made it (`crate::CODE`).
+    pub code: String,
+    pub name: String,
+    pub seed: u64,
+    pub config_hash: u64,
+    pub scenes: Vec<Scene>,
+    pub records: Vec<SceneRecord>,
+}
+
+impl SceneRecord {
+    /// Every unit of statistics, in trajectory order.
+    pub fn units(&self) -> impl Iterator<Item = &SeriesStats> {
+        self.done.values().flat_map(|t| &t.units)
+    }
+}
+
+impl Partial {
+    pub fn new(
+        name: &str,
+        seed: u64,
+        config_hash: u64,
+        scenes: Vec<Scene>,
+        records: Vec<SceneRecord>,
+    ) -> Partial {
+        Partial {
+            version: PARTIAL_VERSION,
+            code: crate::CODE.to_string(),
+            name: name.to_string(),
+            seed,
+            config_hash,
+            scenes,
+            records,
+        }
+    }
+
+    /// Exact union of two partials of the same configuration.
+    pub fn merge(mut self, other: Partial) -> Result<Partial> {
+        if other.version != self.version || other.config_hash != self.config_hash {
+            bail!(
+                "partials of different configurations (hash {:016x} vs {:016x}) cannot be merged",
+                self.config_hash,
+                other.config_hash
+            );
+        }
+        for (j, rec) in other.records.into_iter().enumerate() {
+            let mine = &mut self.records[j];
+            for (k, t) in rec.done {
+                if mine.done.contains_key(&k) || mine.failed.contains_key(&k) {
+                    bail!(
+                        "{} trajectory {k} is in both partials",
+                        self.scenes[j].label()
+                    );
+                }
+                mine.done.insert(k, t);
+            }
+            for (k, t) in rec.failed {
+                if mine.done.contains_key(&k) || mine.failed.contains_key(&k) {
+                    bail!(
+                        "{} trajectory {k} is in both partials",
+                        self.scenes[j].label()
+                    );
+                }
+                mine.failed.insert(k, t);
+            }
+        }
+        Ok(self)
+    }
+
+    /// The file's bytes: a magic line, the postcard encoding, and an FNV-1a checksum of it
+    /// (so that a truncated or damaged file is told apart from a valid one of another
+    /// content).
+    pub fn encode(&self) -> Result<Vec<u8>> {
+        Ok(Partial::seal(&postcard::to_stdvec(self)?))
+    }
+
+    /// A file's bytes around a postcard body: the magic line, the body, its checksum.
+    pub fn seal(body: &[u8]) -> Vec<u8> {
+        let mut out = PARTIAL_MAGIC.to_vec();
+        out.extend_from_slice(body);
+        out.extend_from_slice(&crate::config::fnv1a(body).to_le_bytes());
+        out
+    }
+
+    pub fn write(&self, path: &Path) -> Result<()> {
+        std::fs::write(path, self.encode()?)
+            .with_context(|| format!("cannot write {}", path.display()))
+    }
+
+    /// Writes the partial to `path` through a temporary file, synced, then renamed: a crash
+    /// leaves the old file or the new one, never half of one.
+    pub fn write_atomic(&self, path: &Path) -> Result<()> {
+        use std::io::Write as _;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let name = path
+            .file_name()
+            .map_or("partial".into(), |n| n.to_string_lossy());
+        let tmp = dir.join(format!(".{name}.{}", std::process::id()));
+        let mut f = std::fs::File::create(&tmp)
+            .with_context(|| format!("cannot write {}", tmp.display()))?;
+        f.write_all(&self.encode()?)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)
+            .with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))?;
+        if let Ok(d) = std::fs::File::open(dir) {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    }
+
+    /// The trajectories a whole run of the configuration has and this partial lacks, one
+    /// line per scene with gaps: "#1 langevin d=2 N=2000 α=0.9: trajectories 5–9". A scene
+    /// with a target must hold trajectories 0..n for some n.
+    pub fn missing(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for (s, r) in self.scenes.iter().zip(&self.records) {
+            let have = |k: u64| r.done.contains_key(&k) || r.failed.contains_key(&k);
+            let upto = match s.target {
+                None => s.trajectories,
+                Some(_) => r
+                    .done
+                    .keys()
+                    .chain(r.failed.keys())
+                    .max()
+                    .map_or(0, |m| m + 1),
+            };
+            let mut gaps: Vec<String> = Vec::new();
+            let mut k = 0;
+            while k < upto {
+                if have(k) {
+                    k += 1;
+                    continue;
+                }
+                let start = k;
+                while k < upto && !have(k) {
+                    k += 1;
+                }
+                gaps.push(if k - start == 1 {
+                    format!("{start}")
+                } else {
+                    format!("{start}–{}", k - 1)
+                });
+            }
+            if !gaps.is_empty() {
+                let noun = if gaps.len() == 1 && !gaps[0].contains('–') {
+                    "trajectory"
+                } else {
+                    "trajectories"
+                };
+                out.push(format!("{}: {noun} {}", s.label(), gaps.join(", ")));
+            }
+        }
+        out
+    }
+
+    pub fn read(path: &Path) -> Result<Partial> {
+        let bytes =
+            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        Partial::decode(&bytes).with_context(|| format!("{}", path.display()))
+    }
+
+    /// A partial from a file's bytes: checksum, format version, then the consistency of
+    /// what it holds, each failure said plainly.
+    pub fn decode(bytes: &[u8]) -> Result<Partial> {
+        let body = match bytes.strip_prefix(PARTIAL_MAGIC) {
+            Some(rest) => {
+                if rest.len() < 8 {
+                    bail!("truncated: {} bytes, too short for a partial", bytes.len());
+                }
+                let (body, sum) = rest.split_at(rest.len() - 8);
+                let sum = u64::from_le_bytes(sum.try_into().expect("8 bytes"));
+                if crate::config::fnv1a(body) != sum {
+                    bail!(
+                        "truncated or corrupt: its checksum does not match its {} bytes",
+                        bytes.len()
+                    );
+                }
+                body
+            }
+            // Written before checksums (format 3 without the magic line): no check.
+            None if bytes.first() == Some(&3) => bytes,
+            None => bail!("not a usf partial (no usf-partial header)"),
+        };
+        let not_ours = |e: postcard::Error| anyhow::anyhow!("not a usf partial ({e})");
+        let (version, _) = postcard::take_from_bytes::<u32>(body).map_err(not_ours)?;
+        let p: Partial = match version {
+            PARTIAL_VERSION => postcard::from_bytes(body).map_err(not_ours)?,
+            3 => v3::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
+            v => bail!("partial format {v}, this usf reads {PARTIAL_VERSION} and 3"),
+        };
+        p.validate()
+            .map_err(|e| anyhow::anyhow!("inconsistent: {e}"))?;
+        Ok(p)
+    }
+
+    /// What every reader of a partial relies on: one record per scene, trajectories the
+    /// scene has, statistics shaped by the scene, finite numbers.
+    fn validate(&self) -> std::result::Result<(), String> {
+        if self.records.len() != self.scenes.len() {
+            return Err(format!(
+                "{} scenes but {} scene records",
+                self.scenes.len(),
+                self.records.len()
+            ));
+        }
+        for (j, (s, r)) in self.scenes.iter().zip(&self.records).enumerate() {
+            if s.index as usize != j || s.lags > 100_000 || s.particles < 2 {
+                return Err(format!("scene {j} is not a scene a config can give"));
+            }
+            let label = s.label();
+            let ends = r
+                .done
+                .iter()
+                .map(|(k, t)| (k, &t.end))
+                .chain(r.failed.iter());
+            for (k, end) in ends {
+                if *k >= s.max_trajectories() {
+                    return Err(format!("{label} has no trajectory {k}"));
+                }
+                if end.scene as usize != j || end.trajectory != *k {
+                    return Err(format!(
+                        "{label} trajectory {k} holds the record of another"
+                    ));
+                }
+                if !(end.cpu_seconds.is_finite() && end.wall_seconds.is_finite()) {
+                    return Err(format!("{label} trajectory {k}: non-finite timings"));
+                }
+            }
+            for (k, t) in &r.done {
+                let bad = t.units.is_empty()
+                    || t.histogram.counts.len() != BINS
+                    || !t.half_means.iter().all(|x| x.is_finite())
+                    || t.units.iter().any(|u| {
+                        u.lag_products.len() != s.lags + 1
+                            || u.head.len() > s.lags
+                            || u.tail.len() > s.lags
+                            || !u.reference.is_finite()
+                            || !u.power_sums.iter().all(|x| x.is_finite())
+                            || !u.lag_products.iter().all(|x| x.is_finite())
+                            || !u.head.iter().chain(&u.tail).all(|x| x.is_finite())
+                    });
+                if bad {
+                    return Err(format!(
+                        "{label} trajectory {k}: statistics not of this scene's shape, or not finite"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The first bytes of a partial file.
+pub(super) const PARTIAL_MAGIC: &[u8] = b"usf-partial\n";
+
+/// Format 3, read and upgraded: the same records without the Fourier modes, which were not
+/// measured then.
+mod v3 {
+    use super::{Histogram, Partial, SceneRecord, TrajectoryRecord};
+    use crate::model::Sym3;
+    use crate::scene::Scene;
+    use crate::stats::SeriesStats;
+    use crate::trajectory::TrajectoryEnd;
+    use serde::Deserialize;
+    use std::collections::BTreeMap;
+
+    #[derive(Deserialize)]
+    pub struct PartialV3 {
+        version: u32,
+        code: String,
+        name: String,
+        seed: u64,
+        config_hash: u64,
+        scenes: Vec<Scene>,
+        records: Vec<SceneRecordV3>,
+    }
+
+    #[derive(Deserialize)]
+    struct SceneRecordV3 {
+        done: BTreeMap<u64, TrajectoryRecordV3>,
+        failed: BTreeMap<u64, EndV3>,
+    }
+
+    #[derive(Deserialize)]
+    struct TrajectoryRecordV3 {
+        units: Vec<SeriesStats>,
+        half_means: [f64; 2],
+        histogram: Histogram,
+        end: EndV3,
+    }
+
+    #[derive(Deserialize)]
+    struct EndV3 {
+        scene: u32,
+        trajectory: u64,
+        samples: u64,
+        collisions: u64,
+        measured_collisions: u64,
+        events: u64,
+        pressure_over_density: Sym3,
+        guards: Vec<(String, u64)>,
+        cpu_seconds: f64,
+        wall_seconds: f64,
+        error: Option<String>,
+    }
+
+    impl From<EndV3> for TrajectoryEnd {
+        fn from(e: EndV3) -> TrajectoryEnd {
+            TrajectoryEnd {
+                scene: e.scene,
+                trajectory: e.trajectory,
+                samples: e.samples,
+                collisions: e.collisions,
+                measured_collisions: e.measured_collisions,
+                events: e.events,
+                pressure_over_density: e.pressure_over_density,
+                guards: e.guards,
+                structure: None,
+                cpu_seconds: e.cpu_seconds,
+                wall_seconds: e.wall_seconds,
+                error: e.error,
+            }
+        }
+    }
+
+    pub fn upgrade(p: PartialV3) -> Partial {
+        debug_assert_eq!(p.version, 3);
+        let records = p
+            .records
+            .into_iter()
+            .map(|r| SceneRecord {
+                done: r
+                    .done
+                    .into_iter()
+                    .map(|(k, t)| {
+                        let record = TrajectoryRecord {
+                            units: t.units,
+                            half_means: t.half_means,
+                            histogram: t.histogram,
+                            end: t.end.into(),
+                        };
+                        (k, record)
+                    })
+                    .collect(),
+                failed: r.failed.into_iter().map(|(k, e)| (k, e.into())).collect(),
+            })
+            .collect();
+        let mut out = Partial::new(&p.name, p.seed, p.config_hash, p.scenes, records);
+        out.code = p.code;
+        out
+    }
+}

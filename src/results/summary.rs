@@ -1,0 +1,549 @@
+//! A scene's summary entry and CSV files from its finished trajectories: the estimates
+//! with their error bars, the theory beside them, the detectors and every flag.
+
+use super::detectors::{
+    INHOMOGENEOUS, STATIONARITY_SIGMAS, Structure, collapsed, half_difference, structure,
+};
+use super::partial::{BINS, Histogram, SceneRecord, Z_MAX};
+use crate::scene::{ModelKind, Scene};
+use crate::stats::{Ensemble, Estimate, ExpectedRates, SeriesStats, WindowRule, fit_decay};
+use anyhow::Result;
+use serde_json::{Value, json};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+/// Value and jackknife error of f(column means) over rows (trajectories).
+pub(super) fn jackknife(rows: &[Vec<f64>], f: impl Fn(&[f64]) -> f64) -> Estimate {
+    let m = rows.len();
+    let cols = rows[0].len();
+    let total: Vec<f64> = (0..cols).map(|c| rows.iter().map(|r| r[c]).sum()).collect();
+    let value = f(&total.iter().map(|t| t / m as f64).collect::<Vec<_>>());
+    let loo: Vec<f64> = rows
+        .iter()
+        .map(|r| {
+            let means: Vec<f64> = (0..cols)
+                .map(|c| (total[c] - r[c]) / (m - 1) as f64)
+                .collect();
+            f(&means)
+        })
+        .collect();
+    let mean = loo.iter().sum::<f64>() / m as f64;
+    let var = (m as f64 - 1.0) / m as f64 * loo.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
+    Estimate {
+        value,
+        error: var.sqrt(),
+    }
+}
+
+/// The ensemble estimates of a scene's units with the lags in the paper's s (at the
+/// measured steady temperature), that temperature and the sample interval in s.
+pub fn ensemble(scene: &Scene, units: &[SeriesStats]) -> Result<(Ensemble, f64, f64), String> {
+    let probe = Ensemble::new(units, scene.particles, 1.0).map_err(|e| e.to_string())?;
+    let temperature = 2.0 * probe.mean_energy.value / scene.dim.f();
+    let interval_s = match scene.model {
+        ModelKind::Langevin => scene.sample_every,
+        _ => scene.plan().interval * (2.0 * temperature).sqrt() / scene.mean_free_path(),
+    };
+    let e = Ensemble::new(units, scene.particles, interval_s).map_err(|e| e.to_string())?;
+    Ok((e, temperature, interval_s))
+}
+
+/// One scene's computed results: the summary entry and its CSV files.
+pub struct SceneResult {
+    pub summary: Value,
+    pub correlation_csv: Option<String>,
+    pub histogram_csv: Option<String>,
+}
+
+pub(super) fn est(e: Estimate) -> Value {
+    json!({"value": e.value, "error": e.error})
+}
+
+/// Fewer units than this and the jackknife error bar is itself uncertain by > 25%.
+pub(super) const FEW_UNITS: usize = 8;
+
+/// χ − 1 beyond which a dilute model's scene is flagged: 5% (the paper's n = 0.02 in d = 2
+/// gives 2.5%, where DSMC and MD agree to 2% on N⟨ε²⟩ at α ≥ 0.9).
+pub(super) const DENSE_FOR_DILUTE: f64 = 0.05;
+/// How far Eq. (4.5) may be from the fluctuating-moment line before a Langevin scene is
+/// flagged as outside its range.
+pub(super) const THEORY_OFF: f64 = 0.05;
+/// Relaxation times of the measured decay rate a warm-up must last.
+pub(super) const WARMUP_RELAXATIONS: f64 = 5.0;
+
+pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
+    let th = scene.prediction();
+    let mut flags: Vec<String> = Vec::new();
+    let units: Vec<SeriesStats> = rec.units().cloned().collect();
+    let collisions: u64 = rec.done.values().map(|t| t.end.collisions).sum::<u64>()
+        + rec.failed.values().map(|t| t.collisions).sum::<u64>();
+    // DSMC is the Boltzmann gas: it accepts any density, but at a density where hard
+    // particles would collide χ times more often it describes another gas than MD does.
+    let chi = crate::theory::contact_value(scene.dim, scene.density);
+    if scene.model == crate::scene::ModelKind::Dsmc && chi - 1.0 > DENSE_FOR_DILUTE {
+        flags.push(format!(
+            "dense_for_a_dilute_model: at n = {} the Enskog factor χ = {chi:.3} would raise the collision rate by {:.0}%, which DSMC (the dilute Boltzmann gas) leaves out",
+            scene.density,
+            100.0 * (chi - 1.0)
+        ));
+    }
+    // The Langevin model is Eq. (4.5) itself: where that is more than 5% from the
+    // fluctuating-moment line (which is within about 1% of DSMC) it models another gas.
+    let off = th.n_eps2_untruncated / th.n_eps2_moments - 1.0;
+    if scene.model == crate::scene::ModelKind::Langevin && off.abs() > THEORY_OFF {
+        flags.push(format!(
+            "model_outside_its_range: the Langevin model's N⟨ε²⟩ is Eq. (4.5), {:+.0}% from the fluctuating moment equations at α = {} (they agree with DSMC to about 1%): this scene measures the theory, not the gas",
+            100.0 * off,
+            scene.alpha
+        ));
+    }
+    if !rec.failed.is_empty() {
+        flags.push(format!(
+            "failed_trajectories: {} of {} stopped early and are not averaged in",
+            rec.failed.len(),
+            rec.failed.len() + rec.done.len()
+        ));
+    }
+    // A scene with a target runs a variable number of trajectories: its failures are
+    // flagged above, and whether it reached the target below.
+    if scene.target.is_none() && (rec.done.len() as u64) < scene.trajectories {
+        flags.push(format!(
+            "incomplete: {} of {} trajectories finished",
+            rec.done.len(),
+            scene.trajectories
+        ));
+    }
+    if units.len() > rec.done.len() {
+        flags.push(format!(
+            "batch_means: error bars from {} blocks of {} trajectories (blocks of ≥ 5 × max_lag); P_ij/p errors from the trajectories alone",
+            units.len(),
+            rec.done.len()
+        ));
+    }
+    if units.len() < FEW_UNITS && units.len() >= 2 {
+        flags.push(format!(
+            "few_trajectories: error bars from the spread of only {} units",
+            units.len()
+        ));
+    }
+    let mut guards: BTreeMap<String, u64> = BTreeMap::new();
+    for t in rec.done.values() {
+        for (name, count) in &t.end.guards {
+            *guards.entry(name.clone()).or_default() += count;
+        }
+    }
+    for (name, count) in &guards {
+        if *count > 0 {
+            flags.push(format!("guard {name}: fired {count} times"));
+        }
+    }
+    let collapsed = collapsed(rec);
+    if collapsed > 0 {
+        flags.push(format!(
+            "inelastic_collapse: {collapsed} of {} trajectories collapsed (not averaged in); the TC guard (tc_guard) or a higher α avoids it",
+            rec.failed.len() + rec.done.len()
+        ));
+    }
+    let structure = structure(rec, scene.dim.get());
+    if let Some(s) = &structure
+        && s.max.value > INHOMOGENEOUS
+    {
+        flags.push(format!(
+            "inhomogeneous: the {} Fourier mode is {:.1} ± {:.1} times its value in a homogeneous gas (the flow layers, clusters or bands; the theory and the dilute models assume it does not)",
+            s.max_name, s.max.value, s.max.error
+        ));
+    }
+    let theory = json!({
+        "N_eps2_NS": th.n_eps2_ns,
+        "N_eps2_etaG": th.n_eps2_eta_g,
+        "N_eps2_untruncated": th.n_eps2_untruncated,
+        "N_eps2_etaG_untruncated": th.n_eps2_eta_g_untruncated,
+        "zeta0_bar": th.zeta0_bar,
+        "moment_rate": th.moment_rate,
+        "N_eps2_moments": th.n_eps2_moments,
+        "moments_slow_rate": th.moments_slow_rate,
+        "moments_slow_amplitude": th.moments_slow_amplitude,
+        "a_s_Grad": th.a_s_grad,
+        "P_xx": th.p_xx,
+        "P_yy": th.p_yy,
+        "P_xy": th.p_xy,
+        "hcs_N_eps2": th.hcs_n_eps2,
+        "hcs_decay_rate": th.hcs_decay_rate,
+    });
+    let failures: Vec<Value> = rec
+        .failed
+        .iter()
+        .map(|(k, e)| json!({"trajectory": k, "error": e.error}))
+        .collect();
+    let mut summary = json!({
+        "index": scene.index,
+        "model": scene.model.name(),
+        "dim": scene.dim.get(),
+        "particles": scene.particles,
+        "density": scene.density,
+        "alpha": scene.alpha,
+        "shear_rate": scene.shear_rate,
+        "trajectories": rec.done.len(),
+        "units": units.len(),
+        "samples": units.iter().map(|u| u.count).sum::<u64>(),
+        "collisions": collisions,
+        "theory": theory,
+        "structure": structure.as_ref().map(Structure::json),
+        "tc_guard": {"t_c": scene.tc_guard,
+                     "fired": guards.get("tc_elastic").copied().unwrap_or(0),
+                     "per_collision": guards.get("tc_elastic").copied().unwrap_or(0) as f64
+                         / collisions.max(1) as f64},
+    });
+    let computed = (|| -> Result<(Value, String, String), String> {
+        if units.len() < 2 {
+            return Err("fewer than 2 finished trajectories: no estimates".into());
+        }
+        let (e, temperature, interval_s) = ensemble(scene, &units)?;
+        let d = scene.dim.f();
+        let decay = decay_rate(&e, scene.expected_decay_rates(), &mut flags);
+        // The warm-up against the relaxation time actually measured: fewer than 5 of them
+        // leave more than e^-5 of the initial offset in the first samples. (The Langevin
+        // model starts in its stationary state.)
+        if let (Some(rate), false) = (decay["value"].as_f64(), scene.model == ModelKind::Langevin) {
+            let warmup_s = scene.warmup / crate::scene::collisions_per_unit_s(scene.dim);
+            if rate > 0.0 && rate * warmup_s < WARMUP_RELAXATIONS {
+                flags.push(format!(
+                    "warmup_short: the warm-up of {:.1} collisions per particle (about {warmup_s:.1} s) is {:.1} relaxation times of the measured γ = {rate:.4}; fewer than {WARMUP_RELAXATIONS} leave e^-{:.1} = {:.2} of the initial offset",
+                    scene.warmup,
+                    rate * warmup_s,
+                    rate * warmup_s,
+                    (-rate * warmup_s).exp()
+                ));
+            }
+        }
+        // Energy by unit (trajectory or batch; units have equal length but for the last
+        // batch's few extra samples), stresses by trajectory.
+        let energies: Vec<Vec<f64>> = units
+            .iter()
+            .map(|u| vec![u.reference + u.power_sums[0] / u.count as f64])
+            .collect();
+        let rows: Vec<Vec<f64>> = rec
+            .done
+            .values()
+            .map(|t| {
+                let p = t.end.pressure_over_density;
+                vec![p[0], p[1], p[2], p[3]]
+            })
+            .collect();
+        let t_est = jackknife(&energies, |m| 2.0 * m[0] / d);
+        let steady = if scene.model == ModelKind::Langevin {
+            json!({"temperature": est(t_est)})
+        } else {
+            let lambda = scene.mean_free_path();
+            let a = scene.shear_rate;
+            let p_of = |m: &[f64]| (m[0] + m[1] + if d == 3.0 { m[2] } else { 0.0 }) / d;
+            json!({
+                "temperature": est(t_est),
+                "a_s": est(jackknife(&energies, |m| a * lambda / (2.0 * (2.0 * m[0] / d)).sqrt())),
+                "P_xx": est(jackknife(&rows, |m| m[0] / p_of(m))),
+                "P_yy": est(jackknife(&rows, |m| m[1] / p_of(m))),
+                "P_xy": est(jackknife(&rows, |m| m[3] / p_of(m))),
+            })
+        };
+        let off = temperature / scene.reference_temperature - 1.0;
+        if off.abs() > 0.1 {
+            flags.push(format!(
+                "temperature_off_prediction: steady T = {temperature:.4} is {:+.1}% from the T_ref = {:.4} that set the sampling grid",
+                100.0 * off,
+                scene.reference_temperature
+            ));
+        }
+        let mut corr = String::from("lag,s,C,error\n");
+        for (k, c) in e.correlation.iter().enumerate() {
+            let _ = writeln!(
+                corr,
+                "{k},{},{},{}",
+                k as f64 * interval_s,
+                c.value,
+                c.error
+            );
+        }
+        let mut hist = Histogram::new(scene.energy_reference(), scene.particles);
+        for t in rec.done.values() {
+            hist.add(&t.histogram);
+        }
+        let mut hcsv = String::from("x_low,x_high,count,pdf\n");
+        let (sqrt_n, total) = ((scene.particles as f64).sqrt(), hist.total() as f64);
+        // x = √N ε with ε relative to the ensemble mean: a linear map of z.
+        let scale = hist.reference / e.mean_energy.value;
+        let x_of = |z: f64| sqrt_n * ((1.0 + z / sqrt_n) * scale - 1.0);
+        for (k, &count) in hist.counts.iter().enumerate() {
+            let z0 = -Z_MAX + 2.0 * Z_MAX * k as f64 / BINS as f64;
+            let z1 = z0 + 2.0 * Z_MAX / BINS as f64;
+            let (x0, x1) = (x_of(z0), x_of(z1));
+            let _ = writeln!(
+                hcsv,
+                "{x0},{x1},{count},{}",
+                count as f64 / (total * (x1 - x0))
+            );
+        }
+        if hist.below + hist.above > 0 {
+            flags.push(format!(
+                "histogram_overflow: {} samples outside the histogram's range",
+                hist.below + hist.above
+            ));
+        }
+        let stationarity = half_difference(rec);
+        // With fewer than 8 trajectories the spread is too uncertain for a 4σ test.
+        if let Some(d) = stationarity
+            && rec.done.len() >= 8
+            && d.sigmas_from(0.0) > STATIONARITY_SIGMAS
+        {
+            flags.push(format!(
+                "not_stationary: the mean energy of the second half of the measurement differs from the first by {:+.3}% ± {:.3}% ({:.1}σ): the warm-up was too short or the state drifts",
+                100.0 * d.value,
+                100.0 * d.error,
+                d.value / d.error
+            ));
+        }
+        let values = json!({
+            "stationarity": stationarity.map(|d| json!({
+                "half_difference": est(d),
+                "sigmas": d.value / d.error,
+            })),
+            "sample_interval_s": interval_s,
+            "N_eps2": est(e.n_eps2),
+            "decay_rate": decay,
+            "skewness": est(e.skewness),
+            "excess_kurtosis": est(e.excess_kurtosis),
+            "steady": steady,
+        });
+        Ok((values, corr, hcsv))
+    })();
+    let obj = summary.as_object_mut().expect("object");
+    let (corr, hist) = match computed {
+        Ok((values, corr, hist)) => {
+            for (k, v) in values.as_object().expect("object") {
+                obj.insert(k.clone(), v.clone());
+            }
+            (Some(corr), Some(hist))
+        }
+        Err(why) => {
+            let cause = rec
+                .failed
+                .values()
+                .find_map(|e| e.error.as_deref())
+                .map_or(String::new(), |e| format!(" (first failure: {e})"));
+            flags.push(format!("scene_failed: no_estimates: {why}{cause}"));
+            for k in [
+                "N_eps2",
+                "decay_rate",
+                "skewness",
+                "excess_kurtosis",
+                "steady",
+            ] {
+                obj.insert(k.into(), Value::Null);
+            }
+            (None, None)
+        }
+    };
+    if let Some(t) = scene.target {
+        let reached = reached(&t, obj);
+        let ran = (rec.done.len() + rec.failed.len()) as u64;
+        if !reached {
+            flags.push(format!(
+                "target_not_reached: the accuracy asked for was not reached within max_trajectories = {}",
+                t.max_trajectories
+            ));
+        }
+        obj.insert(
+            "target".into(),
+            json!({"N_eps2_relative_error": t.n_eps2, "rate_relative_error": t.rate,
+                   "max_trajectories": t.max_trajectories, "round": scene.trajectories,
+                   "rounds": ran.div_ceil(scene.trajectories), "reached": reached}),
+        );
+    }
+    obj.insert("failed".into(), json!(corr.is_none()));
+    obj.insert("flags".into(), json!(flags));
+    obj.insert("failures".into(), json!(failures));
+    SceneResult {
+        summary,
+        correlation_csv: corr,
+        histogram_csv: hist,
+    }
+}
+
+/// Whether a scene's finished trajectories reach its target accuracy: the relative error
+/// bars of N⟨ε²⟩ and of the decay rate, of the estimates the summary would report.
+pub fn target_reached(scene: &Scene, rec: &SceneRecord) -> bool {
+    match scene.target {
+        Some(t) => {
+            let r = scene_result(scene, rec).summary;
+            reached(&t, r.as_object().expect("object"))
+        }
+        None => true,
+    }
+}
+
+pub(super) fn reached(t: &crate::scene::Target, summary: &serde_json::Map<String, Value>) -> bool {
+    let relative = |v: Option<&Value>| -> Option<f64> {
+        let v = v?;
+        Some(v["error"].as_f64()? / v["value"].as_f64()?.abs())
+    };
+    let ok = |want: Option<f64>, key: &str| {
+        want.is_none_or(|w| relative(summary.get(key)).is_some_and(|e| e <= w))
+    };
+    ok(t.n_eps2, "N_eps2") && ok(t.rate, "decay_rate")
+}
+
+/// Beyond this many standard errors the curvature of ln C* over the window rejects one
+/// exponential.
+pub(super) const FIT_REJECTED_SIGMAS: f64 = 4.0;
+/// ... and beyond this κ/γ²: over the window's 2.5/γ the local rate −d ln C*/ds then
+/// changes by more than 10% (5κ). Smaller curvatures, such as the −0.004 that the pooled
+/// mean's bias leaves on the exact Langevin model at 0.1% precision, are no reason to doubt γ.
+pub(super) const FIT_REJECTED_CURVATURE: f64 = 0.02;
+
+/// The decay rate of C*(s): the single-exponential fit of the tail on the window the theory's
+/// rates place (`stats::fit_decay` says why), always by the log-linear least squares — the
+/// Gauss–Newton fit of C* on the same window is reported beside it, never chosen by its
+/// error bar (a choice by the smaller error would select on the noise again). Every reason
+/// to doubt the result becomes a flag.
+pub(super) fn decay_rate(e: &Ensemble, expected: ExpectedRates, flags: &mut Vec<String>) -> Value {
+    let f = match fit_decay(e, WindowRule::default(), expected) {
+        Ok(f) => f,
+        Err(err) => {
+            flags.push(format!("decay_fit_failed: {err}"));
+            return Value::Null;
+        }
+    };
+    if f.points < 5 {
+        flags.push(format!("short_fit_window: only {} points", f.points));
+    }
+    if f.recentred {
+        flags.push(format!(
+            "fit_window_recentred: the fitted rate is more than 30% and 3σ from the theory's; the window was placed by the fitted rate {:.4}",
+            f.scale_rate
+        ));
+    }
+    // A short window is no reason to distrust γ (its jackknife error says how well it is
+    // known); one shorter than half a correlation time rests on the curvature of a few lags.
+    let span = (f.window[1] - f.window[0]) * f.scale_rate;
+    if f.noise_limited && span < 0.5 {
+        flags.push(format!(
+            "noisy_fit_window: C* reaches its noise floor at s = {:.3}, {span:.2} correlation times into the window: the rate rests on a short stretch",
+            f.window[1]
+        ));
+    }
+    // The data reject one exponential over the window: its logarithm is curved beyond its
+    // jackknife error (which carries the correlations between lags), and by enough to matter.
+    if let Some(k) = f.curvature
+        && k.sigmas_from(0.0) > FIT_REJECTED_SIGMAS
+        && k.value.abs() > FIT_REJECTED_CURVATURE
+    {
+        flags.push(format!(
+            "fit_rejected: ln C*(s) is curved over the fit window, κ/γ² = {:.3} ± {:.3} ({:.1}σ): {}",
+            k.value,
+            k.error,
+            k.value / k.error,
+            "more than one exponential in the window (a fast mode left at its start, or a tail that drifts from the slow one)"
+        ));
+    }
+    // JSON has no ∞: an open upper end is null.
+    let interval = f
+        .rate_interval()
+        .map(|[lo, hi]| json!([lo, hi.is_finite().then_some(hi)]));
+    json!({"value": f.rate.value, "error": f.rate.error, "method": "log_linear",
+           "interval": interval, "correlation_time": f.time.map(est),
+           "window": f.window, "points": f.points,
+           "window_scale_rate": f.scale_rate, "recentred": f.recentred,
+           "noise_limited": f.noise_limited,
+           "chi2_per_dof": f.chi2_per_dof,
+           "curvature": f.curvature.map(est),
+           "log_linear": est(f.rate),
+           "gauss_newton": f.nonlinear.map(est)})
+}
+
+#[cfg(test)]
+mod tests {
+    use super::decay_rate;
+    use crate::rng::seeded;
+    use crate::stats::{Ensemble, ExpectedRates, SeriesStats};
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// `units` series of `len` samples: the sum of independent AR(1) processes, one per
+    /// (weight, rate) mode, each with C(k) = e^{−rate k} (unit interval), around 1.
+    fn units(seed: u64, units: usize, len: usize, modes: &[(f64, f64)]) -> Vec<SeriesStats> {
+        let mut rng = seeded(seed);
+        (0..units)
+            .map(|_| {
+                let mut s = SeriesStats::new(1.0, 60);
+                let mut x: Vec<f64> = modes.iter().map(|_| 0.0).collect();
+                for _ in 0..len {
+                    let mut e = 1.0;
+                    for (m, &(w, r)) in modes.iter().enumerate() {
+                        let phi = (-r).exp();
+                        let z: f64 = StandardNormal.sample(&mut rng);
+                        x[m] = phi * x[m] + (1.0 - phi * phi).sqrt() * z;
+                        e += 0.01 * w.sqrt() * x[m];
+                    }
+                    s.push(e);
+                }
+                s.finish();
+                s
+            })
+            .collect()
+    }
+
+    fn fit_flags(units: &[SeriesStats], expected: ExpectedRates) -> Vec<String> {
+        let e = Ensemble::new(units, 1000, 1.0).unwrap();
+        let mut flags = Vec::new();
+        decay_rate(&e, expected, &mut flags);
+        flags
+    }
+
+    /// White noise where the theory expects a rate of 0.2: no seed may pass a clean rate.
+    #[test]
+    fn a_fit_on_pure_noise_is_flagged() {
+        let expected = ExpectedRates {
+            slow: 0.2,
+            fast: None,
+        };
+        let mut kinds = std::collections::BTreeMap::<String, usize>::new();
+        for seed in 0..20 {
+            let flags = fit_flags(&units(seed, 40, 2000, &[(1.0, 50.0)]), expected);
+            assert!(
+                !flags.is_empty(),
+                "seed {seed}: a rate from pure noise passed unflagged"
+            );
+            for f in flags {
+                *kinds
+                    .entry(f.split(':').next().unwrap().to_string())
+                    .or_default() += 1;
+            }
+        }
+        println!("pure noise, 20 seeds: {kinds:?}");
+    }
+
+    /// Two modes of equal weight at rates 0.2 and 0.6, fitted as if the slow one were alone
+    /// (no fast rate known): the window starts at s = 2.5, where the fast mode still holds
+    /// 1/3 of C*, and the curvature test rejects the fit. One mode alone passes.
+    #[test]
+    fn a_window_on_two_modes_is_rejected_and_one_mode_passes() {
+        let expected = ExpectedRates {
+            slow: 0.2,
+            fast: None,
+        };
+        let (mut rejected, mut false_alarms) = (0, 0);
+        for seed in 0..10 {
+            let two = fit_flags(
+                &units(seed, 40, 20_000, &[(1.0, 0.2), (1.0, 0.6)]),
+                expected,
+            );
+            rejected += two.iter().any(|f| f.starts_with("fit_rejected")) as usize;
+            let one = fit_flags(&units(100 + seed, 40, 20_000, &[(1.0, 0.2)]), expected);
+            false_alarms += one.iter().any(|f| f.starts_with("fit_rejected")) as usize;
+        }
+        println!("two modes: {rejected}/10 rejected; one mode: {false_alarms}/10 rejected");
+        assert!(rejected >= 9, "two modes rejected only {rejected}/10 times");
+        assert!(
+            false_alarms <= 1,
+            "one mode rejected {false_alarms}/10 times"
+        );
+    }
+}

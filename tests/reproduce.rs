@@ -1,0 +1,145 @@
+//! The committed results are what the code makes of their partials: every summary.json and
+//! CSV re-derived by `usf merge DIR/partial.postcard`, every figure redrawn by `usf plot`
+//! with the command results/README.md gives, and the theory tables by `usf compare`, all
+//! byte for byte. A refactor that changes a number or a pixel fails here; a change that
+//! means to (a new key, a new style) redraws the committed files in the same commit.
+
+mod common;
+use common::{scratch, usf};
+use std::path::Path;
+
+/// Every committed results folder that holds a partial.
+const FOLDERS: [&str; 8] = [
+    "paper-fig1",
+    "models",
+    "hcs",
+    "d3",
+    "stability/alpha",
+    "stability/size",
+    "stability/shortcuts",
+    "stability/sampling",
+];
+
+/// (figures folder, the folders `usf plot` draws them from), as results/README.md and
+/// scripts/stability.sh make them.
+const FIGURES: [(&str, &[&str]); 8] = [
+    ("paper-fig1/figures", &["paper-fig1"]),
+    ("models/figures", &["models", "paper-fig1"]),
+    ("hcs/figures", &["hcs"]),
+    ("d3/figures", &["d3"]),
+    ("theory-comparison/figures", &["paper-fig1", "models", "d3"]),
+    ("stability/alpha/figures", &["stability/alpha"]),
+    ("stability/size/figures", &["stability/size"]),
+    (
+        "stability/shortcuts/figures",
+        &["stability/alpha", "stability/shortcuts"],
+    ),
+];
+
+fn results(rel: &str) -> String {
+    format!("{}/results/{rel}", env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Every file of `committed` has a byte-identical twin in `made`, and `made` has no other.
+fn same_files(committed: &Path, made: &Path, keep: impl Fn(&str) -> bool) -> Vec<String> {
+    let names = |dir: &Path| -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .flatten()
+            .filter(|e| e.path().is_file())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| keep(n))
+            .collect();
+        v.sort();
+        v
+    };
+    let (want, got) = (names(committed), names(made));
+    let mut diffs = Vec::new();
+    for n in &want {
+        let a = std::fs::read(committed.join(n)).unwrap();
+        match std::fs::read(made.join(n)) {
+            Ok(b) if a == b => {}
+            Ok(_) => diffs.push(format!("{}: differs", committed.join(n).display())),
+            Err(_) => diffs.push(format!("{}: not made", committed.join(n).display())),
+        }
+    }
+    for n in got.iter().filter(|n| !want.contains(n)) {
+        diffs.push(format!(
+            "{}: made but not committed",
+            made.join(n).display()
+        ));
+    }
+    diffs
+}
+
+#[test]
+fn committed_summaries_are_rederived_from_their_partials() {
+    let dir = scratch("reproduce-summaries");
+    let mut diffs = Vec::new();
+    for f in FOLDERS {
+        let out = dir.join(f.replace('/', "-"));
+        let partial = results(&format!("{f}/partial.postcard"));
+        let (code, _, err) = usf(&["merge", &partial, "-o", out.to_str().unwrap()]);
+        assert_eq!(code, 0, "usf merge {partial}: {err}");
+        let physics = |n: &str| n == "summary.json" || n.ends_with(".csv");
+        let d = same_files(Path::new(&results(f)), &out, physics);
+        println!(
+            "{f}: {}",
+            if d.is_empty() { "identical" } else { "DIFFERS" }
+        );
+        diffs.extend(d);
+    }
+    assert!(
+        diffs.is_empty(),
+        "re-derived results differ:\n{}",
+        diffs.join("\n")
+    );
+}
+
+#[test]
+fn committed_figures_and_tables_are_redrawn_byte_for_byte() {
+    let dir = scratch("reproduce-figures");
+    let mut diffs = Vec::new();
+    for (figs, from) in FIGURES {
+        let out = dir.join(figs.replace('/', "-"));
+        let mut args = vec!["plot".to_string()];
+        args.extend(from.iter().map(|f| results(f)));
+        args.extend(["--out".into(), out.to_str().unwrap().into()]);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let (code, _, err) = usf(&args);
+        assert_eq!(code, 0, "usf {}: {err}", args.join(" "));
+        let d = same_files(Path::new(&results(figs)), &out, |_| true);
+        println!(
+            "{figs}: {}",
+            if d.is_empty() { "identical" } else { "DIFFERS" }
+        );
+        diffs.extend(d);
+    }
+    // The theory tables: `usf compare`, as text and as TSV.
+    let tables: [(&str, &[&str]); 2] = [
+        ("theory-comparison/table", &["paper-fig1", "models", "d3"]),
+        ("stability/alpha/theory", &["stability/alpha"]),
+    ];
+    for (stem, from) in tables {
+        for (ext, flag) in [("txt", None), ("tsv", Some("--tsv"))] {
+            let mut args = vec!["compare".to_string()];
+            args.extend(from.iter().map(|f| results(f)));
+            args.extend(flag.map(String::from));
+            let args: Vec<&str> = args.iter().map(String::as_str).collect();
+            let (code, out, err) = usf(&args);
+            assert_eq!(code, 0, "usf {}: {err}", args.join(" "));
+            let committed = std::fs::read_to_string(results(&format!("{stem}.{ext}"))).unwrap();
+            if out != committed {
+                diffs.push(format!(
+                    "results/{stem}.{ext}: differs from usf {}",
+                    args.join(" ")
+                ));
+            }
+        }
+    }
+    assert!(
+        diffs.is_empty(),
+        "redrawn files differ:\n{}",
+        diffs.join("\n")
+    );
+}
