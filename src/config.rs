@@ -378,8 +378,9 @@ fn resolve_target(spec: &SceneSpec, trajectories: u64) -> Result<Option<crate::s
     }))
 }
 
-/// Every key a config may use, for suggestions.
-const KEYS: [&str; 21] = [
+/// Every key a config may use: the top level's, then a scene's (suggestions, and the test
+/// that docs/configuration.md documents each; a unit test holds it to the parser's).
+pub const KEYS: [&str; 21] = [
     "name",
     "seed",
     "defaults",
@@ -463,7 +464,7 @@ fn one_line(text: &str, e: &toml::de::Error) -> anyhow::Error {
         msg = match nearest(&key, KEYS) {
             Some(k) => format!("unknown key `{key}`: did you mean `{k}`?"),
             None => format!(
-                "unknown key `{key}`; the keys are: {} (configs/quick.toml documents each)",
+                "unknown key `{key}`; the keys are: {} (docs/configuration.md documents each)",
                 KEYS.join(", ")
             ),
         };
@@ -488,6 +489,30 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fields serde's derive accepts, as its unknown-field error lists them.
+    fn accepted<T: serde::de::DeserializeOwned + std::fmt::Debug>(toml_text: &str) -> Vec<String> {
+        let err = toml::from_str::<T>(toml_text).unwrap_err().to_string();
+        let list = err
+            .split("expected one of ")
+            .nth(1)
+            .unwrap_or_else(|| panic!("no field list in {err:?}"));
+        let list = list.lines().next().unwrap();
+        list.split('`')
+            .skip(1)
+            .step_by(2)
+            .map(String::from)
+            .collect()
+    }
+
+    #[test]
+    fn keys_are_the_fields_the_parser_accepts() {
+        let top = accepted::<RunConfig>("name = \"t\"\nseed = 1\ncolour = 1\n");
+        let scene = accepted::<SceneSpec>("colour = 1\n");
+        let parsed: Vec<String> = top.into_iter().chain(scene).collect();
+        println!("parser: {parsed:?}");
+        assert_eq!(parsed, KEYS.map(String::from).to_vec());
+    }
 
     #[test]
     fn sweep_expands_in_order_and_defaults_apply() {

@@ -16,6 +16,9 @@ use std::io::Write;
 use std::time::Instant;
 
 #[derive(Debug, Args)]
+#[command(
+    after_help = "Examples:\n  usf bench md\n  usf bench md --scene dense-3d --runs 3 --seconds 3\n  usf bench md --scene paper-2d --collisions 200000\n  usf bench dsmc"
+)]
 pub struct BenchArgs {
     /// Which model to benchmark.
     #[arg(value_enum)]

@@ -9,6 +9,9 @@ use std::io::Write;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
+#[command(
+    after_help = "Examples:\n  usf compare results/quick\n  usf compare results/paper-fig1 results/models --tsv"
+)]
 pub struct CompareArgs {
     /// Results folders written by `usf run`.
     #[arg(required = true)]

@@ -8,6 +8,9 @@ use std::io::Write;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
+#[command(
+    after_help = "Examples:\n  usf merge results/quick/shard-*-of-2.postcard -o results/quick-merged\n  usf merge results/quick/partial.postcard -o /tmp/rederived"
+)]
 pub struct MergeArgs {
     /// Partial files: shard-I-of-K.postcard, partial.postcard or checkpoint files.
     #[arg(required = true)]

@@ -2,19 +2,24 @@
 //! then a validated plan per subcommand that the rest of the program consumes.
 //!
 //! - [`compare`]: `usf compare`, every theory line against measured results.
+//! - [`completions`]: `usf completions`, shell completion scripts.
 //! - [`bench`]: `usf bench`, throughput of each model on fixed scenes.
 //! - [`dry_run`]: `usf run --dry-run`, the plan and its CPU estimate, starting nothing.
 //! - [`run`]: `usf run`, the ensemble runner, and the hidden `usf worker`.
+//! - [`man`]: `usf man`, the man pages.
 //! - [`merge`]: `usf merge`, shards (or sittings) of a run combined exactly.
 //! - [`monitor`]: `usf monitor`, live view of running runs.
 //! - [`plot`]: `usf plot`, the study's figures from results folders.
+//! - [`refit`]: `usf refit`, decay rates refitted on other windows.
 //! - [`range`]: value lists such as `0.70:0.99:0.01`.
 //! - [`sweep`]: `usf sweep`, an α sweep from the command line (through `usf run`'s runner).
 //! - [`theory`]: `usf theory`, the paper's predictions as a table, TSV or JSON.
 
 pub mod bench;
 pub mod compare;
+pub mod completions;
 pub mod dry_run;
+pub mod man;
 pub mod merge;
 pub mod monitor;
 pub mod plot;
@@ -56,9 +61,28 @@ pub enum Command {
     Compare(compare::CompareArgs),
     /// The decay rate of each scene refitted on other windows (from partial.postcard).
     Refit(refit::RefitArgs),
+    /// A shell completion script (bash, zsh, fish, elvish, powershell) on standard output.
+    Completions(completions::CompletionsArgs),
+    /// The man pages (usf.1 and one per subcommand) into a folder.
+    Man(man::ManArgs),
     /// A worker process of `usf run` (started by the coordinator).
     #[command(hide = true)]
     Worker(run::WorkerArgs),
+}
+
+/// The command line as a user sees it, for completions and man pages: without the hidden
+/// subcommands (`usf worker`), which clap's generators would otherwise list.
+pub fn visible_command() -> clap::Command {
+    use clap::CommandFactory;
+    let full = Cli::command();
+    let mut cmd = clap::Command::new("usf")
+        .version(crate::CODE)
+        .about(full.get_about().cloned().unwrap_or_default())
+        .subcommand_required(true);
+    for sub in full.get_subcommands().filter(|s| !s.is_hide_set()) {
+        cmd = cmd.subcommand(sub.clone());
+    }
+    cmd
 }
 
 /// Parses the arguments and runs the subcommand. Help and version requests succeed.
@@ -89,6 +113,8 @@ where
         Command::Plot(args) => plot::run(&args, &mut out)?,
         Command::Compare(args) => compare::run(&args, &mut out)?,
         Command::Refit(args) => refit::run(&args, &mut out)?,
+        Command::Completions(args) => completions::run(&args, &mut out)?,
+        Command::Man(args) => man::run(&args, &mut out)?,
         Command::Worker(args) => run::worker(&args)?,
     }
     Ok(ExitCode::SUCCESS)

@@ -14,6 +14,7 @@ use std::io::{IsTerminal, Write};
 use std::time::{Duration, Instant};
 
 #[derive(Debug, Args)]
+#[command(after_help = "Examples:\n  usf monitor\n  usf monitor quick --once --json")]
 pub struct MonitorArgs {
     /// Run id, or run name (or its beginning); default: every running run.
     pub run: Option<String>,

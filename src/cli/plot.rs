@@ -7,6 +7,9 @@ use std::io::Write;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
+#[command(
+    after_help = "Examples:\n  usf plot results/quick\n  usf plot results/paper-fig1 results/models --out figures"
+)]
 pub struct PlotArgs {
     /// Results folders written by `usf run` (several are overlaid: models side by side).
     #[arg(required = true)]

@@ -11,6 +11,7 @@ use std::io::Write;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
+#[command(after_help = "Examples:\n  usf refit results/quick --start 0.25,1,2")]
 pub struct RefitArgs {
     /// Results folders written by `usf run` (their partial.postcard is read).
     #[arg(required = true)]

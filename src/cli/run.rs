@@ -5,6 +5,9 @@ use clap::Args;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
+#[command(
+    after_help = "Examples:\n  usf run configs/quick.toml\n  usf run configs/quick.toml --dry-run\n  usf run configs/paper-fig1.toml --out results --workers 2 --quiet\n  usf run configs/quick.toml --shard 1/2\n  usf run configs/quick.toml --out results --resume"
+)]
 pub struct RunArgs {
     /// Run configuration (TOML; see configs/).
     pub config: PathBuf,

@@ -12,6 +12,9 @@ use std::fmt::Write as _;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
+#[command(
+    after_help = "Examples:\n  usf sweep --model dsmc --alpha 0.7:0.99:0.02 --trajectories 8 --measure 2000"
+)]
 pub struct SweepArgs {
     /// Model: md, dsmc or langevin.
     #[arg(long, value_parser = ["md", "dsmc", "langevin"], default_value = "md")]

@@ -7,6 +7,9 @@ use clap::{Args, ValueEnum};
 use std::io::Write;
 
 #[derive(Debug, Args)]
+#[command(
+    after_help = "Examples:\n  usf theory --dim 2 --alpha 0.70:0.99:0.01\n  usf theory --dim 3 --alpha 0.9 --format json\n  usf theory --alpha 0.7,0.8,0.9 --format tsv > theory.tsv\n  usf theory --alpha 0.9 --temperature-for-shear 6.32e-3 --density 0.02"
+)]
 pub struct TheoryArgs {
     /// Dimension: 2 (disks) or 3 (spheres).
     #[arg(long, default_value_t = 2)]
