@@ -7,7 +7,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root="$(mktemp -d)"
-trap 'rm -rf "$root"; rm -f theory.tsv' EXIT
+trap 'rm -rf "$root" man; rm -f theory.tsv usf.bash' EXIT
 CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}" \
   cargo install --path . --root "$root" --locked --quiet --force
 export PATH="$root/bin:$PATH"

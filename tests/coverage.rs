@@ -10,11 +10,13 @@
 //!
 //! The criteria (the estimator issue's): z mean within ±0.2, standard deviation in [0.8, 1.2],
 //! no |z| > 4. With n seeds the mean is uncertain by 1/√n, so 50 seeds would test ±0.2 at
-//! only 1.4σ; `cargo test --release --test coverage` runs 400 seeds per case (±0.2 is 4σ,
-//! under two minutes). The long version, whose output is committed as
+//! only 1.4σ; `error_bars_cover_at_the_run_lengths_of_the_shipped_configs` runs 400 seeds
+//! per case (±0.2 is 4σ; about 8 min on one core, so it is a long validation, which CI runs:
+//! `cargo test --release -- --ignored`). The longest version, whose output is committed as
 //! `results/coverage.txt`, runs the same seeds over more cases:
 //!
-//!     cargo test --release --test coverage -- --ignored --nocapture > results/coverage.txt
+//!     cargo test --release --test coverage -- --ignored --nocapture \
+//!         error_bars_cover_over_many_seeds_and_run_lengths > results/coverage.txt
 
 use serde_json::Value;
 use usf::config::RunConfig;
@@ -202,6 +204,7 @@ const CASES: [(Case, &[&str]); 5] = [
 ];
 
 #[test]
+#[ignore = "long: about 8 min on one core; CI runs it (cargo test --release -- --ignored)"]
 fn error_bars_cover_at_the_run_lengths_of_the_shipped_configs() {
     for (case, asserted) in CASES {
         check(case, &coverage(case, SEEDS), asserted);
@@ -209,7 +212,7 @@ fn error_bars_cover_at_the_run_lengths_of_the_shipped_configs() {
 }
 
 #[test]
-#[ignore = "the long version (minutes): its output is committed as results/coverage.txt"]
+#[ignore = "the longest version (about 10 min): run by hand, its output committed as results/coverage.txt"]
 fn error_bars_cover_over_many_seeds_and_run_lengths() {
     let mut cases: Vec<Case> = CASES.iter().map(|c| c.0).collect();
     for alpha in [0.95, 0.8] {
