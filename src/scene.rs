@@ -20,14 +20,20 @@ use crate::theory::{Dim, Prediction};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
-/// With fewer trajectories than this, error bars come from batch means within them.
+/// With fewer trajectories than this, the pressure tensor's error bars (from the trajectories
+/// alone) are themselves too uncertain, and the summary flags the batch means.
 pub const MIN_TRAJECTORIES_FOR_SPREAD: u64 = 8;
 
-/// Batch-means units a scene of few trajectories aims at. A jackknife error from m units
-/// makes z a Student t with m − 1 degrees of freedom: with 16 units (the first choice) its
-/// standard deviation is 1.07 and |z| > 4 comes once in 900 — on 400 seeds of 4 long
-/// Langevin trajectories, N⟨ε²⟩, γ and the skewness each showed one (4.4–4.7). 32 units
-/// (t₃₁: 1.03, once in 2800) keep blocks of 125 correlation times at 4 × 1000.
+/// Units of statistics a scene aims at: with fewer trajectories, each is cut into consecutive
+/// blocks (batch means). A jackknife error from m units makes z a Student t with m − 1
+/// degrees of freedom: with 16 units (the first choice) its standard deviation is 1.07 and
+/// |z| > 4 comes once in 900 — on 400 seeds of 4 long Langevin trajectories, N⟨ε²⟩, γ and
+/// the skewness each showed one (4.4–4.7). 32 units (t₃₁: 1.03, once in 2800) keep blocks
+/// of 125 correlation times at 4 × 1000. The trajectories alone were the units from 8 up
+/// until MD's own coverage study (results/md-coverage) measured what 8 give at quick.toml's
+/// MD scene: over 40 realisations the z of N⟨ε²⟩ had sd 1.55 and one |z| of 6.6, the
+/// decay rate's 1.21 (largest 3.2); cut into 4 blocks each, 1.06 (largest 2.5) and 1.09
+/// (2.6).
 pub const BATCH_UNITS: u64 = 32;
 
 /// Which model runs a scene.
@@ -154,13 +160,13 @@ impl Scene {
         }
     }
 
-    /// Units of statistics per trajectory: 1 when there are enough trajectories for their
-    /// spread to give the error bars, otherwise batch means — blocks of at least 5 × the
-    /// longest lag (≈ 30 correlation times with the default lags), aiming at
-    /// `BATCH_UNITS` units in all.
+    /// Units of statistics per trajectory: 1 when there are `BATCH_UNITS` trajectories or
+    /// more, otherwise batch means — blocks of at least 5 × the longest lag (≈ 30
+    /// correlation times with the default lags), aiming at `BATCH_UNITS` units in all.
+    /// A scene of `target_error` rounds decides by the trajectories of one round.
     pub fn batches(&self) -> (usize, u64) {
         let samples = self.plan().samples;
-        if self.trajectories >= MIN_TRAJECTORIES_FOR_SPREAD {
+        if self.trajectories >= BATCH_UNITS {
             return (1, samples);
         }
         let wanted = BATCH_UNITS.div_ceil(self.trajectories);

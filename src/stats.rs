@@ -77,6 +77,57 @@ impl SeriesStats {
         self.tail = (n - keep..n).map(|t| self.ring[t % len]).collect();
     }
 
+    /// The statistics of this series followed by `next`, exactly as if one series had been
+    /// pushed: the lagged products across the seam come from this one's tail and the next
+    /// one's head. Blocks of a trajectory so rejoined are the trajectory's own unit, which is
+    /// how one pool of blocks gives both the batch-means and the per-trajectory error bars.
+    /// `None` if the two disagree on the reference or the lags, or if either is unfinished.
+    pub fn concat(&self, next: &SeriesStats) -> Option<SeriesStats> {
+        let lags = self.lags();
+        let finished = |u: &SeriesStats| u.tail.len() == lags.min(u.count as usize);
+        if self.reference != next.reference
+            || next.lags() != lags
+            || !finished(self)
+            || !finished(next)
+        {
+            return None;
+        }
+        let (na, nb) = (self.count as usize, next.count as usize);
+        let mut lag_products: Vec<f64> = self
+            .lag_products
+            .iter()
+            .zip(&next.lag_products)
+            .map(|(a, b)| a + b)
+            .collect();
+        for (k, product) in lag_products.iter_mut().enumerate().skip(1) {
+            // Pairs (n_a − j, k − j) across the seam, j = 1..k, both inside their series.
+            for j in 1..=k.min(na) {
+                if k - j < nb {
+                    *product += self.tail[self.tail.len() - j] * next.head[k - j];
+                }
+            }
+        }
+        let mut head = self.head.clone();
+        head.extend(next.head.iter().take(lags - head.len()));
+        let keep = lags.min(na + nb);
+        let from_self = keep.saturating_sub(next.tail.len());
+        let mut tail: Vec<f64> = self.tail[self.tail.len() - from_self..].to_vec();
+        tail.extend(&next.tail);
+        let mut power_sums = self.power_sums;
+        for (a, b) in power_sums.iter_mut().zip(next.power_sums) {
+            *a += b;
+        }
+        Some(SeriesStats {
+            reference: self.reference,
+            count: self.count + next.count,
+            power_sums,
+            lag_products,
+            head,
+            tail,
+            ring: Vec::new(),
+        })
+    }
+
     /// Σ_{t<n−k} x_t and Σ_{t≥k} x_t: the sums paired at lag k.
     fn paired_sums(&self, k: usize) -> (f64, f64) {
         let total = self.power_sums[0];
@@ -705,6 +756,54 @@ mod tests {
     use super::*;
     use crate::rng::seeded;
     use rand::RngExt;
+
+    #[test]
+    fn concatenated_blocks_are_the_whole_series() {
+        let mut rng = seeded(11);
+        let values: Vec<f64> = (0..400).map(|_| rng.random::<f64>() - 0.3).collect();
+        let lags = 12;
+        let whole = series(&values, lags);
+        // Cuts inside, at and below the lag count: the seam's pairs reach across short blocks.
+        for cuts in [
+            vec![200],
+            vec![5, 230],
+            vec![12, 24, 31, 390],
+            vec![1, 2, 3],
+        ] {
+            let mut bounds = vec![0];
+            bounds.extend(&cuts);
+            bounds.push(values.len());
+            let blocks: Vec<SeriesStats> = bounds
+                .windows(2)
+                .map(|w| series(&values[w[0]..w[1]], lags))
+                .collect();
+            let joined = blocks[1..]
+                .iter()
+                .try_fold(blocks[0].clone(), |a, b| a.concat(b))
+                .expect("blocks of one scene join");
+            assert_eq!(joined.count, whole.count, "cuts {cuts:?}");
+            assert_eq!(joined.head, whole.head, "cuts {cuts:?}");
+            assert_eq!(joined.tail, whole.tail, "cuts {cuts:?}");
+            for (a, b) in joined.lag_products.iter().zip(&whole.lag_products) {
+                assert!(
+                    (a - b).abs() <= 1e-12 * b.abs().max(1.0),
+                    "cuts {cuts:?}: {a} vs {b}"
+                );
+            }
+            for (a, b) in joined.power_sums.iter().zip(&whole.power_sums) {
+                assert!(
+                    (a - b).abs() <= 1e-12 * b.abs().max(1.0),
+                    "cuts {cuts:?}: {a} vs {b}"
+                );
+            }
+        }
+        let mut other = series(&values[..50], lags);
+        other.reference = 2.0;
+        assert!(
+            whole.concat(&other).is_none(),
+            "another reference is refused"
+        );
+    }
 
     fn series(values: &[f64], lags: usize) -> SeriesStats {
         let mut s = SeriesStats::new(1.0, lags);

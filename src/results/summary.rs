@@ -5,7 +5,7 @@ use super::detectors::{
     INHOMOGENEOUS, STATIONARITY_SIGMAS, Structure, collapsed, half_difference, structure,
 };
 use super::partial::{BINS, Histogram, SceneRecord, Z_MAX};
-use crate::scene::{ModelKind, Scene};
+use crate::scene::{MIN_TRAJECTORIES_FOR_SPREAD, ModelKind, Scene};
 use crate::stats::{Ensemble, Estimate, ExpectedRates, SeriesStats, WindowRule, fit_decay};
 use anyhow::Result;
 use serde_json::{Value, json};
@@ -113,7 +113,9 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             scene.trajectories
         ));
     }
-    if units.len() > rec.done.len() {
+    // Batch means are the rule below BATCH_UNITS trajectories; the flag is for the pressure
+    // tensor, whose error bars rest on the trajectories alone.
+    if units.len() > rec.done.len() && (rec.done.len() as u64) < MIN_TRAJECTORIES_FOR_SPREAD {
         flags.push(format!(
             "batch_means: error bars from {} blocks of {} trajectories (blocks of ≥ 5 × max_lag); P_ij/p errors from the trajectories alone",
             units.len(),
