@@ -8,17 +8,28 @@ mod common;
 use common::{scratch, usf};
 use std::path::Path;
 
-/// Every committed results folder that holds a partial.
-const FOLDERS: [&str; 8] = [
-    "paper-fig1",
-    "models",
-    "hcs",
-    "d3",
-    "stability/alpha",
-    "stability/size",
-    "stability/shortcuts",
-    "stability/sampling",
-];
+/// Every results folder that holds a partial, as committed (a folder left in a checkout by
+/// a run of an older binary is not the project's): found, so that a new study is held to
+/// its partial without a list to keep.
+fn folders() -> Vec<String> {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let out = std::process::Command::new("git")
+        .args(["ls-files", "results"])
+        .current_dir(root)
+        .output()
+        .expect("git lists the committed results");
+    assert!(out.status.success(), "git ls-files failed");
+    let mut found: Vec<String> = String::from_utf8(out.stdout)
+        .unwrap()
+        .lines()
+        .filter_map(|l| l.strip_suffix("/partial.postcard"))
+        .filter_map(|l| l.strip_prefix("results/"))
+        .map(String::from)
+        .collect();
+    found.sort();
+    assert!(found.len() >= 9, "the committed partials: {found:?}");
+    found
+}
 
 /// (figures folder, the folders `usf plot` draws them from), as results/README.md and
 /// scripts/stability.sh make them.
@@ -76,7 +87,8 @@ fn same_files(committed: &Path, made: &Path, keep: impl Fn(&str) -> bool) -> Vec
 fn committed_summaries_are_rederived_from_their_partials() {
     let dir = scratch("reproduce-summaries");
     let mut diffs = Vec::new();
-    for f in FOLDERS {
+    for f in folders() {
+        let f = f.as_str();
         let out = dir.join(f.replace('/', "-"));
         let partial = results(&format!("{f}/partial.postcard"));
         let (code, _, err) = usf(&["merge", &partial, "-o", out.to_str().unwrap()]);
