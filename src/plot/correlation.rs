@@ -70,10 +70,14 @@ impl Figure for Correlation<'_> {
             .max(1e-4);
         let mut chart = ChartBuilder::on(root)
             .caption(
-                format!(
-                    "Energy time correlation C*(s), {} (paper Fig. 2)",
-                    series.label
-                ),
+                if series.hcs {
+                    format!("Energy time correlation C*(s), {}", series.label)
+                } else {
+                    format!(
+                        "Energy time correlation C*(s), {} (paper Fig. 2)",
+                        series.label
+                    )
+                },
                 (FONT, CAPTION),
             )
             .margin(15)

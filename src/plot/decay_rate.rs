@@ -53,7 +53,11 @@ impl Figure for DecayRate<'_> {
             .chain(lines.iter().flat_map(|l| l.0.iter().map(|p| p.1)))
             .fold(0.0, f64::max);
         let frame = AlphaFrame {
-            caption: "Decay rate of the energy correlation C*(s) (paper Fig. 3)",
+            caption: if self.series.iter().all(|s| s.hcs) {
+                "Decay rate of the energy correlation C*(s), homogeneous cooling state"
+            } else {
+                "Decay rate of the energy correlation C*(s) (paper Fig. 3)"
+            },
             y_desc: "decay rate γ  (per unit s = v0 t/λ)",
             alpha: range,
             y: 0.0..y1 * 1.08,

@@ -86,7 +86,12 @@ impl Figure for NEps2<'_> {
         let (y0, y1) = extent(&data, &lines);
         let pad = (y1 - y0) * 0.06;
         let frame = AlphaFrame {
-            caption: "Total energy fluctuations (paper Fig. 1)",
+            // The paper's Fig. 1 is the sheared gas; a cooling state alone is not it.
+            caption: if self.series.iter().all(|s| s.hcs) {
+                "Total energy fluctuations of the homogeneous cooling state"
+            } else {
+                "Total energy fluctuations (paper Fig. 1)"
+            },
             y_desc: "N⟨ε²⟩  (units of ⟨e⟩²)",
             alpha: range,
             y: (y0 - pad).min(1.0)..y1 + pad,

@@ -155,7 +155,17 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             s.max_name, s.max.value, s.max.error
         ));
     }
-    let theory = json!({
+    // The cooling state has its own theory (4 a₃₃, ζ̄0/2): the sheared lines would mislead a
+    // reader comparing against them (N⟨ε²⟩_moments = 2.21 at α = 0.7, where the HCS gives 0.99).
+    let cooling = scene.shear_rate == 0.0 && scene.model != crate::scene::ModelKind::Langevin;
+    let theory = if cooling {
+        json!({
+            "zeta0_bar": th.zeta0_bar,
+            "hcs_N_eps2": th.hcs_n_eps2,
+            "hcs_decay_rate": th.hcs_decay_rate,
+        })
+    } else {
+        json!({
         "N_eps2_NS": th.n_eps2_ns,
         "N_eps2_etaG": th.n_eps2_eta_g,
         "N_eps2_untruncated": th.n_eps2_untruncated,
@@ -171,7 +181,8 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         "P_xy": th.p_xy,
         "hcs_N_eps2": th.hcs_n_eps2,
         "hcs_decay_rate": th.hcs_decay_rate,
-    });
+        })
+    };
     let failures: Vec<Value> = rec
         .failed
         .iter()
