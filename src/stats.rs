@@ -300,6 +300,7 @@ pub struct Ensemble {
     /// errors (and the bias correction) through the fit.
     full_correlation: Vec<f64>,
     jackknife_correlation: Vec<Vec<f64>>,
+    jackknife_n_eps2: Vec<f64>,
 }
 
 /// Why an ensemble estimate cannot be made.
@@ -375,8 +376,17 @@ impl Ensemble {
             excess_kurtosis: jack(&|p| p.excess_kurtosis, full.excess_kurtosis),
             correlation,
             full_correlation: full.correlation,
+            jackknife_n_eps2: leave_out.iter().map(|p| p.n_eps2).collect(),
             jackknife_correlation: leave_out.into_iter().map(|p| p.correlation).collect(),
         })
+    }
+}
+
+impl Ensemble {
+    /// N⟨ε²⟩ of every unit left out in turn, in unit order: the values its jackknife error
+    /// comes from (`usf refit --units` shows which unit sets it).
+    pub fn leave_one_out_n_eps2(&self) -> &[f64] {
+        &self.jackknife_n_eps2
     }
 }
 
@@ -487,6 +497,10 @@ pub struct DecayFit {
     /// The same window fitted by Gauss–Newton on C* itself (not its logarithm), with its
     /// jackknife error, bias-corrected likewise; `None` if it did not converge.
     pub nonlinear: Option<Estimate>,
+    /// γ of every unit left out in turn (same window and weights), in unit order: the values
+    /// `rate` is jackknifed from. Not written to summaries.
+    #[serde(skip)]
+    pub leave_one_out: Vec<f64>,
 }
 
 impl DecayFit {
@@ -681,6 +695,7 @@ fn fit_window(
         chi2_per_dof: chi2 / (points as f64 - 2.0),
         curvature,
         nonlinear,
+        leave_one_out: loo,
     })
 }
 

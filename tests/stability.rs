@@ -209,7 +209,8 @@ fn the_monitor_shows_the_detectors_of_a_running_scene() {
 }
 
 /// `usf refit`: the default window reproduces the summary's decay rate exactly, every
-/// other window gives a finite rate or says why not, and a bad --start is refused.
+/// other window gives a finite rate or says why not, `--units` gives the influences the
+/// summary's error bars are made of, and a bad --start is refused.
 #[test]
 fn refit_reproduces_the_summary_and_moves_the_window() {
     let dir = scratch("refit");
@@ -251,6 +252,29 @@ fn refit_reproduces_the_summary_and_moves_the_window() {
         for row in &rows[3 * k + 1..3 * k + 3] {
             assert_eq!(row[6], "start");
             assert!(row[11].parse::<f64>().is_ok_and(f64::is_finite), "{row:?}");
+        }
+    }
+    // --units: the influences are what the summary's error bars are made of.
+    let (code, out, err) = usf(&["refit", results.to_str().unwrap(), "--units"]);
+    assert_eq!(code, 0, "{err}");
+    let rows: Vec<Vec<&str>> = out
+        .lines()
+        .skip(1)
+        .map(|l| l.split('\t').collect())
+        .collect();
+    for (k, scene) in s["scenes"].as_array().unwrap().iter().enumerate() {
+        let mine: Vec<&Vec<&str>> = rows.iter().filter(|r| r[1] == k.to_string()).collect();
+        let m = mine.len() as f64;
+        assert_eq!(mine.len() as u64, scene["units"].as_u64().unwrap());
+        for (column, key) in [(9, "N_eps2"), (11, "decay_rate")] {
+            let sum: f64 = mine
+                .iter()
+                .map(|r| r[column].parse::<f64>().unwrap().powi(2))
+                .sum();
+            let rms = (sum / (m * (m - 1.0))).sqrt();
+            let want = scene[key]["error"].as_f64().unwrap();
+            println!("scene {k} {key}: influences give {rms:.6}, the summary {want:.6}");
+            assert!((rms / want - 1.0).abs() < 1e-3, "{key}: {rms} vs {want}");
         }
     }
     let (code, _, err) = usf(&["refit", results.to_str().unwrap(), "--start=-1"]);

@@ -2,6 +2,10 @@
 //! other windows, from the trajectories in partial.postcard, beside the window the summary
 //! used: how much the rate depends on where the fit starts (the rounded top) and how long
 //! it runs (the tail). Error bars are the jackknife over units, as in the summary.
+//!
+//! `--units` asks instead which unit moves the error bars: each unit's leave-one-out N⟨ε²⟩
+//! and γ (default window) and its share of the jackknife. How the small error bar of
+//! quick.toml's MD scene was traced (docs/study.md, "MD's error bars, checked on MD").
 
 use crate::results::{Partial, ensemble};
 use crate::stats::{WindowRule, fit_decay};
@@ -11,7 +15,9 @@ use std::io::Write;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
-#[command(after_help = "Examples:\n  usf refit results/quick --start 0.25,1,2")]
+#[command(
+    after_help = "Examples:\n  usf refit results/quick --start 0.25,1,2\n  usf refit results/quick --units"
+)]
 pub struct RefitArgs {
     /// Results folders written by `usf run` (their partial.postcard is read).
     #[arg(required = true)]
@@ -23,9 +29,18 @@ pub struct RefitArgs {
     /// Window length, in units of 1/γ_p (it may end earlier, at the noise floor).
     #[arg(long, default_value_t = WindowRule::default().span)]
     pub span: f64,
+    /// Instead of other windows: every unit (trajectory, or block of one) with the scene's
+    /// N⟨ε²⟩ and γ left without it, and its influence (M − 1)(mean − left-out value), whose
+    /// root mean square over M(M − 1) is the jackknife error: the unit that sets the error bar
+    /// stands out.
+    #[arg(long, conflicts_with_all = ["start", "span"])]
+    pub units: bool,
 }
 
 pub fn run(args: &RefitArgs, out: &mut impl Write) -> Result<()> {
+    if args.units {
+        return units(args, out);
+    }
     if let Some(s) = args.start.iter().find(|s| !(s.is_finite() && **s >= 0.0)) {
         bail!("--start values must be finite and ≥ 0 (in units of 1/γ), got {s}");
     }
@@ -88,6 +103,58 @@ pub fn run(args: &RefitArgs, out: &mut impl Write) -> Result<()> {
                     )?,
                     Err(err) => writeln!(out, "{label}\t-\t-\t-\t-\t-\t- ({err})")?,
                 }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Leave-one-out values and jackknife influences of every unit, scene by scene: the very
+/// values the summary's error bars are computed from (same window, same weights).
+fn units(args: &RefitArgs, out: &mut impl Write) -> Result<()> {
+    writeln!(
+        out,
+        "set\tscene\tmodel\td\tN\talpha\ttrajectory\tblock\tN_eps2_without\tN_eps2_influence\trate_without\trate_influence"
+    )?;
+    // (M − 1)(mean − x_k): the jackknife error is their root mean square over M(M − 1).
+    let influences = |v: &[f64]| -> Vec<f64> {
+        let m = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / m;
+        v.iter().map(|x| (m - 1.0) * (mean - x)).collect()
+    };
+    for dir in &args.results {
+        let partial = Partial::read(&dir.join("partial.postcard"))?;
+        for (scene, rec) in partial.scenes.iter().zip(&partial.records) {
+            let units: Vec<_> = rec.units().cloned().collect();
+            let Ok((e, _, _)) = ensemble(scene, &units) else {
+                continue;
+            };
+            let n_without = e.leave_one_out_n_eps2();
+            let n_influence = influences(n_without);
+            let fit = fit_decay(&e, WindowRule::default(), scene.expected_decay_rates()).ok();
+            let r_without = fit.as_ref().map(|f| f.leave_one_out.as_slice());
+            let r_influence = r_without.map(influences);
+            let labels = rec
+                .done
+                .iter()
+                .flat_map(|(&k, t)| (0..t.units.len()).map(move |b| (k, b)));
+            for (u, (trajectory, block)) in labels.enumerate() {
+                let rate =
+                    |v: Option<&[f64]>| v.map_or("-".to_string(), |x| format!("{:.6}", x[u]));
+                writeln!(
+                    out,
+                    "{}\t{}\t{}\t{}\t{}\t{}\t{trajectory}\t{block}\t{:.6}\t{:.6}\t{}\t{}",
+                    partial.name,
+                    scene.index,
+                    scene.model.name(),
+                    scene.dim.get(),
+                    scene.particles,
+                    scene.alpha,
+                    n_without[u],
+                    n_influence[u],
+                    rate(r_without),
+                    rate(r_influence.as_deref()),
+                )?;
             }
         }
     }
