@@ -7,8 +7,9 @@
 //! and γ (default window) and its share of the jackknife. How the small error bar of
 //! quick.toml's MD scene was traced (docs/study.md, "MD's error bars, checked on MD").
 
-use crate::results::{Partial, ensemble};
-use crate::stats::{WindowRule, fit_decay};
+use crate::results::{Partial, SceneRecord, ensemble};
+use crate::scene::Scene;
+use crate::stats::{Ensemble, WindowRule, fit_decay};
 use anyhow::{Result, bail};
 use clap::Args;
 use std::io::Write;
@@ -54,59 +55,44 @@ pub fn run(args: &RefitArgs, out: &mut impl Write) -> Result<()> {
         out,
         "set\tscene\tmodel\td\tN\talpha\twindow\tstart_gamma\ts_start\ts_end\tpoints\trate\terror\trate_over_default"
     )?;
-    for dir in &args.results {
-        let partial = Partial::read(&dir.join("partial.postcard"))?;
-        for (scene, rec) in partial.scenes.iter().zip(&partial.records) {
-            let units: Vec<_> = rec.units().cloned().collect();
-            let Ok((e, _, _)) = ensemble(scene, &units) else {
-                continue;
+    for_each_scene(&args.results, |set, scene, _, e| {
+        let expected = scene.expected_decay_rates();
+        let default = fit_decay(e, WindowRule::default(), expected).ok();
+        let base = default.as_ref().map(|f| f.rate.value);
+        let rules = std::iter::once(("default", WindowRule::default())).chain(
+            args.start.iter().map(|&start| {
+                let rule = WindowRule {
+                    start,
+                    fast_clear: 0.0,
+                    span: args.span,
+                    ..WindowRule::default()
+                };
+                ("start", rule)
+            }),
+        );
+        for (kind, rule) in rules {
+            let start = if kind == "default" {
+                "-".into()
+            } else {
+                rule.start.to_string()
             };
-            let expected = scene.expected_decay_rates();
-            let default = fit_decay(&e, WindowRule::default(), expected).ok();
-            let base = default.as_ref().map(|f| f.rate.value);
-            let rules = std::iter::once(("default", WindowRule::default())).chain(
-                args.start.iter().map(|&start| {
-                    let rule = WindowRule {
-                        start,
-                        fast_clear: 0.0,
-                        span: args.span,
-                        ..WindowRule::default()
-                    };
-                    ("start", rule)
-                }),
-            );
-            for (kind, rule) in rules {
-                let label = format!(
-                    "{}\t{}\t{}\t{}\t{}\t{}\t{kind}\t{}",
-                    partial.name,
-                    scene.index,
-                    scene.model.name(),
-                    scene.dim.get(),
-                    scene.particles,
-                    scene.alpha,
-                    if kind == "default" {
-                        "-".into()
-                    } else {
-                        rule.start.to_string()
-                    }
-                );
-                match fit_decay(&e, rule, expected) {
-                    Ok(f) => writeln!(
-                        out,
-                        "{label}\t{:.4}\t{:.4}\t{}\t{:.5}\t{:.5}\t{}",
-                        f.window[0],
-                        f.window[1],
-                        f.points,
-                        f.rate.value,
-                        f.rate.error,
-                        base.map_or("-".into(), |b| format!("{:.4}", f.rate.value / b))
-                    )?,
-                    Err(err) => writeln!(out, "{label}\t-\t-\t-\t-\t-\t- ({err})")?,
-                }
+            let label = format!("{}\t{kind}\t{start}", columns(set, scene));
+            match fit_decay(e, rule, expected) {
+                Ok(f) => writeln!(
+                    out,
+                    "{label}\t{:.4}\t{:.4}\t{}\t{:.5}\t{:.5}\t{}",
+                    f.window[0],
+                    f.window[1],
+                    f.points,
+                    f.rate.value,
+                    f.rate.error,
+                    base.map_or("-".into(), |b| format!("{:.4}", f.rate.value / b))
+                )?,
+                Err(err) => writeln!(out, "{label}\t-\t-\t-\t-\t-\t- ({err})")?,
             }
         }
-    }
-    Ok(())
+        Ok(())
+    })
 }
 
 /// Leave-one-out values and jackknife influences of every unit, scene by scene: the very
@@ -122,41 +108,59 @@ fn units(args: &RefitArgs, out: &mut impl Write) -> Result<()> {
         let mean = v.iter().sum::<f64>() / m;
         v.iter().map(|x| (m - 1.0) * (mean - x)).collect()
     };
-    for dir in &args.results {
+    for_each_scene(&args.results, |set, scene, rec, e| {
+        let n_without = e.leave_one_out_n_eps2();
+        let n_influence = influences(n_without);
+        let fit = fit_decay(e, WindowRule::default(), scene.expected_decay_rates()).ok();
+        let r_without = fit.as_ref().map(|f| f.leave_one_out.as_slice());
+        let r_influence = r_without.map(influences);
+        let rate =
+            |v: Option<&[f64]>, u: usize| v.map_or("-".to_string(), |x| format!("{:.6}", x[u]));
+        let labels = rec
+            .done
+            .iter()
+            .flat_map(|(&k, t)| (0..t.units.len()).map(move |b| (k, b)));
+        for (u, (trajectory, block)) in labels.enumerate() {
+            writeln!(
+                out,
+                "{}\t{trajectory}\t{block}\t{:.6}\t{:.6}\t{}\t{}",
+                columns(set, scene),
+                n_without[u],
+                n_influence[u],
+                rate(r_without, u),
+                rate(r_influence.as_deref(), u),
+            )?;
+        }
+        Ok(())
+    })
+}
+
+/// Calls `each` with every scene of every results folder that has an ensemble (a scene
+/// with fewer than 2 units is left out, as the summary leaves it without estimates).
+fn for_each_scene(
+    dirs: &[PathBuf],
+    mut each: impl FnMut(&str, &Scene, &SceneRecord, &Ensemble) -> Result<()>,
+) -> Result<()> {
+    for dir in dirs {
         let partial = Partial::read(&dir.join("partial.postcard"))?;
         for (scene, rec) in partial.scenes.iter().zip(&partial.records) {
             let units: Vec<_> = rec.units().cloned().collect();
-            let Ok((e, _, _)) = ensemble(scene, &units) else {
-                continue;
-            };
-            let n_without = e.leave_one_out_n_eps2();
-            let n_influence = influences(n_without);
-            let fit = fit_decay(&e, WindowRule::default(), scene.expected_decay_rates()).ok();
-            let r_without = fit.as_ref().map(|f| f.leave_one_out.as_slice());
-            let r_influence = r_without.map(influences);
-            let labels = rec
-                .done
-                .iter()
-                .flat_map(|(&k, t)| (0..t.units.len()).map(move |b| (k, b)));
-            for (u, (trajectory, block)) in labels.enumerate() {
-                let rate =
-                    |v: Option<&[f64]>| v.map_or("-".to_string(), |x| format!("{:.6}", x[u]));
-                writeln!(
-                    out,
-                    "{}\t{}\t{}\t{}\t{}\t{}\t{trajectory}\t{block}\t{:.6}\t{:.6}\t{}\t{}",
-                    partial.name,
-                    scene.index,
-                    scene.model.name(),
-                    scene.dim.get(),
-                    scene.particles,
-                    scene.alpha,
-                    n_without[u],
-                    n_influence[u],
-                    rate(r_without),
-                    rate(r_influence.as_deref()),
-                )?;
+            if let Ok((e, _, _)) = ensemble(scene, &units) {
+                each(&partial.name, scene, rec, &e)?;
             }
         }
     }
     Ok(())
+}
+
+/// The columns that name a scene: set, scene, model, d, N, alpha.
+fn columns(set: &str, scene: &Scene) -> String {
+    format!(
+        "{set}\t{}\t{}\t{}\t{}\t{}",
+        scene.index,
+        scene.model.name(),
+        scene.dim.get(),
+        scene.particles,
+        scene.alpha
+    )
 }
