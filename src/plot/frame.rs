@@ -331,23 +331,28 @@ pub(super) fn points<'s, 'a>(
     series: &'s [Series<'a>],
     value: impl Fn(&ScenePlot) -> Option<(f64, [f64; 2])>,
 ) -> SeriesPoints<'s, 'a> {
-    series
-        .iter()
-        .map(|s| {
-            let pts = s
-                .scenes
-                .iter()
-                .filter_map(|p| {
-                    value(p).map(|(y, [lo, hi])| Pt {
-                        x: p.summary.alpha,
-                        y,
-                        lo,
-                        hi,
-                    })
-                })
-                .collect();
-            (s, pts)
+    points_of(series, |p| {
+        value(p).map(|(y, [lo, hi])| Pt {
+            x: p.summary.alpha,
+            y,
+            lo,
+            hi,
         })
+    })
+}
+
+/// Each series with the points `point` makes of its scenes (those it gives none are left
+/// out): for figures whose abscissa is not α or whose bars are built otherwise.
+pub(super) fn points_of<'s, 'a>(
+    series: impl IntoIterator<Item = &'s Series<'a>>,
+    point: impl Fn(&ScenePlot) -> Option<Pt>,
+) -> SeriesPoints<'s, 'a>
+where
+    'a: 's,
+{
+    series
+        .into_iter()
+        .map(|s| (s, s.scenes.iter().filter_map(|p| point(p)).collect()))
         .collect()
 }
 

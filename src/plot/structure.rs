@@ -87,22 +87,12 @@ impl Figure for Structure<'_> {
                 p.summary.alpha
             }
         };
-        let data: SeriesPoints = series
-            .iter()
-            .map(|s| {
-                let pts = s
-                    .scenes
-                    .iter()
-                    .filter_map(|p| {
-                        let m = p.summary.structure.as_ref()?.max_ratio;
-                        let e = if m.error.is_finite() { m.error } else { 0.0 };
-                        Some(Pt::symmetric(x_of(p), m.value, e))
-                    })
-                    .collect::<Vec<_>>();
-                (s, pts)
-            })
-            .filter(|(_, p)| !p.is_empty())
-            .collect();
+        let mut data: SeriesPoints = points_of(series, |p| {
+            let m = p.summary.structure.as_ref()?.max_ratio;
+            let e = if m.error.is_finite() { m.error } else { 0.0 };
+            Some(Pt::symmetric(x_of(p), m.value, e))
+        });
+        data.retain(|(_, p)| !p.is_empty());
         let threshold = series
             .iter()
             .flat_map(|s| s.scenes.iter())

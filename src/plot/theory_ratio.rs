@@ -20,26 +20,15 @@ impl Figure for TheoryRatio<'_> {
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
         let sheared: Vec<&Series> = self.series.iter().filter(|s| !s.hcs).collect();
-        let data: SeriesPoints = sheared
-            .iter()
-            .map(|s| {
-                let pts = s
-                    .scenes
-                    .iter()
-                    .filter_map(|p| {
-                        let e = p.summary.n_eps2?;
-                        let th = prediction(p.summary.alpha, Dim::new(p.summary.dim).ok()?)?
-                            .n_eps2_moments;
-                        Some(Pt::symmetric(
-                            p.summary.alpha,
-                            100.0 * (e.value / th - 1.0),
-                            100.0 * e.error / th,
-                        ))
-                    })
-                    .collect();
-                (*s, pts)
-            })
-            .collect();
+        let data: SeriesPoints = points_of(sheared.iter().copied(), |p| {
+            let e = p.summary.n_eps2?;
+            let th = prediction(p.summary.alpha, Dim::new(p.summary.dim).ok()?)?.n_eps2_moments;
+            Some(Pt::symmetric(
+                p.summary.alpha,
+                100.0 * (e.value / th - 1.0),
+                100.0 * e.error / th,
+            ))
+        });
         let Some(range) = alpha_range(data.iter().flat_map(|(_, p)| p.iter().map(|q| q.x))) else {
             return no_data(
                 root,
