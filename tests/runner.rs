@@ -688,8 +688,19 @@ fn a_dry_run_prints_the_plan_starts_nothing_and_estimates_the_cpu() {
         let (cpu, text) = dry_run_estimate(&repo.join(file), &dir);
         println!("{file}: ≈ {cpu} CPU s\n{text}");
         assert!(
-            text.contains("nothing started") && text.contains("warm-up:") && text.contains("lags")
+            text.contains("nothing started")
+                && text.contains("warm-up:")
+                && text.contains("lags")
+                && text.contains("error bars:")
         );
+        // quick's MD scene has 8 trajectories: batch means, 32 units (results/md-coverage).
+        if file.ends_with("quick.toml") {
+            assert!(
+                text.contains(
+                    "batch means, 4 blocks of 2000 samples in each trajectory (32 units)"
+                )
+            );
+        }
         assert!(cpu > 0.0);
     }
     assert!(

@@ -91,6 +91,20 @@ pub fn run(
             s.lags,
             s.lags as f64 * s.sample_every
         )?;
+        let (blocks, block_len) = s.batches();
+        if blocks > 1 {
+            writeln!(
+                out,
+                "  error bars: batch means, {blocks} blocks of {block_len} samples in each trajectory ({} units{})",
+                blocks as u64 * s.trajectories,
+                if s.target.is_some() { " a round" } else { "" }
+            )?;
+        } else {
+            writeln!(
+                out,
+                "  error bars: the spread of the trajectories, one unit each"
+            )?;
+        }
         let rate = cpu_per_model_time(s, cfg.seed)?;
         let per_trajectory = rate * (plan.start + plan.samples as f64 * plan.interval);
         // One round is all of a scene without a target.
