@@ -104,33 +104,61 @@ struct Row {
     rate_honesty: f64,
 }
 
-fn study(pool: &Partial, size: usize, part: Part, blocks: usize) -> Row {
-    let scene = &pool.scenes[0];
-    let trajectories: Vec<&Vec<SeriesStats>> =
-        pool.records[0].done.values().map(|t| &t.units).collect();
-    let stored = trajectories[0].len();
+/// One realisation: which trajectories, the stretch of each it keeps, and the rest of the
+/// pool at that stretch (trajectories as units), the reference it is measured against.
+struct Realisation {
+    inside: Vec<usize>,
+    keep: Range<usize>,
+    reference: Measured,
+}
+
+fn trajectories(pool: &Partial) -> Vec<&Vec<SeriesStats>> {
+    pool.records[0].done.values().map(|t| &t.units).collect()
+}
+
+/// The realisations of `size` trajectories and their references, made once for every
+/// choice of units.
+fn realisations(pool: &Partial, size: usize, part: Part) -> Vec<Realisation> {
+    let all = trajectories(pool);
+    let stored = all[0].len();
     let stretches: Vec<Range<usize>> = match part {
         Part::Whole => std::iter::once(0..stored).collect(),
         Part::Quarters => (0..4)
             .map(|q| q * stored / 4..(q + 1) * stored / 4)
             .collect(),
     };
-    let groups = trajectories.len() / size;
+    let groups = all.len() / size;
+    (0..groups)
+        .flat_map(|g| stretches.iter().map(move |k| (g, k.clone())))
+        .map(|(g, keep)| {
+            let mine = g * size..(g + 1) * size;
+            let (inside, outside): (Vec<_>, Vec<_>) =
+                (0..all.len()).partition(|i| mine.contains(i));
+            let rest: Vec<SeriesStats> = outside
+                .iter()
+                .flat_map(|&i| units_of(all[i], keep.clone(), keep.len()))
+                .collect();
+            Realisation {
+                reference: measure(&pool.scenes[0], &rest),
+                inside,
+                keep,
+            }
+        })
+        .collect()
+}
+
+fn study(pool: &Partial, size: usize, part: Part, blocks: usize, set: &[Realisation]) -> Row {
+    let all = trajectories(pool);
     let (mut n_eps2, mut time, mut rate) = (Zs::default(), Zs::default(), Zs::default());
     let (mut rates, mut errors) = (Vec::new(), Vec::new());
-    for (g, keep) in (0..groups).flat_map(|g| stretches.iter().map(move |k| (g, k.clone()))) {
-        let per_unit = keep.len() / blocks;
-        let mine = g * size..(g + 1) * size;
-        let (inside, outside): (Vec<_>, Vec<_>) =
-            (0..trajectories.len()).partition(|i| mine.contains(i));
-        let units = |set: &[usize], per: usize| -> Vec<SeriesStats> {
-            set.iter()
-                .flat_map(|&i| units_of(trajectories[i], keep.clone(), per))
-                .collect()
-        };
-        let m = measure(scene, &units(&inside, per_unit));
-        // The reference: the rest of the pool at the same length, trajectories as units.
-        let r = measure(scene, &units(&outside, keep.len()));
+    for real in set {
+        let per_unit = real.keep.len() / blocks;
+        let units: Vec<SeriesStats> = real
+            .inside
+            .iter()
+            .flat_map(|&i| units_of(all[i], real.keep.clone(), per_unit))
+            .collect();
+        let (m, r) = (measure(&pool.scenes[0], &units), real.reference);
         n_eps2.push(m.n_eps2, r.n_eps2);
         if let (Some(t), Some(rt)) = (m.time, r.time) {
             time.push(t, rt);
@@ -148,7 +176,7 @@ fn study(pool: &Partial, size: usize, part: Part, blocks: usize) -> Row {
         size,
         part,
         blocks,
-        realisations: groups * stretches.len(),
+        realisations: set.len(),
         n_eps2,
         time,
         rate,
@@ -188,6 +216,7 @@ fn md_error_bars_cover_at_the_shipped_run_lengths() {
     ];
     let mut failed = Vec::new();
     for (size, part) in parts {
+        let set = realisations(&pool, size, part);
         // The units `usf run` takes for a scene of `size` trajectories of this length.
         let mut shipped = scene.clone();
         shipped.trajectories = size as u64;
@@ -198,7 +227,7 @@ fn md_error_bars_cover_at_the_shipped_run_lengths() {
             if part != Part::Whole && blocks > 2 {
                 continue;
             }
-            let r = study(&pool, size, part, blocks);
+            let r = study(&pool, size, part, blocks, &set);
             let mark = if Some(blocks) == policy {
                 "\t<- usf run"
             } else {
