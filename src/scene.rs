@@ -243,6 +243,12 @@ impl Scene {
         })
     }
 
+    /// A gas without shear (the homogeneous cooling state, or at α = 1 the elastic gas): its
+    /// theory is the cooling state's, not the sheared one's. The Langevin model has no shear.
+    pub fn is_unsheared_gas(&self) -> bool {
+        self.shear_rate == 0.0 && self.model != ModelKind::Langevin
+    }
+
     /// The homogeneous cooling state without shear, sampled by DSMC in scaled variables: a
     /// constant anti-drag dV/dt = b V with b = ζ0(T)/2 holds the gas steady at the reference
     /// temperature T. For hard particles this is exactly the cooling gas seen in velocities

@@ -157,8 +157,7 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
     }
     // The cooling state has its own theory (4 a₃₃, ζ̄0/2): the sheared lines would mislead a
     // reader comparing against them (N⟨ε²⟩_moments = 2.21 at α = 0.7, where the HCS gives 0.99).
-    let cooling = scene.shear_rate == 0.0 && scene.model != crate::scene::ModelKind::Langevin;
-    let theory = if cooling {
+    let theory = if scene.is_unsheared_gas() {
         json!({
             "zeta0_bar": th.zeta0_bar,
             "hcs_N_eps2": th.hcs_n_eps2,
