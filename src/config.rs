@@ -228,13 +228,6 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
             if a > 0.0 && alpha == 1.0 {
                 bail!("an elastic gas under shear heats up forever: no steady state at α = 1");
             }
-            if a == 0.0 && alpha < 1.0 && model == ModelKind::Md {
-                bail!(
-                    "with shear_rate = 0 an inelastic MD gas cools forever (no steady state to sample); \
-                     shear it, use α = 1, or model = \"dsmc\" (which samples the homogeneous \
-                     cooling state in its scaled variables)"
-                );
-            }
             let t = if a > 0.0 {
                 theory::steady_temperature(a, collision_density, prediction.a_s_grad)?
             } else {
@@ -546,10 +539,6 @@ mod tests {
         for (text, needle) in [
             ("name = \"t\"\nseed = 1\ncolour = 3", "unknown key `colour`"),
             ("name = \"t\"\nseed = 1\n[[scene]]\nalpha = 1.5", "α"),
-            (
-                "name = \"t\"\nseed = 1\n[[scene]]\nshear_rate = 0.0\nalpha = 0.9",
-                "cools forever",
-            ),
             ("name = \"a b\"\nseed = 1", "name"),
             (
                 "name = \"t\"\nseed = 1\n[[scene]]\nmodel = \"langevin\"\nmeasure = 1000.0\nsample_every = 1000.0\nmax_lag = 1.0",

@@ -237,6 +237,7 @@ impl Scene {
                     shear_rate: self.shear_rate,
                     temperature: self.initial_temperature,
                     tc: self.tc_guard * self.time_per_s(),
+                    anti_drag: self.anti_drag(),
                 },
                 rng,
             )?),
@@ -249,19 +250,59 @@ impl Scene {
         self.shear_rate == 0.0 && self.model != ModelKind::Langevin
     }
 
-    /// The homogeneous cooling state without shear, sampled by DSMC in scaled variables: a
-    /// constant anti-drag dV/dt = b V with b = ζ0(T)/2 holds the gas steady at the reference
+    /// The homogeneous cooling state without shear, sampled in scaled variables: a constant
+    /// anti-drag dV/dt = b V with b = ζ0(T)/2 holds the gas steady at the reference
     /// temperature T. For hard particles this is exactly the cooling gas seen in velocities
     /// scaled by Haff's thermal speed and in the matching time, so its fluctuations are the
-    /// HCS's (N⟨ε²⟩ = 4 a₃₃, decay ζ̄0/2). Zero for every other scene.
+    /// HCS's (N⟨ε²⟩ = 4 a₃₃, decay ζ̄0/2). MD collides χ times more often than the dilute
+    /// gas (Enskog's contact value, as in its sheared temperature prediction), so it cools χ
+    /// times faster: its b is χ times DSMC's. Zero for every other scene.
     pub fn anti_drag(&self) -> f64 {
-        if self.model != ModelKind::Dsmc || self.shear_rate > 0.0 || self.alpha == 1.0 {
+        if self.model == ModelKind::Langevin || self.shear_rate > 0.0 || self.alpha == 1.0 {
             return 0.0;
         }
         let t = self.reference_temperature;
+        let collision_density = match self.model {
+            ModelKind::Md => self.density * crate::theory::contact_value(self.dim, self.density),
+            _ => self.density,
+        };
         // ζ0 = ζ* p/η0 with p = n T and η0 = η̄0 (2T)^{1/2} σ^{-(d-1)} (dilute, first Sonine).
         let eta0 = crate::theory::elastic_viscosity_bar(self.dim) * (2.0 * t).sqrt();
-        crate::theory::cooling_rate_star(self.alpha, self.dim) * self.density * t / eta0 / 2.0
+        crate::theory::cooling_rate_star(self.alpha, self.dim) * collision_density * t / eta0 / 2.0
+    }
+
+    /// Box side L = (N/n)^{1/d}.
+    pub fn box_side(&self) -> f64 {
+        (self.particles as f64 / self.density).powf(1.0 / self.dim.f())
+    }
+
+    /// Whether the box is wider than the cooling state's critical side (scenes with an
+    /// anti-drag only).
+    pub fn past_critical_side(&self) -> bool {
+        self.anti_drag() > 0.0
+            && crate::theory::stability::hcs_critical_side(self.alpha, self.dim, self.density)
+                .is_some_and(|lc| self.box_side() > lc)
+    }
+
+    /// The cooling state's one line (scenes with an anti-drag): the anti-drag, and the box
+    /// against the critical side of the shear mode (`theory::stability`, dilute), past
+    /// which the HCS is unstable: vortices grow, then clusters, and the detectors flag it.
+    pub fn cooling_note(&self) -> Option<String> {
+        let b = self.anti_drag();
+        if b == 0.0 {
+            return None;
+        }
+        let l = self.box_side();
+        let lc = crate::theory::stability::hcs_critical_side(self.alpha, self.dim, self.density)?;
+        let verdict = if self.past_critical_side() {
+            "past it, the homogeneous cooling state is unstable: the shear mode grows into vortices, then clusters; the run goes on and its summary flags what the Fourier modes show"
+        } else {
+            "below it, the cooling state stays homogeneous"
+        };
+        Some(format!(
+            "cooling state: anti-drag b = {b:.4e} per model time holds T at T_ref; box side L = {l:.1}σ, the shear mode's critical side L_c = {lc:.1}σ (L/L_c = {:.2}): {verdict}",
+            l / lc
+        ))
     }
 
     /// The shear rate whose Grad steady temperature is `temperature`: a = a_s v0/λ.

@@ -107,11 +107,6 @@ const CASES: &[(&str, &str, &str)] = &[
         "shear_rate has no effect on model = \"langevin\"",
     ),
     (
-        "no steady state (MD without shear)",
-        "shear_rate = 0.0",
-        "an inelastic MD gas cools forever",
-    ),
-    (
         "both ways of giving the shear",
         "shear_rate = 0.01\nsteady_temperature = 1.0",
         "give shear_rate or steady_temperature, not both",

@@ -21,6 +21,7 @@ fn scene(
         shear_rate,
         temperature,
         tc: 0.0,
+        anti_drag: 0.0,
     }
 }
 

@@ -13,6 +13,7 @@ fn params(particles: usize, density: f64, alpha: f64, a: f64, t: f64) -> MdParam
         shear_rate: a,
         temperature: t,
         tc: 0.0,
+        anti_drag: 0.0,
     }
 }
 

@@ -213,6 +213,7 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
                 shear_rate: a,
                 temperature: steady_temperature(a, 0.02, th.a_s_grad)?,
                 tc: 0.0,
+                anti_drag: 0.0,
             },
         ),
         (
@@ -225,6 +226,7 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
                 shear_rate: 0.0,
                 temperature: 1.0,
                 tc: 0.0,
+                anti_drag: 0.0,
             },
         ),
         (
@@ -238,6 +240,7 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
                 shear_rate: Scene::shear_for_temperature(Dim::Three, 0.9, phi_to_n(0.01), 1.0),
                 temperature: 1.0,
                 tc: 0.0,
+                anti_drag: 0.0,
             },
         ),
         (
@@ -250,6 +253,7 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
                 shear_rate: 0.0,
                 temperature: 1.0,
                 tc: 0.0,
+                anti_drag: 0.0,
             },
         ),
     ];

@@ -72,6 +72,9 @@ pub fn run(
                 String::new()
             }
         )?;
+        if let Some(note) = s.cooling_note() {
+            writeln!(out, "  {note}")?;
+        }
         writeln!(
             out,
             "  warm-up: {:.1} collisions per particle = {:.3} s = {:.4e} model time",

@@ -943,6 +943,42 @@ impl<const D: usize> CellMd<D> {
         out
     }
 
+    /// Positions in [0, L)^d and peculiar velocities now (O(N)): what a snapshot writes.
+    pub fn configuration(&self) -> Vec<([f64; D], [f64; D])> {
+        super::peculiar::configuration(
+            self.body.iter().map(|b| (&b.r, &b.v, b.clock)),
+            self.t,
+            self.p.shear_rate,
+            self.l,
+            self.offset(self.t),
+        )
+    }
+
+    /// Brings every particle to now, takes out the total momentum, multiplies every
+    /// velocity by `factor` and re-predicts every event (O(N), like a re-binning): the
+    /// rebase of the scaled-time cooling state (`md::scaled`). Unsheared boxes only (a
+    /// shear profile would be scaled too).
+    pub fn rescale_velocities(&mut self, factor: f64) {
+        assert_eq!(
+            self.p.shear_rate, 0.0,
+            "velocities are rescaled without shear only"
+        );
+        let t = self.t;
+        for i in 0..self.body.len() {
+            self.bring(i, t);
+        }
+        let n = self.body.len() as f64;
+        let mean: [f64; D] =
+            std::array::from_fn(|k| self.body.iter().map(|b| b.v[k]).sum::<f64>() / n);
+        for b in &mut self.body {
+            for (v, m) in b.v.iter_mut().zip(&mean) {
+                *v = (*v - m) * factor;
+            }
+        }
+        self.rebin();
+        self.queue.rebuild(self.t);
+    }
+
     pub fn crossings(&self) -> u64 {
         self.crossings
     }

@@ -7,6 +7,8 @@
 //!   engine is checked against, and it already serves small scenes.
 //! - [`cells::CellMd`]: the fast engine, cell lists in sheared coordinates with one event per
 //!   particle in a calendar queue (`calendar`); `usf bench md` measures it (BENCHMARKS.md).
+//! - [`scaled`]: the unsheared inelastic gas held steady by an anti-drag (the homogeneous
+//!   cooling state in scaled variables), run exactly by either engine in a transformed time.
 //!
 //! Conventions (design.md): σ = m = 1; image offset Δ(t) = aLt mod L; crossing y = L gives
 //! y −= L, x −= Δ, v_x −= aL. Velocities are stored in the lab frame; the peculiar velocity
@@ -20,75 +22,185 @@ mod contact;
 mod params;
 mod peculiar;
 pub mod reference;
+pub mod scaled;
 pub mod setup;
 
-use crate::model::{Diagnostics, Model, ModelError};
+use crate::model::{Diagnostics, Model, ModelError, check_forward};
 use crate::rng::TrajectoryRng;
 use crate::theory::Dim;
 pub use cells::CellMd;
 pub use params::MdParams;
 pub use reference::ReferenceMd;
+use scaled::{Leg, ScaledClock};
 
 /// An MD trajectory of either dimension: the cell-list engine where the box holds at
-/// least 4 cells per side, the reference engine in smaller boxes.
+/// least 4 cells per side, the reference engine in smaller boxes; with an anti-drag, the
+/// engine runs in the scaled time of [`scaled`].
 #[derive(Clone, Debug)]
-pub enum Md {
+pub struct Md {
+    engine: Engine,
+    clock: Option<ScaledClock>,
+}
+
+#[derive(Clone, Debug)]
+enum Engine {
     Cells2(CellMd<2>),
     Cells3(CellMd<3>),
     Reference2(ReferenceMd<2>),
     Reference3(ReferenceMd<3>),
 }
 
+/// Positions in [0, L)^d and peculiar velocities (d components each; z is 0 in d = 2).
+pub type Configuration = Vec<([f64; 3], [f64; 3])>;
+
+macro_rules! dispatch {
+    ($engine:expr, $s:ident => $e:expr) => {
+        match $engine {
+            Engine::Cells2($s) => $e,
+            Engine::Cells3($s) => $e,
+            Engine::Reference2($s) => $e,
+            Engine::Reference3($s) => $e,
+        }
+    };
+}
+
+fn widen<const D: usize>(c: Vec<([f64; D], [f64; D])>) -> Configuration {
+    let pad = |x: [f64; D]| std::array::from_fn(|k| if k < D { x[k] } else { 0.0 });
+    c.into_iter().map(|(r, v)| (pad(r), pad(v))).collect()
+}
+
+/// Which engine runs a trajectory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EngineKind {
+    Cells,
+    Reference,
+}
+
 impl Md {
+    /// The cell engine where the box holds at least 4 cells per side, the reference engine
+    /// otherwise.
     pub fn new(dim: Dim, p: MdParams, rng: TrajectoryRng) -> Result<Md, ModelError> {
         let d = dim.get();
         let l = (p.particles as f64 / p.density).powf(1.0 / d as f64);
         let cells =
             p.density > 0.0 && cells::cells_per_side(d, l, p.density, p.shear_rate > 0.0).is_some();
-        Ok(match (dim, cells) {
-            (Dim::Two, true) => Md::Cells2(CellMd::new(p, rng)?),
-            (Dim::Three, true) => Md::Cells3(CellMd::new(p, rng)?),
-            (Dim::Two, false) => Md::Reference2(ReferenceMd::new(p, rng)?),
-            (Dim::Three, false) => Md::Reference3(ReferenceMd::new(p, rng)?),
-        })
+        let kind = if cells {
+            EngineKind::Cells
+        } else {
+            EngineKind::Reference
+        };
+        Md::with_engine(dim, p, rng, kind)
     }
-}
 
-impl Md {
+    /// A trajectory on the engine named (the cell engine refuses boxes of fewer than 4
+    /// cells per side): how the two are compared trajectory by trajectory.
+    pub fn with_engine(
+        dim: Dim,
+        p: MdParams,
+        rng: TrajectoryRng,
+        kind: EngineKind,
+    ) -> Result<Md, ModelError> {
+        let engine = match (dim, kind) {
+            (Dim::Two, EngineKind::Cells) => Engine::Cells2(CellMd::new(p, rng)?),
+            (Dim::Three, EngineKind::Cells) => Engine::Cells3(CellMd::new(p, rng)?),
+            (Dim::Two, EngineKind::Reference) => Engine::Reference2(ReferenceMd::new(p, rng)?),
+            (Dim::Three, EngineKind::Reference) => Engine::Reference3(ReferenceMd::new(p, rng)?),
+        };
+        let clock = (p.anti_drag > 0.0).then(|| {
+            let transfer = dispatch!(&engine, s => s.diagnostics().collisional_transfer);
+            ScaledClock::new(p.anti_drag, 0.0, transfer)
+        });
+        Ok(Md { engine, clock })
+    }
+
     /// Which engine runs: "cells" or "reference".
     pub fn engine(&self) -> &'static str {
-        match self {
-            Md::Cells2(_) | Md::Cells3(_) => "cells",
-            Md::Reference2(_) | Md::Reference3(_) => "reference",
+        match self.engine {
+            Engine::Cells2(_) | Engine::Cells3(_) => "cells",
+            Engine::Reference2(_) | Engine::Reference3(_) => "reference",
         }
     }
-}
 
-macro_rules! dispatch {
-    ($self:ident, $s:ident => $e:expr) => {
-        match $self {
-            Md::Cells2($s) => $e,
-            Md::Cells3($s) => $e,
-            Md::Reference2($s) => $e,
-            Md::Reference3($s) => $e,
+    /// Real velocity over engine velocity: 1 without an anti-drag.
+    fn factor(&self) -> f64 {
+        self.clock
+            .as_ref()
+            .map_or(1.0, |c| c.factor(dispatch!(&self.engine, s => s.time())))
+    }
+
+    /// Rebases of the scaled time so far (0 without an anti-drag).
+    pub fn rebases(&self) -> u64 {
+        self.clock.as_ref().map_or(0, ScaledClock::rebases)
+    }
+
+    /// Positions in [0, L)^d and peculiar velocities now.
+    pub fn configuration(&self) -> Configuration {
+        let f = self.factor();
+        let mut c = match &self.engine {
+            Engine::Cells2(s) => widen(s.configuration()),
+            Engine::Cells3(s) => widen(s.configuration()),
+            Engine::Reference2(s) => widen(s.configuration()),
+            Engine::Reference3(s) => widen(s.configuration()),
+        };
+        if f != 1.0 {
+            c.iter_mut()
+                .for_each(|(_, v)| v.iter_mut().for_each(|x| *x *= f));
         }
-    };
+        c
+    }
 }
 
 impl Model for Md {
     fn time(&self) -> f64 {
-        dispatch!(self, s => s.time())
+        match &self.clock {
+            Some(c) => c.time(),
+            None => dispatch!(&self.engine, s => s.time()),
+        }
     }
+
     fn advance_to(&mut self, t: f64) -> Result<(), ModelError> {
-        dispatch!(self, s => s.advance_to(t))
+        let Some(clock) = &mut self.clock else {
+            return dispatch!(&mut self.engine, s => s.advance_to(t));
+        };
+        check_forward(clock.time(), t)?;
+        loop {
+            let leg = clock.leg(t);
+            let (Leg::Reach(u) | Leg::Rebase(u)) = leg;
+            let (u, transfer) = dispatch!(&mut self.engine, s => {
+                // Round-off may put the target a hair behind the engine after a rebase.
+                let u = u.max(s.time());
+                s.advance_to(u)?;
+                (s.time(), s.diagnostics().collisional_transfer)
+            });
+            clock.read_transfer(u, transfer);
+            if let Leg::Reach(_) = leg {
+                break;
+            }
+            let f = clock.factor(u);
+            dispatch!(&mut self.engine, s => s.rescale_velocities(f));
+            clock.rebased(u);
+        }
+        clock.reached(t);
+        crate::model::check_energy(t, self.energy_per_particle())
     }
+
     fn energy_per_particle(&self) -> f64 {
-        dispatch!(self, s => s.energy_per_particle())
+        let f = self.factor();
+        f * f * dispatch!(&self.engine, s => s.energy_per_particle())
     }
+
     fn diagnostics(&self) -> Diagnostics {
-        dispatch!(self, s => s.diagnostics())
+        let mut d = dispatch!(&self.engine, s => s.diagnostics());
+        if let Some(c) = &self.clock {
+            let f2 = self.factor().powi(2);
+            d.pressure_over_density.iter_mut().for_each(|p| *p *= f2);
+            d.collisional_transfer = c.transfer();
+        }
+        d
     }
+
     fn modes(&self) -> Option<crate::model::Modes> {
-        dispatch!(self, s => s.modes())
+        // Ratios of velocity sums: the same in w as in V.
+        dispatch!(&self.engine, s => s.modes())
     }
 }

@@ -15,4 +15,9 @@ pub struct MdParams {
     /// TC model (Luding & McNamara): a collision of a particle that collided less than
     /// `tc` ago is elastic, which prevents inelastic collapse. 0 turns it off.
     pub tc: f64,
+    /// Anti-drag rate b (1/time): dV/dt = bV between collisions, which holds the unsheared
+    /// inelastic gas at a steady temperature (the homogeneous cooling state in scaled
+    /// variables, `md::scaled`). 0: none (an unsheared inelastic gas then cools by Haff's
+    /// law). Needs `shear_rate = 0`.
+    pub anti_drag: f64,
 }

@@ -58,6 +58,36 @@ pub fn momentum_per_particle<'a, const D: usize>(
     m.map(|x| x / n as f64)
 }
 
+/// Positions in the box [0, L)^d and peculiar velocities at time t: the configuration a
+/// snapshot writes. `offset` is the Lees–Edwards image offset Δ(t) = aLt mod L; a particle
+/// stored beyond y ∈ [0, L) is moved to its image inside (x − Δ per box up), which leaves
+/// its peculiar velocity as it is.
+pub fn configuration<'a, const D: usize>(
+    particles: impl Iterator<Item = (&'a [f64; D], &'a [f64; D], f64)>,
+    t: f64,
+    a: f64,
+    l: f64,
+    offset: f64,
+) -> Vec<([f64; D], [f64; D])> {
+    particles
+        .map(|(r, v, c)| {
+            let u = peculiar(r, v, c, t, a);
+            let mut x: [f64; D] = std::array::from_fn(|k| r[k] + v[k] * (t - c));
+            let boxes = (x[1] / l).floor();
+            x[1] -= boxes * l;
+            x[0] -= boxes * offset;
+            for xk in x.iter_mut() {
+                *xk = xk.rem_euclid(l);
+                // rem_euclid of a tiny negative number rounds to l itself.
+                if *xk >= l {
+                    *xk = 0.0;
+                }
+            }
+            (x, u)
+        })
+        .collect()
+}
+
 /// The lowest Fourier modes ([`crate::model::Modes`]) of particles in a box of side `l` at
 /// time t, with `strain` the Lees–Edwards strain a t reduced to [−½, ½): the sheared wave
 /// vector along x is the one every image of a particle agrees on.

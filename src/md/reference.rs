@@ -362,6 +362,40 @@ impl<const D: usize> ReferenceMd<D> {
     pub fn dissipated(&self) -> f64 {
         self.dissipated
     }
+
+    /// Positions in [0, L)^d and peculiar velocities now (O(N)): what a snapshot writes.
+    pub fn configuration(&self) -> Vec<([f64; D], [f64; D])> {
+        super::peculiar::configuration(
+            self.particles(),
+            self.t,
+            self.p.shear_rate,
+            self.l,
+            self.offset(self.t),
+        )
+    }
+
+    /// As [`super::CellMd::rescale_velocities`]: every particle brought to now, the total
+    /// momentum taken out, every velocity times `factor`, every event re-predicted.
+    pub fn rescale_velocities(&mut self, factor: f64) {
+        assert_eq!(
+            self.p.shear_rate, 0.0,
+            "velocities are rescaled without shear only"
+        );
+        let t = self.t;
+        for i in 0..self.pos.len() {
+            self.bring(i, t);
+        }
+        let n = self.pos.len() as f64;
+        let mean: [f64; D] =
+            std::array::from_fn(|k| self.vel.iter().map(|v| v[k]).sum::<f64>() / n);
+        for v in &mut self.vel {
+            for (x, m) in v.iter_mut().zip(&mean) {
+                *x = (*x - m) * factor;
+            }
+        }
+        self.recompute_sums();
+        self.rescan();
+    }
 }
 
 /// The images (ky, mx, mz) of a partner that can hold its nearest copy: ±1 box in y (with the

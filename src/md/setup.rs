@@ -18,8 +18,15 @@ pub fn validate(p: &MdParams) -> Result<(), ModelError> {
             ("temperature", p.temperature, true),
             ("shear rate", p.shear_rate, false),
             ("tc", p.tc, false),
+            ("anti-drag rate", p.anti_drag, false),
         ],
-    )
+    )?;
+    if p.anti_drag > 0.0 && p.shear_rate > 0.0 {
+        return Err(ModelError::InvalidScene(
+            "the anti-drag holds the unsheared gas steady: give it with shear_rate = 0 only".into(),
+        ));
+    }
+    Ok(())
 }
 
 /// Random sequential insertion cannot fill more of the box than its jamming coverage:

@@ -164,6 +164,13 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let cfg = RunConfig::from_file(&opts.config)?;
     let scenes = cfg.scenes()?;
     let hash = config_hash(cfg.seed, &scenes);
+    for s in &scenes {
+        // A box past the cooling state's critical side runs (its instability is a study of
+        // its own), but never unannounced.
+        if let Some(note) = s.cooling_note().filter(|_| s.past_critical_side()) {
+            eprintln!("usf: {}: {note}", s.label());
+        }
+    }
     let mut schedule = Schedule::new(&scenes);
     if let Some(shard) = opts.shard {
         if let Some(s) = scenes.iter().find(|s| s.target.is_some()) {
