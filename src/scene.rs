@@ -279,7 +279,8 @@ impl Scene {
     /// Whether the box is wider than the cooling state's critical side (scenes with an
     /// anti-drag only).
     pub fn past_critical_side(&self) -> bool {
-        self.anti_drag() > 0.0
+        self.model == ModelKind::Md
+            && self.anti_drag() > 0.0
             && crate::theory::stability::hcs_critical_side(self.alpha, self.dim, self.density)
                 .is_some_and(|lc| self.box_side() > lc)
     }
@@ -292,6 +293,12 @@ impl Scene {
         if b == 0.0 {
             return None;
         }
+        let drag = format!("cooling state: anti-drag b = {b:.4e} per model time holds T at T_ref");
+        if self.model != ModelKind::Md {
+            return Some(format!(
+                "{drag} (a homogeneous model: no positions, so no box side and no instability)"
+            ));
+        }
         let l = self.box_side();
         let lc = crate::theory::stability::hcs_critical_side(self.alpha, self.dim, self.density)?;
         let verdict = if self.past_critical_side() {
@@ -300,7 +307,7 @@ impl Scene {
             "below it, the cooling state stays homogeneous"
         };
         Some(format!(
-            "cooling state: anti-drag b = {b:.4e} per model time holds T at T_ref; box side L = {l:.1}σ, the shear mode's critical side L_c = {lc:.1}σ (L/L_c = {:.2}): {verdict}",
+            "{drag}; box side L = {l:.1}σ, the shear mode's critical side L_c = {lc:.1}σ (L/L_c = {:.2}): {verdict}",
             l / lc
         ))
     }

@@ -46,18 +46,43 @@ pub struct TrajectoryEnd {
 }
 
 /// The lowest Fourier modes ([`Modes`]) averaged over the sampling times at which they were
-/// taken.
+/// taken, and their course over the trajectory: what shows an instability growing.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Structure {
     pub samples: u64,
     pub mean: Modes,
+    /// Consecutive stretches of the measurement, in order, at most [`HISTORY_BINS`]: each
+    /// the mean of the looks it holds.
+    pub history: Vec<ModeBin>,
 }
+
+/// The modes averaged over consecutive looks, in single precision: a picture of the
+/// course, small enough that the end record of a trajectory fits one transport block.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ModeBin {
+    /// Collisions per particle (each collision counting for both) since the trajectory
+    /// began, warm-up included, at the first and the last look of the stretch.
+    pub from: f32,
+    pub to: f32,
+    pub looks: u32,
+    /// Means of [`Modes::density`] and [`Modes::velocity`] over the looks.
+    pub density: [f32; 3],
+    pub velocity: [f32; 3],
+}
+
+/// At most this many stretches in a trajectory's mode history: when one more would be
+/// needed, neighbours are joined in pairs (the stretches double), so that a history costs
+/// the same in a trajectory of any length.
+pub const HISTORY_BINS: usize = 32;
 
 /// Binary collisions per particle (20 collisions per particle, each collision counting for
 /// both) between two looks at the Fourier modes: an O(N) sweep per look costs MD about 2%
 /// in d = 2 and under 1% in d = 3 (BENCHMARKS.md), and the modes that matter (clusters,
 /// bands) change over many collision times.
 const MODES_EVERY: f64 = 10.0;
+
+/// The longest failure message an end record carries, in characters.
+pub const ERROR_CHARS: usize = 300;
 
 /// Runs trajectory `trajectory` of `scene`.
 pub fn run(
@@ -79,10 +104,14 @@ pub fn run(
     match result {
         Ok(Ok(())) => Ok(end),
         Ok(Err(model_error)) => {
-            end.error = Some(format!(
-                "{}: trajectory {trajectory}: {model_error}",
-                scene.label()
-            ));
+            let mut why = format!("{}: trajectory {trajectory}: {model_error}", scene.label());
+            // The end record travels in one transport block (runner::protocol's test of the
+            // largest): no message the models write comes near this.
+            if let Some((cut, _)) = why.char_indices().nth(ERROR_CHARS) {
+                why.truncate(cut);
+                why.push('…');
+            }
+            end.error = Some(why);
             Ok(end)
         }
         Err(sink_error) => Err(sink_error),
@@ -122,7 +151,7 @@ fn sample(
             *p += q;
         }
         if modes.last.is_none_or(|c| d.collisions >= c + modes_every) {
-            modes.add(model.as_ref(), d.collisions);
+            modes.add(model.as_ref(), d.collisions, scene.particles);
         }
         let e = model.energy_per_particle();
         if !e.is_finite() {
@@ -146,28 +175,77 @@ struct ModeSums {
     last: Option<u64>,
     samples: u64,
     sum: Modes,
+    /// Per stretch: (first look, last look, looks, sums), and the looks a stretch takes
+    /// before the next opens.
+    history: Vec<(f64, f64, u64, Modes)>,
+    per_bin: u64,
+}
+
+fn add_modes(into: &mut Modes, m: &Modes) {
+    for ax in 0..3 {
+        into.density[ax] += m.density[ax];
+        into.velocity[ax] += m.velocity[ax];
+    }
 }
 
 impl ModeSums {
-    fn add(&mut self, model: &dyn Model, collisions: u64) {
+    fn add(&mut self, model: &dyn Model, collisions: u64, particles: u64) {
         self.last = Some(collisions);
-        if let Some(m) = model.modes() {
-            for ax in 0..3 {
-                self.sum.density[ax] += m.density[ax];
-                self.sum.velocity[ax] += m.velocity[ax];
+        let Some(m) = model.modes() else { return };
+        add_modes(&mut self.sum, &m);
+        self.samples += 1;
+        let cpp = 2.0 * collisions as f64 / particles as f64;
+        self.per_bin = self.per_bin.max(1);
+        let full = self.history.last().is_none_or(|b| b.2 >= self.per_bin);
+        if full && self.history.len() == HISTORY_BINS {
+            self.history = self
+                .history
+                .chunks(2)
+                .map(|pair| {
+                    let mut b = pair[0];
+                    if let Some(c) = pair.get(1) {
+                        add_modes(&mut b.3, &c.3);
+                        b.1 = c.1;
+                        b.2 += c.2;
+                    }
+                    b
+                })
+                .collect();
+            self.per_bin *= 2;
+        }
+        match self.history.last_mut() {
+            Some(b) if b.2 < self.per_bin => {
+                add_modes(&mut b.3, &m);
+                b.1 = cpp;
+                b.2 += 1;
             }
-            self.samples += 1;
+            _ => self.history.push((cpp, cpp, 1, m)),
         }
     }
 
     fn finish(&self) -> Option<Structure> {
         let n = self.samples as f64;
+        let mean = |x: [f64; 3], k: f64| x.map(|v| v / k);
         (self.samples > 0).then(|| Structure {
             samples: self.samples,
             mean: Modes {
-                density: self.sum.density.map(|x| x / n),
-                velocity: self.sum.velocity.map(|x| x / n),
+                density: mean(self.sum.density, n),
+                velocity: mean(self.sum.velocity, n),
             },
+            history: self
+                .history
+                .iter()
+                .map(|&(from, to, looks, sum)| {
+                    let k = looks as f64;
+                    ModeBin {
+                        from: from as f32,
+                        to: to as f32,
+                        looks: looks as u32,
+                        density: mean(sum.density, k).map(|v| v as f32),
+                        velocity: mean(sum.velocity, k).map(|v| v as f32),
+                    }
+                })
+                .collect(),
         })
     }
 }

@@ -161,3 +161,34 @@ pub(super) fn half_difference(rec: &SceneRecord) -> Option<Estimate> {
         error: (var / m).sqrt(),
     })
 }
+
+/// Trajectories whose mode history the modes CSV keeps: enough to see an instability grow in
+/// a few of them, few enough that a scene of hundreds stays a small file.
+pub const MODES_CSV_TRAJECTORIES: usize = 8;
+
+/// The course of the Fourier modes over the first [`MODES_CSV_TRAJECTORIES`] finished
+/// trajectories that kept one: a row per stretch (`trajectory::ModeBin`), `None` if none did.
+pub(super) fn modes_csv(rec: &SceneRecord) -> Option<String> {
+    let rows: Vec<(u64, &crate::trajectory::ModeBin)> = rec
+        .done
+        .iter()
+        .filter_map(|(k, t)| Some((*k, &t.end.structure.as_ref()?.history)))
+        .filter(|(_, h)| !h.is_empty())
+        .take(MODES_CSV_TRAJECTORIES)
+        .flat_map(|(k, h)| h.iter().map(move |b| (k, b)))
+        .collect();
+    if rows.is_empty() {
+        return None;
+    }
+    let mut out = String::from(
+        "trajectory,from_cpp,to_cpp,looks,density_x,density_y,density_z,velocity_x,velocity_y,velocity_z\n",
+    );
+    for (k, b) in rows {
+        let (d, v) = (&b.density, &b.velocity);
+        out.push_str(&format!(
+            "{k},{},{},{},{},{},{},{},{},{}\n",
+            b.from, b.to, b.looks, d[0], d[1], d[2], v[0], v[1], v[2]
+        ));
+    }
+    Some(out)
+}

@@ -60,6 +60,9 @@ pub fn write(dir: &Path, partial: &Partial) -> Result<Vec<SceneResult>> {
         if let Some(h) = &r.histogram_csv {
             std::fs::write(dir.join(format!("scene-{:02}-histogram.csv", s.index)), h)?;
         }
+        if let Some(m) = &r.modes_csv {
+            std::fs::write(dir.join(format!("scene-{:02}-modes.csv", s.index)), m)?;
+        }
     }
     partial.write(&dir.join("partial.postcard"))?;
     Ok(results)

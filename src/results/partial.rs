@@ -1,6 +1,6 @@
 //! The mergeable record of a run: every finished trajectory's sufficient statistics, its
 //! histogram and its end record, keyed by (scene, trajectory), with the config hash.
-//! Versioned postcard, checksummed; format 3 still reads (`v3`).
+//! Versioned postcard, checksummed; formats 3 and 4 still read (`v3`, `v4`).
 
 use crate::scene::Scene;
 use crate::stats::SeriesStats;
@@ -10,8 +10,9 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// 4: the trajectories' Fourier modes (`TrajectoryEnd::structure`); format 3 still reads.
-pub const PARTIAL_VERSION: u32 = 4;
+/// 4: the trajectories' Fourier modes (`TrajectoryEnd::structure`); 5: their history over
+/// the trajectory (`Structure::history`). Formats 3 and 4 still read.
+pub const PARTIAL_VERSION: u32 = 5;
 /// Histogram of z = √N (E/E_ref − 1): bins of 0.2 over ±12, wide enough for the few-percent
 /// offset between the predicted and the measured steady energy.
 pub(super) const BINS: usize = 120;
@@ -274,8 +275,9 @@ impl Partial {
         let (version, _) = postcard::take_from_bytes::<u32>(body).map_err(not_ours)?;
         let p: Partial = match version {
             PARTIAL_VERSION => postcard::from_bytes(body).map_err(not_ours)?,
+            4 => v4::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
             3 => v3::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
-            v => bail!("partial format {v}, this usf reads {PARTIAL_VERSION} and 3"),
+            v => bail!("partial format {v}, this usf reads {PARTIAL_VERSION}, 4 and 3"),
         };
         p.validate()
             .map_err(|e| anyhow::anyhow!("inconsistent: {e}"))?;
@@ -414,6 +416,115 @@ mod v3 {
 
     pub fn upgrade(p: PartialV3) -> Partial {
         debug_assert_eq!(p.version, 3);
+        let records = p
+            .records
+            .into_iter()
+            .map(|r| SceneRecord {
+                done: r
+                    .done
+                    .into_iter()
+                    .map(|(k, t)| {
+                        let record = TrajectoryRecord {
+                            units: t.units,
+                            half_means: t.half_means,
+                            histogram: t.histogram,
+                            end: t.end.into(),
+                        };
+                        (k, record)
+                    })
+                    .collect(),
+                failed: r.failed.into_iter().map(|(k, e)| (k, e.into())).collect(),
+            })
+            .collect();
+        let mut out = Partial::new(&p.name, p.seed, p.config_hash, p.scenes, records);
+        out.code = p.code;
+        out
+    }
+}
+
+/// Format 4, read and upgraded: the Fourier modes' means without their history, which was
+/// not kept then.
+mod v4 {
+    use super::{Histogram, Partial, SceneRecord, TrajectoryRecord};
+    use crate::model::{Modes, Sym3};
+    use crate::scene::Scene;
+    use crate::stats::SeriesStats;
+    use crate::trajectory::{Structure, TrajectoryEnd};
+    use serde::Deserialize;
+    use std::collections::BTreeMap;
+
+    #[derive(Deserialize)]
+    pub struct PartialV4 {
+        version: u32,
+        code: String,
+        name: String,
+        seed: u64,
+        config_hash: u64,
+        scenes: Vec<Scene>,
+        records: Vec<SceneRecordV4>,
+    }
+
+    #[derive(Deserialize)]
+    struct SceneRecordV4 {
+        done: BTreeMap<u64, TrajectoryRecordV4>,
+        failed: BTreeMap<u64, EndV4>,
+    }
+
+    #[derive(Deserialize)]
+    struct TrajectoryRecordV4 {
+        units: Vec<SeriesStats>,
+        half_means: [f64; 2],
+        histogram: Histogram,
+        end: EndV4,
+    }
+
+    #[derive(Deserialize)]
+    struct StructureV4 {
+        samples: u64,
+        mean: Modes,
+    }
+
+    #[derive(Deserialize)]
+    struct EndV4 {
+        scene: u32,
+        trajectory: u64,
+        samples: u64,
+        collisions: u64,
+        measured_collisions: u64,
+        events: u64,
+        pressure_over_density: Sym3,
+        guards: Vec<(String, u64)>,
+        structure: Option<StructureV4>,
+        cpu_seconds: f64,
+        wall_seconds: f64,
+        error: Option<String>,
+    }
+
+    impl From<EndV4> for TrajectoryEnd {
+        fn from(e: EndV4) -> TrajectoryEnd {
+            TrajectoryEnd {
+                scene: e.scene,
+                trajectory: e.trajectory,
+                samples: e.samples,
+                collisions: e.collisions,
+                measured_collisions: e.measured_collisions,
+                events: e.events,
+                pressure_over_density: e.pressure_over_density,
+                guards: e.guards,
+                structure: e.structure.map(|s| Structure {
+                    samples: s.samples,
+                    mean: s.mean,
+                    history: Vec::new(),
+                }),
+                cpu_seconds: e.cpu_seconds,
+                wall_seconds: e.wall_seconds,
+                error: e.error,
+            }
+        }
+    }
+
+    pub fn upgrade(p: PartialV4) -> Partial {
+        debug_assert_eq!(p.version, 4);
         let records = p
             .records
             .into_iter()

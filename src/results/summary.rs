@@ -53,6 +53,8 @@ pub struct SceneResult {
     pub summary: Value,
     pub correlation_csv: Option<String>,
     pub histogram_csv: Option<String>,
+    /// The Fourier modes' course over the first trajectories (models with positions).
+    pub modes_csv: Option<String>,
 }
 
 pub(super) fn est(e: Estimate) -> Value {
@@ -377,6 +379,7 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         summary,
         correlation_csv: corr,
         histogram_csv: hist,
+        modes_csv: super::detectors::modes_csv(rec),
     }
 }
 

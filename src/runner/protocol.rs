@@ -6,8 +6,8 @@ use anyhow::{Result, bail};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bumped whenever the layout or meaning of [`Block`] changes (2: the run's token; 3: the
-/// Fourier modes in the end record).
-pub const FORMAT_VERSION: u32 = 3;
+/// Fourier modes in the end record; 4: their history).
+pub const FORMAT_VERSION: u32 = 4;
 /// Samples per block: 2 KiB of payload, well inside what the transport moves fastest.
 pub const BLOCK_SAMPLES: usize = 256;
 const DATA_BYTES: usize = BLOCK_SAMPLES * 8;
@@ -124,6 +124,43 @@ mod tests {
         };
         let mut e = Block::EMPTY;
         e.set_end(&end).unwrap();
+        assert_eq!(e.end().unwrap(), end);
+    }
+
+    /// The largest end record a trajectory makes: a full mode history, both guards, and a
+    /// failure message longer than any the models write.
+    #[test]
+    fn the_largest_end_record_fits_a_block() {
+        use crate::trajectory::{HISTORY_BINS, ModeBin, Structure};
+        let bin = ModeBin {
+            from: 1.0e6,
+            to: 2.0e6,
+            looks: u32::MAX,
+            density: [1.5; 3],
+            velocity: [2.5; 3],
+        };
+        let end = TrajectoryEnd {
+            scene: u32::MAX,
+            trajectory: u64::MAX,
+            samples: u64::MAX,
+            collisions: u64::MAX,
+            measured_collisions: u64::MAX,
+            events: u64::MAX,
+            guards: vec![
+                ("overlaps".into(), u64::MAX),
+                ("tc_elastic".into(), u64::MAX),
+            ],
+            structure: Some(Structure {
+                samples: u64::MAX,
+                history: vec![bin; HISTORY_BINS],
+                ..Structure::default()
+            }),
+            error: Some("é".repeat(crate::trajectory::ERROR_CHARS) + "…"),
+            ..TrajectoryEnd::default()
+        };
+        let mut e = Block::EMPTY;
+        e.set_end(&end).unwrap();
+        println!("largest end record: {} of {DATA_BYTES} bytes", e.len);
         assert_eq!(e.end().unwrap(), end);
     }
 }
