@@ -52,6 +52,16 @@ pub struct SceneSpec {
     pub target_error: Option<f64>,
     pub target_rate_error: Option<f64>,
     pub max_trajectories: Option<u64>,
+    pub snapshots: Option<Vec<f64>>,
+    pub snapshot_trajectories: Option<Vec<u64>>,
+}
+
+/// The snapshots of one scene: at each time (collisions per particle, increasing) of each
+/// trajectory named. Output only: not part of the scene's physics, its hash or its partial.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct SnapshotRequest {
+    pub cpp: Vec<f64>,
+    pub trajectories: Vec<u64>,
 }
 
 impl SceneSpec {
@@ -84,6 +94,11 @@ impl SceneSpec {
             target_error: self.target_error.or(d.target_error),
             target_rate_error: self.target_rate_error.or(d.target_rate_error),
             max_trajectories: self.max_trajectories.or(d.max_trajectories),
+            snapshots: self.snapshots.clone().or_else(|| d.snapshots.clone()),
+            snapshot_trajectories: self
+                .snapshot_trajectories
+                .clone()
+                .or_else(|| d.snapshot_trajectories.clone()),
         }
     }
 }
@@ -121,19 +136,29 @@ impl RunConfig {
 
     /// Expands the sweep into scenes, validating every one.
     pub fn scenes(&self) -> Result<Vec<Scene>> {
+        Ok(self.expand_all()?.0)
+    }
+
+    /// Each scene's snapshots (empty where none are asked for), in scene order.
+    pub fn snapshots(&self) -> Result<Vec<SnapshotRequest>> {
+        Ok(self.expand_all()?.1)
+    }
+
+    fn expand_all(&self) -> Result<(Vec<Scene>, Vec<SnapshotRequest>)> {
         self.expand().with_context(|| match &self.source {
             Some(p) => format!("in config {}", p.display()),
             None => "in the config".to_string(),
         })
     }
 
-    fn expand(&self) -> Result<Vec<Scene>> {
+    fn expand(&self) -> Result<(Vec<Scene>, Vec<SnapshotRequest>)> {
         let specs = if self.scenes.is_empty() {
             vec![SceneSpec::default()]
         } else {
             self.scenes.clone()
         };
         let mut out = Vec::new();
+        let mut shots = Vec::new();
         for (k, own) in specs.iter().enumerate() {
             let spec = own.or(&self.defaults);
             if spec.model == Some(ModelKind::Langevin) {
@@ -170,10 +195,14 @@ impl RunConfig {
                 let index = out.len() as u32;
                 let scene = resolve(&spec, alpha, index)
                     .with_context(|| format!("scene {} (α = {alpha})", k + 1))?;
+                shots.push(
+                    resolve_snapshots(&spec, &scene)
+                        .with_context(|| format!("scene {} (α = {alpha})", k + 1))?,
+                );
                 out.push(scene);
             }
         }
-        Ok(out)
+        Ok((out, shots))
     }
 }
 
@@ -334,6 +363,47 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
     })
 }
 
+/// `snapshots` within the run, for a model with positions, of trajectories it runs.
+fn resolve_snapshots(spec: &SceneSpec, scene: &Scene) -> Result<SnapshotRequest> {
+    let Some(cpp) = spec.snapshots.clone() else {
+        if spec.snapshot_trajectories.is_some() {
+            bail!("snapshot_trajectories names whose snapshots are taken: give snapshots too");
+        }
+        return Ok(SnapshotRequest::default());
+    };
+    if scene.model != ModelKind::Md {
+        bail!(
+            "snapshots need particle positions: model = \"{}\" has none (MD only)",
+            scene.model.name()
+        );
+    }
+    let end = scene.warmup + scene.measure;
+    for (k, &c) in cpp.iter().enumerate() {
+        if !(c.is_finite() && (0.0..=end).contains(&c)) {
+            bail!(
+                "snapshots: {c} collisions per particle is outside the run (0 to {end:.1}, warm-up included)"
+            );
+        }
+        if k > 0 && c <= cpp[k - 1] {
+            bail!(
+                "snapshots must be increasing times, got {} then {c}",
+                cpp[k - 1]
+            );
+        }
+    }
+    let trajectories = spec.snapshot_trajectories.clone().unwrap_or(vec![0]);
+    if let Some(&t) = trajectories
+        .iter()
+        .find(|&&t| t >= scene.max_trajectories())
+    {
+        bail!(
+            "snapshot_trajectories: the scene runs trajectories 0 to {}, not {t}",
+            scene.max_trajectories() - 1
+        );
+    }
+    Ok(SnapshotRequest { cpp, trajectories })
+}
+
 /// Rounds are as large as `trajectories`; without `max_trajectories`, at most 50 of them.
 const DEFAULT_MAX_ROUNDS: u64 = 50;
 
@@ -373,7 +443,7 @@ fn resolve_target(spec: &SceneSpec, trajectories: u64) -> Result<Option<crate::s
 
 /// Every key a config may use: the top level's, then a scene's (suggestions, and the test
 /// that docs/configuration.md documents each; a unit test holds it to the parser's).
-pub const KEYS: [&str; 21] = [
+pub const KEYS: [&str; 23] = [
     "name",
     "seed",
     "defaults",
@@ -395,6 +465,8 @@ pub const KEYS: [&str; 21] = [
     "target_error",
     "target_rate_error",
     "max_trajectories",
+    "snapshots",
+    "snapshot_trajectories",
 ];
 
 /// Edit distance (insertions, deletions, substitutions, adjacent swaps).

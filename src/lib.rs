@@ -27,6 +27,7 @@ pub mod results;
 pub mod rng;
 pub mod runner;
 pub mod scene;
+pub mod snapshot;
 pub mod stats;
 pub mod theory;
 pub mod trajectory;

@@ -63,6 +63,24 @@ pub trait Model {
     fn modes(&self) -> Option<Modes> {
         None
     }
+    /// Positions and peculiar velocities now, if the model has positions (MD): what a
+    /// snapshot of the flow writes.
+    fn configuration(&self) -> Option<Configuration> {
+        None
+    }
+}
+
+/// The particles of a model with positions, at one time: positions in the box [0, L)^d and
+/// peculiar velocities, with z = 0 in d = 2.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Configuration {
+    pub dim: usize,
+    /// Box side L (σ).
+    pub side: f64,
+    /// Lees–Edwards image offset Δ = aLt mod L: the image above the box is shifted by Δ
+    /// along x (0 without shear).
+    pub offset: f64,
+    pub particles: Vec<([f64; 3], [f64; 3])>,
 }
 
 /// The lowest Fourier modes of a particle configuration, one per axis a (x, y, z; z is 0

@@ -150,6 +150,12 @@ impl Scene {
         }
     }
 
+    /// Model time at `cpp` collisions per particle on the scene's grid (the nominal
+    /// collision rate at T_ref, as `warmup` and `measure` are counted).
+    pub fn time_of_cpp(&self, cpp: f64) -> f64 {
+        cpp / collisions_per_unit_s(self.dim) * self.time_per_s()
+    }
+
     pub fn plan(&self) -> Plan {
         let nu = collisions_per_unit_s(self.dim);
         let per_s = self.time_per_s();

@@ -5,6 +5,7 @@
 
 use crate::model::{Model, ModelError, Modes, Sym3};
 use crate::scene::Scene;
+use crate::snapshot::Snapshot;
 use serde::{Deserialize, Serialize};
 
 /// Where samples go. An error from the sink aborts the trajectory (a transport failure is
@@ -17,6 +18,42 @@ pub trait SampleSink {
 impl SampleSink for Vec<f64> {
     fn push(&mut self, e: f64, _: u64) -> anyhow::Result<()> {
         Vec::push(self, e);
+        Ok(())
+    }
+}
+
+/// Where snapshots of the flow go, and when: collisions per particle on the scene's time
+/// grid (as `warmup` and `measure` count them), increasing.
+pub trait SnapshotSink {
+    fn times(&self) -> &[f64];
+    fn take(&mut self, shot: Snapshot) -> anyhow::Result<()>;
+}
+
+/// No snapshots.
+pub struct NoSnapshots;
+
+impl SnapshotSink for NoSnapshots {
+    fn times(&self) -> &[f64] {
+        &[]
+    }
+    fn take(&mut self, _: Snapshot) -> anyhow::Result<()> {
+        Ok(())
+    }
+}
+
+/// Snapshots kept in memory (tests).
+#[derive(Default)]
+pub struct SnapshotsInMemory {
+    pub times: Vec<f64>,
+    pub taken: Vec<Snapshot>,
+}
+
+impl SnapshotSink for SnapshotsInMemory {
+    fn times(&self) -> &[f64] {
+        &self.times
+    }
+    fn take(&mut self, shot: Snapshot) -> anyhow::Result<()> {
+        self.taken.push(shot);
         Ok(())
     }
 }
@@ -91,6 +128,19 @@ pub fn run(
     trajectory: u64,
     sink: &mut dyn SampleSink,
 ) -> anyhow::Result<TrajectoryEnd> {
+    run_with_snapshots(scene, master_seed, trajectory, sink, &mut NoSnapshots)
+}
+
+/// Runs trajectory `trajectory` of `scene`, handing `shots` the configuration at each of
+/// its times. A snapshot stops the model at one more time, which changes nothing of the
+/// trajectory: its samples are the same with and without.
+pub fn run_with_snapshots(
+    scene: &Scene,
+    master_seed: u64,
+    trajectory: u64,
+    sink: &mut dyn SampleSink,
+    shots: &mut dyn SnapshotSink,
+) -> anyhow::Result<TrajectoryEnd> {
     let clock = CpuClock::start();
     let wall = std::time::Instant::now();
     let mut end = TrajectoryEnd {
@@ -98,7 +148,7 @@ pub fn run(
         trajectory,
         ..TrajectoryEnd::default()
     };
-    let result = sample(scene, master_seed, trajectory, sink, &mut end);
+    let result = sample(scene, master_seed, trajectory, sink, shots, &mut end);
     end.cpu_seconds = clock.seconds();
     end.wall_seconds = wall.elapsed().as_secs_f64();
     match result {
@@ -118,11 +168,45 @@ pub fn run(
     }
 }
 
+/// Takes every snapshot due no later than `until` (model time); `next` counts those taken.
+fn snapshots_until(
+    scene: &Scene,
+    trajectory: u64,
+    model: &mut dyn Model,
+    shots: &mut dyn SnapshotSink,
+    next: &mut usize,
+    until: f64,
+) -> anyhow::Result<Result<(), ModelError>> {
+    while let Some(&cpp) = shots.times().get(*next) {
+        let t = scene.time_of_cpp(cpp);
+        if t > until {
+            break;
+        }
+        if let Err(e) = model.advance_to(t.max(model.time())) {
+            return Ok(Err(e));
+        }
+        *next += 1;
+        let Some(config) = model.configuration() else {
+            continue;
+        };
+        shots.take(Snapshot {
+            scene: scene.index,
+            trajectory,
+            cpp,
+            time: model.time(),
+            shear_rate: scene.shear_rate,
+            config,
+        })?;
+    }
+    Ok(Ok(()))
+}
+
 fn sample(
     scene: &Scene,
     master_seed: u64,
     trajectory: u64,
     sink: &mut dyn SampleSink,
+    shots: &mut dyn SnapshotSink,
     end: &mut TrajectoryEnd,
 ) -> anyhow::Result<Result<(), ModelError>> {
     let mut model = match scene.build(master_seed, trajectory) {
@@ -134,10 +218,12 @@ fn sample(
     let mut first: Option<First> = None;
     let mut modes = ModeSums::default();
     let modes_every = (MODES_EVERY * scene.particles as f64) as u64;
+    let mut taken = 0;
     for k in 0..plan.samples {
         // Times from the index, never accumulated: no drift of the sampling grid.
         let t = plan.start + k as f64 * plan.interval;
-        if let Err(e) = model.advance_to(t) {
+        let shot = snapshots_until(scene, trajectory, model.as_mut(), shots, &mut taken, t)?;
+        if let Err(e) = shot.and_then(|()| model.advance_to(t)) {
             record(end, model.as_ref(), first.as_ref(), &pressure);
             return Ok(Err(e));
         }
@@ -164,9 +250,18 @@ fn sample(
         sink.push(e, d.collisions)?;
         end.samples += 1;
     }
+    // Snapshots after the last sample, up to the end of the measurement.
+    let last = snapshots_until(
+        scene,
+        trajectory,
+        model.as_mut(),
+        shots,
+        &mut taken,
+        f64::INFINITY,
+    )?;
     record(end, model.as_ref(), first.as_ref(), &pressure);
     end.structure = modes.finish();
-    Ok(Ok(()))
+    Ok(last)
 }
 
 /// Running sums of the Fourier modes, and the collision count at the last look.

@@ -107,6 +107,16 @@ const CASES: &[(&str, &str, &str)] = &[
         "shear_rate has no effect on model = \"langevin\"",
     ),
     (
+        "a snapshot outside the run",
+        "warmup = 10.0\nmeasure = 100.0\nmax_lag = 10.0\nsnapshots = [50.0, 200.0]",
+        "snapshots: 200 collisions per particle is outside the run (0 to 110.0, warm-up included)",
+    ),
+    (
+        "snapshots of a model without positions",
+        "model = \"dsmc\"\nsnapshots = [10.0]",
+        "snapshots need particle positions: model = \"dsmc\" has none (MD only)",
+    ),
+    (
         "both ways of giving the shear",
         "shear_rate = 0.01\nsteady_temperature = 1.0",
         "give shear_rate or steady_temperature, not both",

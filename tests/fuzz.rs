@@ -127,7 +127,9 @@ fn damaged_frames_and_configs_never_panic() {
     let frame = encode_frame(&Setup {
         seed: 1,
         token: 2,
+        snapshots: vec![Default::default(); scenes.len()],
         scenes,
+        snapshot_dir: "/tmp/snapshots".into(),
     })
     .unwrap();
     std::panic::set_hook(Box::new(|_| {}));

@@ -98,7 +98,10 @@ fn a_rebase_does_not_change_the_trajectory() {
             let u = (b * t).exp_m1() / b;
             driven.advance_to(t).unwrap();
             cooling.advance_to(u).unwrap();
-            let (a, c) = (driven.configuration(), cooling.configuration());
+            let (a, c) = (
+                driven.configuration().particles,
+                cooling.configuration().particles,
+            );
             for ((ra, va), (rc, vc)) in a.iter().zip(&c) {
                 for k in 0..2 {
                     let dr = (ra[k] - rc[k] + 0.5 * l).rem_euclid(l) - 0.5 * l;

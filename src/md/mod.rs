@@ -25,7 +25,7 @@ pub mod reference;
 pub mod scaled;
 pub mod setup;
 
-use crate::model::{Diagnostics, Model, ModelError, check_forward};
+use crate::model::{Configuration, Diagnostics, Model, ModelError, check_forward};
 use crate::rng::TrajectoryRng;
 use crate::theory::Dim;
 pub use cells::CellMd;
@@ -50,9 +50,6 @@ enum Engine {
     Reference3(ReferenceMd<3>),
 }
 
-/// Positions in [0, L)^d and peculiar velocities (d components each; z is 0 in d = 2).
-pub type Configuration = Vec<([f64; 3], [f64; 3])>;
-
 macro_rules! dispatch {
     ($engine:expr, $s:ident => $e:expr) => {
         match $engine {
@@ -64,7 +61,7 @@ macro_rules! dispatch {
     };
 }
 
-fn widen<const D: usize>(c: Vec<([f64; D], [f64; D])>) -> Configuration {
+fn widen<const D: usize>(c: Vec<([f64; D], [f64; D])>) -> Vec<([f64; 3], [f64; 3])> {
     let pad = |x: [f64; D]| std::array::from_fn(|k| if k < D { x[k] } else { 0.0 });
     c.into_iter().map(|(r, v)| (pad(r), pad(v))).collect()
 }
@@ -136,17 +133,28 @@ impl Md {
     /// Positions in [0, L)^d and peculiar velocities now.
     pub fn configuration(&self) -> Configuration {
         let f = self.factor();
-        let mut c = match &self.engine {
+        let (side, offset) = dispatch!(&self.engine, s => s.box_now());
+        let mut particles = match &self.engine {
             Engine::Cells2(s) => widen(s.configuration()),
             Engine::Cells3(s) => widen(s.configuration()),
             Engine::Reference2(s) => widen(s.configuration()),
             Engine::Reference3(s) => widen(s.configuration()),
         };
         if f != 1.0 {
-            c.iter_mut()
+            particles
+                .iter_mut()
                 .for_each(|(_, v)| v.iter_mut().for_each(|x| *x *= f));
         }
-        c
+        let dim = match &self.engine {
+            Engine::Cells2(_) | Engine::Reference2(_) => 2,
+            Engine::Cells3(_) | Engine::Reference3(_) => 3,
+        };
+        Configuration {
+            dim,
+            side,
+            offset,
+            particles,
+        }
     }
 }
 
@@ -202,5 +210,9 @@ impl Model for Md {
     fn modes(&self) -> Option<crate::model::Modes> {
         // Ratios of velocity sums: the same in w as in V.
         dispatch!(&self.engine, s => s.modes())
+    }
+
+    fn configuration(&self) -> Option<Configuration> {
+        Some(Md::configuration(self))
     }
 }

@@ -363,6 +363,11 @@ impl<const D: usize> ReferenceMd<D> {
         self.dissipated
     }
 
+    /// Box side and Lees–Edwards image offset now.
+    pub fn box_now(&self) -> (f64, f64) {
+        (self.l, self.offset(self.t))
+    }
+
     /// Positions in [0, L)^d and peculiar velocities now (O(N)): what a snapshot writes.
     pub fn configuration(&self) -> Vec<([f64; D], [f64; D])> {
         super::peculiar::configuration(

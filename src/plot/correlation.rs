@@ -42,8 +42,8 @@ fn amplitude(p: &ScenePlot, rate: f64, window: [f64; 2]) -> Option<f64> {
 }
 
 impl Figure for Correlation<'_> {
-    fn stem(&self) -> &'static str {
-        "fig2-correlation"
+    fn stem(&self) -> String {
+        "fig2-correlation".into()
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {

@@ -12,8 +12,8 @@ pub struct DecayRate<'a> {
 }
 
 impl Figure for DecayRate<'_> {
-    fn stem(&self) -> &'static str {
-        "fig3-decay-rate"
+    fn stem(&self) -> String {
+        "fig3-decay-rate".into()
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {

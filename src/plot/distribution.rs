@@ -28,8 +28,8 @@ fn est_text(name: &str, e: Option<Est>) -> String {
 }
 
 impl Figure for Distribution<'_> {
-    fn stem(&self) -> &'static str {
-        "fig4-distribution"
+    fn stem(&self) -> String {
+        "fig4-distribution".into()
     }
 
     fn size(&self) -> (u32, u32) {

@@ -7,7 +7,8 @@
 //! - One file per figure, each drawn once for any plotters backend: [`n_eps2`] (Fig. 1 of
 //!   the paper), [`correlation`] (Fig. 2), [`decay_rate`] (Fig. 3), [`distribution`] (the
 //!   energy distribution), [`speed_accuracy`] (speed against accuracy), [`theory_ratio`]
-//!   (N⟨ε²⟩ against the fluctuating-moment line), [`structure`] (the Fourier-mode detector).
+//!   (N⟨ε²⟩ against the fluctuating-moment line), [`structure`] (the Fourier-mode detector),
+//!   [`snapshot`] (a picture of the flow, one per snapshot file).
 //!
 //! Text is set in DejaVu Sans compiled into the binary (the `dejavu` crate), registered with
 //! plotters' ab_glyph renderer: a machine without system fonts draws the same figures.
@@ -18,6 +19,7 @@ pub mod decay_rate;
 pub mod distribution;
 mod frame;
 pub mod n_eps2;
+pub mod snapshot;
 pub mod speed_accuracy;
 pub mod structure;
 pub mod theory_ratio;
@@ -60,7 +62,7 @@ impl<T, E: std::fmt::Display> Drawn<T> for std::result::Result<T, E> {
 /// A figure that can be drawn on any backend.
 pub trait Figure {
     /// File name without extension.
-    fn stem(&self) -> &'static str;
+    fn stem(&self) -> String;
     fn size(&self) -> (u32, u32) {
         (1000, 700)
     }
@@ -267,6 +269,36 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
             },
             out,
         )?);
+    }
+    for set in &sets {
+        for path in crate::snapshot::list(&set.dir) {
+            let shot = crate::snapshot::Snapshot::read(&path)?;
+            let label = set
+                .scenes
+                .iter()
+                .find(|p| p.summary.index == shot.scene)
+                .map_or_else(
+                    || format!("scene {}", shot.scene),
+                    |p| {
+                        let s = &p.summary;
+                        let flow = if p.is_hcs() {
+                            "homogeneous cooling state".to_string()
+                        } else {
+                            format!("a = {:.3e}", s.shear_rate)
+                        };
+                        format!(
+                            "{} d={} N={} n={} α={}, {flow}",
+                            s.model, s.dim, s.particles, s.density, s.alpha
+                        )
+                    },
+                );
+            let fig = snapshot::SnapshotFigure {
+                shot: &shot,
+                label,
+                run: set.name.clone(),
+            };
+            files.extend(render(&fig, out)?);
+        }
     }
     Ok(files)
 }

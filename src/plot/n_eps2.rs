@@ -12,8 +12,8 @@ pub struct NEps2<'a> {
 }
 
 impl Figure for NEps2<'_> {
-    fn stem(&self) -> &'static str {
-        "fig1-n-eps2"
+    fn stem(&self) -> String {
+        "fig1-n-eps2".into()
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {

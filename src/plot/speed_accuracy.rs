@@ -96,8 +96,8 @@ impl Quantity {
 }
 
 impl Figure for SpeedAccuracy<'_> {
-    fn stem(&self) -> &'static str {
-        "fig5-speed-accuracy"
+    fn stem(&self) -> String {
+        "fig5-speed-accuracy".into()
     }
 
     fn size(&self) -> (u32, u32) {

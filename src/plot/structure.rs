@@ -17,8 +17,8 @@ pub struct Structure<'a> {
 }
 
 impl Figure for Structure<'_> {
-    fn stem(&self) -> &'static str {
-        "fig7-structure"
+    fn stem(&self) -> String {
+        "fig7-structure".into()
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {

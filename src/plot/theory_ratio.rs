@@ -14,8 +14,8 @@ pub struct TheoryRatio<'a> {
 }
 
 impl Figure for TheoryRatio<'_> {
-    fn stem(&self) -> &'static str {
-        "fig6-theory-ratio"
+    fn stem(&self) -> String {
+        "fig6-theory-ratio".into()
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {

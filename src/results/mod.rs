@@ -29,12 +29,28 @@ use std::path::Path;
 /// Writes summary.json, the CSVs and the partial into `dir`.
 pub fn write(dir: &Path, partial: &Partial) -> Result<Vec<SceneResult>> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let results: Vec<SceneResult> = partial
+    let mut results: Vec<SceneResult> = partial
         .scenes
         .iter()
         .zip(&partial.records)
         .map(|(s, r)| scene_result(s, r))
         .collect();
+    // The snapshots the workers wrote beside the results: listed with their scene.
+    let shots = crate::snapshot::list(dir);
+    for (s, r) in partial.scenes.iter().zip(&mut results) {
+        let prefix = format!("scene-{:02}-", s.index);
+        let mine: Vec<String> = shots
+            .iter()
+            .filter_map(|p| p.file_name()?.to_str())
+            .filter(|n| n.starts_with(&prefix))
+            .map(|n| format!("snapshots/{n}"))
+            .collect();
+        if !mine.is_empty()
+            && let Some(obj) = r.summary.as_object_mut()
+        {
+            obj.insert("snapshots".into(), json!(mine));
+        }
+    }
     let summary = json!({
         "name": partial.name,
         "seed": partial.seed,

@@ -70,6 +70,10 @@ pub(super) const DENSE_FOR_DILUTE: f64 = 0.05;
 /// How far Eq. (4.5) may be from the fluctuating-moment line before a Langevin scene is
 /// flagged as outside its range.
 pub(super) const THEORY_OFF: f64 = 0.05;
+/// Enhancement of the cooling state's shear-mode fluctuations, 1/(1 − (L/L_c)²), beyond
+/// which an MD scene is flagged as near the critical side (L > 0.58 L_c): results/hcs-md
+/// measured N⟨ε²⟩ +3.7% above DSMC at 0.61 L_c (α = 0.7) and +6.5% at 0.77 (α = 0.9).
+pub(super) const NEAR_CRITICAL_ENHANCEMENT: f64 = 1.5;
 /// Relaxation times of the measured decay rate a warm-up must last.
 pub(super) const WARMUP_RELAXATIONS: f64 = 5.0;
 
@@ -147,6 +151,27 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             "inelastic_collapse: {collapsed} of {} trajectories collapsed (not averaged in); the TC guard (tc_guard) or a higher α avoids it",
             rec.failed.len() + rec.done.len()
         ));
+    }
+    // MD of the cooling state: the shear mode's fluctuations grow as the box nears the
+    // critical side (linear theory: 1/(1 − (L/L_c)²)-fold), and with them N⟨ε²⟩, before
+    // any mode is large enough for the detector below (results/hcs-md: +6.5% against DSMC
+    // at L/L_c = 0.77, α = 0.9, with the largest mode at 2.8).
+    if let Some(lc) =
+        crate::theory::stability::hcs_critical_side(scene.alpha, scene.dim, scene.density)
+            .filter(|_| scene.model == crate::scene::ModelKind::Md && scene.anti_drag() > 0.0)
+    {
+        let x = scene.box_side() / lc;
+        if x > 1.0 {
+            flags.push(format!(
+                "past_critical_side: the box (L = {:.1}σ) is {x:.2} times the cooling state's critical side L_c = {lc:.1}σ: its shear mode grows into vortices, then clusters; this is no homogeneous cooling state",
+                scene.box_side()
+            ));
+        } else if 1.0 / (1.0 - x * x) > NEAR_CRITICAL_ENHANCEMENT {
+            flags.push(format!(
+                "near_critical_side: the box is {x:.2} L_c (L_c = {lc:.1}σ): the linear theory enhances the shear mode's fluctuations {:.1}-fold, which raises N⟨ε²⟩ above the homogeneous gas'",
+                1.0 / (1.0 - x * x)
+            ));
+        }
     }
     let structure = structure(rec, scene.dim.get());
     if let Some(s) = &structure

@@ -248,6 +248,8 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         seed: cfg.seed,
         token,
         scenes: scenes.clone(),
+        snapshots: cfg.snapshots()?,
+        snapshot_dir: out_dir.join("snapshots"),
     })?;
     let exe = std::env::current_exe().context("cannot find the usf executable")?;
     let mut slots = Vec::new();

@@ -47,6 +47,9 @@ pub struct Setup {
     /// Goes into every record the worker sends (see [`protocol::Block::token`]).
     pub token: u64,
     pub scenes: Vec<Scene>,
+    /// Each scene's snapshots, and the folder they go to (OUT/NAME/snapshots).
+    pub snapshots: Vec<crate::config::SnapshotRequest>,
+    pub snapshot_dir: std::path::PathBuf,
 }
 
 /// A fresh secret for a run's records, from the OS's entropy.
@@ -130,7 +133,9 @@ mod tests {
         let setup = Setup {
             seed: 7,
             token: 11,
+            snapshots: vec![Default::default(); scenes.len()],
             scenes,
+            snapshot_dir: "/tmp/snapshots".into(),
         };
         let job = Job {
             scene: 3,

@@ -78,6 +78,21 @@ impl SampleSink for BlockSink<'_> {
     }
 }
 
+/// A trajectory's snapshots, each written atomically into the run's snapshot folder.
+struct SnapshotFiles<'a> {
+    times: Vec<f64>,
+    dir: &'a std::path::Path,
+}
+
+impl trajectory::SnapshotSink for SnapshotFiles<'_> {
+    fn times(&self) -> &[f64] {
+        &self.times
+    }
+    fn take(&mut self, shot: crate::snapshot::Snapshot) -> Result<()> {
+        shot.write_atomic(self.dir).map(|_| ())
+    }
+}
+
 fn run_job(
     stream: &StreamSender<Block>,
     acks: &SignalListener,
@@ -101,7 +116,20 @@ fn run_job(
         publish: Duration::ZERO,
     };
     let resends = stream.resends();
-    let end = trajectory::run(scene, seed, trajectory, &mut sink)?;
+    let request = setup
+        .snapshots
+        .get(scene.index as usize)
+        .filter(|r| r.trajectories.contains(&trajectory));
+    let end = match request {
+        Some(r) => {
+            let mut files = SnapshotFiles {
+                times: r.cpp.clone(),
+                dir: &setup.snapshot_dir,
+            };
+            trajectory::run_with_snapshots(scene, seed, trajectory, &mut sink, &mut files)?
+        }
+        None => trajectory::run(scene, seed, trajectory, &mut sink)?,
+    };
     sink.flush()?;
     let t = Instant::now();
     let mut record = stream.loan(sink.header())?;

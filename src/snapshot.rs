@@ -1,0 +1,223 @@
+//! Snapshots of the flow: the particles of one trajectory at one time, written as extended
+//! XYZ (the format OVITO and ASE read) and read back for `usf plot`.
+//!
+//! The header line carries the cell as `Lattice="ax ay az bx by bz cx cy cz"`: a = (L, 0, 0),
+//! b = (Δ, L, 0) with Δ the Lees–Edwards image offset (the image above the box sits Δ along
+//! x: a sheared cell, which OVITO draws and wraps as such), c = (0, 0, L) in d = 3 and
+//! (0, 0, 1) with `pbc="T T F"` in d = 2. `Properties=species:S:1:pos:R:3:velo:R:3`: every
+//! particle is "Ar" (ASE wants an element symbol), its position in [0, L)^d and its
+//! peculiar velocity. The rest of the header says where the snapshot comes from: scene,
+//! trajectory, time, collisions per particle, strain Δ/L, shear rate, d.
+
+use crate::model::Configuration;
+use anyhow::{Context, Result, anyhow, bail};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// One configuration and where it was taken.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Snapshot {
+    pub scene: u32,
+    pub trajectory: u64,
+    /// Collisions per particle the scene's time grid puts here (warm-up included).
+    pub cpp: f64,
+    /// Model time.
+    pub time: f64,
+    pub shear_rate: f64,
+    pub config: Configuration,
+}
+
+impl Snapshot {
+    /// The file name a snapshot is written under, in OUT/NAME/snapshots/.
+    pub fn file_name(&self) -> String {
+        file_name(self.scene, self.trajectory, self.cpp)
+    }
+
+    pub fn to_xyz(&self) -> String {
+        let c = &self.config;
+        let (l, d) = (c.side, c.dim);
+        let lz = if d == 3 { l } else { 1.0 };
+        let pbc = if d == 3 { "T T T" } else { "T T F" };
+        let mut out = String::with_capacity(64 * c.particles.len() + 400);
+        let _ = writeln!(out, "{}", c.particles.len());
+        let _ = writeln!(
+            out,
+            "Lattice=\"{l:.17e} 0 0 {:.17e} {l:.17e} 0 0 0 {lz:.17e}\" \
+             Properties=species:S:1:pos:R:3:velo:R:3 pbc=\"{pbc}\" dim={d} \
+             scene={} trajectory={} cpp={:.17e} Time={:.17e} strain={:.17e} shear_rate={:.17e}",
+            c.offset,
+            self.scene,
+            self.trajectory,
+            self.cpp,
+            self.time,
+            c.offset / l,
+            self.shear_rate
+        );
+        for (r, v) in &c.particles {
+            let _ = writeln!(
+                out,
+                "Ar {:.8e} {:.8e} {:.8e} {:.6e} {:.6e} {:.6e}",
+                r[0], r[1], r[2], v[0], v[1], v[2]
+            );
+        }
+        out
+    }
+
+    /// Written atomically (a temporary file in the same folder, then renamed): a reader
+    /// never sees half a snapshot.
+    pub fn write_atomic(&self, dir: &Path) -> Result<PathBuf> {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let path = dir.join(self.file_name());
+        let tmp = dir.join(format!(".{}.tmp", self.file_name()));
+        std::fs::write(&tmp, self.to_xyz())
+            .with_context(|| format!("cannot write {}", tmp.display()))?;
+        std::fs::rename(&tmp, &path)
+            .with_context(|| format!("cannot rename {} into place", tmp.display()))?;
+        Ok(path)
+    }
+
+    pub fn read(path: &Path) -> Result<Snapshot> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        Snapshot::from_xyz(&text).with_context(|| format!("{}", path.display()))
+    }
+
+    pub fn from_xyz(text: &str) -> Result<Snapshot> {
+        let mut lines = text.lines();
+        let n: usize = lines
+            .next()
+            .ok_or_else(|| anyhow!("empty"))?
+            .trim()
+            .parse()
+            .context("the first line is not a particle count")?;
+        let header = lines.next().ok_or_else(|| anyhow!("no header line"))?;
+        let lattice: Vec<f64> = quoted(header, "Lattice")?
+            .split_whitespace()
+            .map(str::parse)
+            .collect::<std::result::Result<_, _>>()
+            .context("Lattice is not 9 numbers")?;
+        if lattice.len() != 9 {
+            bail!("Lattice is not 9 numbers");
+        }
+        let num = |key: &str| -> Result<f64> {
+            value(header, key)?
+                .parse()
+                .with_context(|| format!("{key} is not a number"))
+        };
+        let dim = num("dim")? as usize;
+        if dim != 2 && dim != 3 {
+            bail!("dim must be 2 or 3");
+        }
+        let mut particles = Vec::with_capacity(n);
+        for (k, line) in lines.take(n).enumerate() {
+            let x: Vec<f64> = line
+                .split_whitespace()
+                .skip(1)
+                .map(str::parse)
+                .collect::<std::result::Result<_, _>>()
+                .with_context(|| format!("particle {k}: not numbers"))?;
+            if x.len() != 6 {
+                bail!("particle {k}: 6 numbers expected, got {}", x.len());
+            }
+            particles.push(([x[0], x[1], x[2]], [x[3], x[4], x[5]]));
+        }
+        if particles.len() != n {
+            bail!("{n} particles announced, {} found", particles.len());
+        }
+        Ok(Snapshot {
+            scene: num("scene")? as u32,
+            trajectory: num("trajectory")? as u64,
+            cpp: num("cpp")?,
+            time: num("Time")?,
+            shear_rate: num("shear_rate")?,
+            config: Configuration {
+                dim,
+                side: lattice[0],
+                offset: lattice[3],
+                particles,
+            },
+        })
+    }
+}
+
+/// `scene-SS-traj-TTT-cpp-CCCCCCC.xyz`: sorts by scene, trajectory and time.
+pub fn file_name(scene: u32, trajectory: u64, cpp: f64) -> String {
+    format!("scene-{scene:02}-traj-{trajectory:03}-cpp-{:07.0}.xyz", cpp)
+}
+
+/// The snapshots of a results folder (OUT/NAME/snapshots/*.xyz), sorted by name.
+pub fn list(results: &Path) -> Vec<PathBuf> {
+    let dir = results.join("snapshots");
+    let mut out: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .map(|it| {
+            it.flatten()
+                .map(|e| e.path())
+                .filter(|p| {
+                    p.extension().is_some_and(|e| e == "xyz")
+                        && p.file_name()
+                            .and_then(|n| n.to_str())
+                            .is_some_and(|n| n.starts_with("scene-"))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    out.sort();
+    out
+}
+
+fn value<'a>(header: &'a str, key: &str) -> Result<&'a str> {
+    header
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix(key).and_then(|r| r.strip_prefix('=')))
+        .ok_or_else(|| anyhow!("no {key}= in the header"))
+}
+
+fn quoted<'a>(header: &'a str, key: &str) -> Result<&'a str> {
+    let start = header
+        .find(&format!("{key}=\""))
+        .ok_or_else(|| anyhow!("no {key}=\"…\" in the header"))?
+        + key.len()
+        + 2;
+    let len = header[start..]
+        .find('"')
+        .ok_or_else(|| anyhow!("{key} is not closed"))?;
+    Ok(&header[start..start + len])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_snapshot_reads_back_as_written() {
+        let s = Snapshot {
+            scene: 3,
+            trajectory: 12,
+            cpp: 250.0,
+            time: 1234.5678,
+            shear_rate: 6.32e-3,
+            config: Configuration {
+                dim: 2,
+                side: 316.227766,
+                offset: 17.25,
+                particles: vec![
+                    ([1.0, 2.0, 0.0], [0.1, -0.2, 0.0]),
+                    ([300.5, 0.25, 0.0], [1e-3, 2.0, 0.0]),
+                ],
+            },
+        };
+        let text = s.to_xyz();
+        let header = text.lines().nth(1).unwrap();
+        assert!(
+            header.contains("pbc=\"T T F\"")
+                && header.contains("Properties=species:S:1:pos:R:3:velo:R:3")
+        );
+        let back = Snapshot::from_xyz(&text).unwrap();
+        assert_eq!(back.config.particles.len(), 2);
+        assert_eq!((back.scene, back.trajectory, back.cpp), (3, 12, 250.0));
+        assert!((back.config.offset - 17.25).abs() < 1e-12);
+        assert!((back.config.particles[1].0[0] - 300.5).abs() < 1e-9);
+        assert_eq!(s.file_name(), "scene-03-traj-012-cpp-0000250.xyz");
+        assert!(Snapshot::from_xyz("2\nLattice=\"1 0 0\" dim=2\n").is_err());
+    }
+}
