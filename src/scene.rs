@@ -130,6 +130,18 @@ pub fn expected_rates(model: ModelKind, shear_rate: f64, p: &Prediction) -> Expe
     }
 }
 
+/// The anti-drag rate b = ζ(T)/2 that holds an unsheared gas of `model` at temperature `t`
+/// (see [`Scene::anti_drag`]).
+pub fn cooling_anti_drag(model: ModelKind, dim: Dim, alpha: f64, density: f64, t: f64) -> f64 {
+    let collision_density = match model {
+        ModelKind::Md => density * crate::theory::contact_value(dim, density),
+        _ => density,
+    };
+    // ζ0 = ζ* p/η0 with p = n T and η0 = η̄0 (2T)^{1/2} σ^{-(d-1)} (dilute, first Sonine).
+    let eta0 = crate::theory::elastic_viscosity_bar(dim) * (2.0 * t).sqrt();
+    crate::theory::cooling_rate_star(alpha, dim) * collision_density * t / eta0 / 2.0
+}
+
 impl Scene {
     /// The most trajectories the scene may run.
     pub fn max_trajectories(&self) -> u64 {
@@ -267,14 +279,13 @@ impl Scene {
         if self.model == ModelKind::Langevin || self.shear_rate > 0.0 || self.alpha == 1.0 {
             return 0.0;
         }
-        let t = self.reference_temperature;
-        let collision_density = match self.model {
-            ModelKind::Md => self.density * crate::theory::contact_value(self.dim, self.density),
-            _ => self.density,
-        };
-        // ζ0 = ζ* p/η0 with p = n T and η0 = η̄0 (2T)^{1/2} σ^{-(d-1)} (dilute, first Sonine).
-        let eta0 = crate::theory::elastic_viscosity_bar(self.dim) * (2.0 * t).sqrt();
-        crate::theory::cooling_rate_star(self.alpha, self.dim) * collision_density * t / eta0 / 2.0
+        cooling_anti_drag(
+            self.model,
+            self.dim,
+            self.alpha,
+            self.density,
+            self.reference_temperature,
+        )
     }
 
     /// Box side L = (N/n)^{1/d}.

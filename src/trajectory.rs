@@ -250,18 +250,18 @@ fn sample(
         sink.push(e, d.collisions)?;
         end.samples += 1;
     }
-    // Snapshots after the last sample, up to the end of the measurement.
-    let last = snapshots_until(
+    record(end, model.as_ref(), first.as_ref(), &pressure);
+    end.structure = modes.finish();
+    // Snapshots after the last sample, up to the end of the measurement: after the end
+    // record, which they must not change.
+    snapshots_until(
         scene,
         trajectory,
         model.as_mut(),
         shots,
         &mut taken,
         f64::INFINITY,
-    )?;
-    record(end, model.as_ref(), first.as_ref(), &pressure);
-    end.structure = modes.finish();
-    Ok(last)
+    )
 }
 
 /// Running sums of the Fourier modes, and the collision count at the last look.

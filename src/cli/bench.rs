@@ -26,7 +26,7 @@ pub struct BenchArgs {
     /// Wall time per scene, seconds.
     #[arg(long, default_value_t = 3.0)]
     pub seconds: f64,
-    /// Run only the scene of this name (paper-2d, dilute-3d, sheared-3d, dense-3d).
+    /// Run only the scene of this name (md: paper-2d, hcs-2d, dilute-3d, sheared-3d, dense-3d).
     #[arg(long)]
     pub scene: Option<String>,
     /// Runs per scene: the line reports the median one and lists every run's rate.
@@ -196,7 +196,8 @@ fn bench_dsmc(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
     Ok(())
 }
 
-/// The MD scenes of the issue: the paper's, a dilute and a dense elastic gas, a sheared one.
+/// The MD scenes of the issue: the paper's, its cooling state, a dilute and a dense elastic
+/// gas, a sheared one.
 fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
     let only = args.scene.as_deref();
     let th = Prediction::new(0.9, Dim::Two)?;
@@ -214,6 +215,27 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
                 temperature: steady_temperature(a, 0.02, th.a_s_grad)?,
                 tc: 0.0,
                 anti_drag: 0.0,
+            },
+        ),
+        (
+            // The paper's gas without shear: the cooling state held at T = 1 by the
+            // anti-drag, run in scaled time (`md::scaled`).
+            "hcs-2d",
+            Dim::Two,
+            MdParams {
+                particles: 2000,
+                density: 0.02,
+                restitution: 0.9,
+                shear_rate: 0.0,
+                temperature: 1.0,
+                tc: 0.0,
+                anti_drag: crate::scene::cooling_anti_drag(
+                    crate::scene::ModelKind::Md,
+                    Dim::Two,
+                    0.9,
+                    0.02,
+                    1.0,
+                ),
             },
         ),
         (

@@ -132,6 +132,9 @@ pub struct CellMd<const D: usize> {
     tc: TcModel,
     /// Σ −k n⊗n over collisions (xx, yy, zz, xy, xz, yz): the collisional transfer.
     transfer: [f64; 6],
+    /// (b, u_r): each kick enters the transfer times 1 + b (u − u_r), u the engine's time:
+    /// the real kick of the scaled-time cooling state (`md::scaled`); (0, 0) otherwise.
+    kick_frame: (f64, f64),
     /// −a ∫ Σ V_x v_y dt up to `work_time`: the streaming part of the shear work.
     streaming_work: f64,
     work_time: f64,
@@ -223,6 +226,7 @@ impl<const D: usize> CellMd<D> {
             dissipated: 0.0,
             tc: TcModel::new(p.restitution, p.tc, n),
             transfer: [0.0; 6],
+            kick_frame: (0.0, 0.0),
             streaming_work: 0.0,
             work_time: 0.0,
             watch: (0.0, 0),
@@ -765,13 +769,14 @@ impl<const D: usize> CellMd<D> {
         self.dissipated += hit.dissipated;
         let nrm = hit.normal;
         let nz = if D == 3 { nrm[2] } else { 0.0 };
+        let kick = hit.kick * (1.0 + self.kick_frame.0 * (self.base + t - self.kick_frame.1));
         let (nx, ny) = (nrm[0], nrm[1]);
         for (slot, v) in
             self.transfer
                 .iter_mut()
                 .zip([nx * nx, ny * ny, nz * nz, nx * ny, nx * nz, ny * nz])
         {
-            *slot -= hit.kick * v;
+            *slot -= kick * v;
         }
         self.add_sums(i, 1.0);
         self.add_sums(j, 1.0);
@@ -957,6 +962,12 @@ impl<const D: usize> CellMd<D> {
             self.l,
             self.offset(self.t),
         )
+    }
+
+    /// Kicks enter the collisional transfer times 1 + b (u − u_r) from now on (see
+    /// `kick_frame`).
+    pub fn set_kick_frame(&mut self, b: f64, u_r: f64) {
+        self.kick_frame = (b, u_r);
     }
 
     /// Brings every particle to now, takes out the total momentum, multiplies every

@@ -103,11 +103,12 @@ impl Md {
             (Dim::Two, EngineKind::Reference) => Engine::Reference2(ReferenceMd::new(p, rng)?),
             (Dim::Three, EngineKind::Reference) => Engine::Reference3(ReferenceMd::new(p, rng)?),
         };
-        let clock = (p.anti_drag > 0.0).then(|| {
-            let transfer = dispatch!(&engine, s => s.diagnostics().collisional_transfer);
-            ScaledClock::new(p.anti_drag, 0.0, transfer)
-        });
-        Ok(Md { engine, clock })
+        let mut md = Md {
+            engine,
+            clock: (p.anti_drag > 0.0).then(|| ScaledClock::new(p.anti_drag, 0.0)),
+        };
+        md.set_kick_frame();
+        Ok(md)
     }
 
     /// Which engine runs: "cells" or "reference".
@@ -115,6 +116,14 @@ impl Md {
         match self.engine {
             Engine::Cells2(_) | Engine::Cells3(_) => "cells",
             Engine::Reference2(_) | Engine::Reference3(_) => "reference",
+        }
+    }
+
+    /// The engine weighs each kick of its collisional transfer by V/w, so that the transfer
+    /// is the real one, exactly.
+    fn set_kick_frame(&mut self) {
+        if let Some((b, u_r)) = self.clock.as_ref().map(ScaledClock::kick_frame) {
+            dispatch!(&mut self.engine, s => s.set_kick_frame(b, u_r));
         }
     }
 
@@ -174,19 +183,19 @@ impl Model for Md {
         loop {
             let leg = clock.leg(t);
             let (Leg::Reach(u) | Leg::Rebase(u)) = leg;
-            let (u, transfer) = dispatch!(&mut self.engine, s => {
+            let u = dispatch!(&mut self.engine, s => {
                 // Round-off may put the target a hair behind the engine after a rebase.
-                let u = u.max(s.time());
-                s.advance_to(u)?;
-                (s.time(), s.diagnostics().collisional_transfer)
+                s.advance_to(u.max(s.time()))?;
+                s.time()
             });
-            clock.read_transfer(u, transfer);
             if let Leg::Reach(_) = leg {
                 break;
             }
             let f = clock.factor(u);
             dispatch!(&mut self.engine, s => s.rescale_velocities(f));
             clock.rebased(u);
+            let (b, u_r) = clock.kick_frame();
+            dispatch!(&mut self.engine, s => s.set_kick_frame(b, u_r));
         }
         clock.reached(t);
         crate::model::check_energy(t, self.energy_per_particle())
@@ -199,10 +208,9 @@ impl Model for Md {
 
     fn diagnostics(&self) -> Diagnostics {
         let mut d = dispatch!(&self.engine, s => s.diagnostics());
-        if let Some(c) = &self.clock {
+        if self.clock.is_some() {
             let f2 = self.factor().powi(2);
             d.pressure_over_density.iter_mut().for_each(|p| *p *= f2);
-            d.collisional_transfer = c.transfer();
         }
         d
     }

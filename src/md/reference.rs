@@ -379,6 +379,9 @@ impl<const D: usize> ReferenceMd<D> {
         )
     }
 
+    /// The reference engine keeps no collisional transfer: nothing to weigh.
+    pub fn set_kick_frame(&mut self, _b: f64, _u_r: f64) {}
+
     /// As [`super::CellMd::rescale_velocities`]: every particle brought to now, the total
     /// momentum taken out, every velocity times `factor`, every event re-predicted.
     pub fn rescale_velocities(&mut self, factor: f64) {

@@ -26,11 +26,6 @@ pub struct ScaledClock {
     u_r: f64,
     /// The real time last reached (the engine's u maps onto it up to round-off).
     now: f64,
-    /// Collisional transfer in real units, and the engine's (in w units) when last read.
-    transfer: [f64; 6],
-    engine_transfer: [f64; 6],
-    /// f at the engine time the transfer was last read.
-    factor_read: f64,
     rebases: u64,
 }
 
@@ -44,17 +39,14 @@ pub enum Leg {
 }
 
 impl ScaledClock {
-    /// A clock at real time 0 for an engine at time `u` with the transfer `engine_transfer`.
-    pub fn new(b: f64, u: f64, engine_transfer: [f64; 6]) -> ScaledClock {
+    /// A clock at real time 0 for an engine at time `u`.
+    pub fn new(b: f64, u: f64) -> ScaledClock {
         assert!(b > 0.0 && b.is_finite(), "the anti-drag rate must be > 0");
         ScaledClock {
             b,
             t_r: 0.0,
             u_r: u,
             now: 0.0,
-            transfer: [0.0; 6],
-            engine_transfer,
-            factor_read: 1.0,
             rebases: 0,
         }
     }
@@ -82,30 +74,10 @@ impl ScaledClock {
         }
     }
 
-    /// The engine reached `u` with the collisional transfer `engine_transfer`: the real
-    /// transfer grows by f times the engine's (a kick in real units is f times the kick in
-    /// w), f taken at the middle of the leg. The collisions of a leg happen at f between
-    /// the two ends, which differ by b Δt: the error is second order in b Δt per leg.
-    pub fn read_transfer(&mut self, u: f64, engine_transfer: [f64; 6]) {
-        let f = self.factor(u);
-        let mid = 0.5 * (f + self.factor_read);
-        for ((out, new), old) in self
-            .transfer
-            .iter_mut()
-            .zip(&engine_transfer)
-            .zip(&self.engine_transfer)
-        {
-            *out += mid * (new - old);
-        }
-        self.engine_transfer = engine_transfer;
-        self.factor_read = f;
-    }
-
     /// The engine, at u with f = 2, has just multiplied its velocities by 2.
     pub fn rebased(&mut self, u: f64) {
         self.t_r += std::f64::consts::LN_2 / self.b;
         self.u_r = u;
-        self.factor_read = 1.0;
         self.rebases += 1;
     }
 
@@ -114,8 +86,9 @@ impl ScaledClock {
         self.now = t;
     }
 
-    pub fn transfer(&self) -> [f64; 6] {
-        self.transfer
+    /// (b, u_r): what the engine weighs its kicks with (1 + b(u − u_r) = V/w).
+    pub fn kick_frame(&self) -> (f64, f64) {
+        (self.b, self.u_r)
     }
 }
 
@@ -128,7 +101,7 @@ mod tests {
     #[test]
     fn legs_follow_the_exponential_map() {
         let b = 0.3;
-        let mut c = ScaledClock::new(b, 5.0, [0.0; 6]);
+        let mut c = ScaledClock::new(b, 5.0);
         let mut u;
         // Real times beyond several rebases; the engine is a clock that just jumps to u.
         for &t in &[0.5, 2.0, 2.31, 7.0, 7.0, 11.9] {

@@ -135,6 +135,9 @@ pub struct ScenePlot {
     /// The error bars after the first k trajectories, k = 4, 8, 16, ... and all: empty
     /// when the folder has no readable partial.
     pub convergence: Vec<ConvergencePoint>,
+    /// The Fourier modes' course (scene-NN-modes.csv: trajectory, from and to in collisions
+    /// per particle, looks, density x y z, velocity x y z); empty without one.
+    pub modes: Vec<[f64; 10]>,
 }
 
 /// The estimates from the first `trajectories` trajectories and the CPU they took.
@@ -157,6 +160,17 @@ pub struct ResultsSet {
 }
 
 impl ScenePlot {
+    /// The box side over the cooling state's critical side (MD without shear, α < 1).
+    pub fn critical_ratio(&self) -> Option<f64> {
+        let s = &self.summary;
+        if !(self.is_hcs() && s.model == "md") {
+            return None;
+        }
+        let dim = crate::theory::Dim::new(s.dim).ok()?;
+        let lc = crate::theory::stability::hcs_critical_side(s.alpha, dim, s.density)?;
+        Some((s.particles as f64 / s.density).powf(1.0 / dim.f()) / lc)
+    }
+
     /// A scene without shear: the homogeneous cooling state (the Langevin model has no
     /// shear rate of its own and follows the sheared theory).
     pub fn is_hcs(&self) -> bool {
@@ -280,11 +294,20 @@ impl ResultsSet {
             let convergence = partial
                 .as_ref()
                 .map_or_else(Vec::new, |p| convergence(p, j));
+            let modes = if file_of("modes").exists() {
+                read_csv(&file_of("modes"), 10)?
+                    .iter()
+                    .map(|r| std::array::from_fn(|k| r[k]))
+                    .collect()
+            } else {
+                Vec::new()
+            };
             scenes.push(ScenePlot {
                 summary,
                 correlation,
                 histogram,
                 convergence,
+                modes,
             });
         }
         Ok(ResultsSet {

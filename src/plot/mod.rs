@@ -8,7 +8,8 @@
 //!   the paper), [`correlation`] (Fig. 2), [`decay_rate`] (Fig. 3), [`distribution`] (the
 //!   energy distribution), [`speed_accuracy`] (speed against accuracy), [`theory_ratio`]
 //!   (N⟨ε²⟩ against the fluctuating-moment line), [`structure`] (the Fourier-mode detector),
-//!   [`snapshot`] (a picture of the flow, one per snapshot file).
+//!   [`instability`] (the cooling state's modes against the box and over time), [`snapshot`]
+//!   (a picture of the flow, one per snapshot file).
 //!
 //! Text is set in DejaVu Sans compiled into the binary (the `dejavu` crate), registered with
 //! plotters' ab_glyph renderer: a machine without system fonts draws the same figures.
@@ -18,6 +19,7 @@ pub mod data;
 pub mod decay_rate;
 pub mod distribution;
 mod frame;
+pub mod instability;
 pub mod n_eps2;
 pub mod snapshot;
 pub mod speed_accuracy;
@@ -269,6 +271,10 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
             },
             out,
         )?);
+    }
+    if instability::any(&all) {
+        files.extend(render(&instability::Instability { series: &all }, out)?);
+        files.extend(render(&instability::ModeHistory { series: &all }, out)?);
     }
     for set in &sets {
         for path in crate::snapshot::list(&set.dir) {

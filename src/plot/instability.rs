@@ -1,0 +1,282 @@
+//! The cooling state's instability by MD: the largest Fourier-mode ratio against the box side
+//! over the critical side L_c of the shear mode (with the linear theory's enhancement of the
+//! shear mode below L_c), and the modes' course in time for a few boxes.
+
+use super::data::ScenePlot;
+use super::frame::*;
+use super::{Drawn, FONT, Figure, PALETTE, Series};
+use anyhow::Result;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+/// MD scenes of the cooling state, grouped by (d, α), each group by increasing L/L_c.
+fn groups<'a>(series: &'a [Series<'a>]) -> Vec<(String, Vec<(&'a ScenePlot, f64)>)> {
+    let mut out: Vec<(String, Vec<(&ScenePlot, f64)>)> = Vec::new();
+    for s in series {
+        for p in &s.scenes {
+            let Some(x) = p.critical_ratio() else {
+                continue;
+            };
+            let key = format!("d = {}, α = {}", p.summary.dim, p.summary.alpha);
+            match out.iter_mut().find(|(k, _)| *k == key) {
+                Some((_, v)) => v.push((p, x)),
+                None => out.push((key, vec![(p, x)])),
+            }
+        }
+    }
+    for (_, v) in &mut out {
+        v.sort_by(|a, b| a.1.total_cmp(&b.1));
+    }
+    out
+}
+
+/// Whether any scene of `series` is MD of the cooling state.
+pub fn any(series: &[Series]) -> bool {
+    series
+        .iter()
+        .any(|s| s.scenes.iter().any(|p| p.critical_ratio().is_some()))
+}
+
+/// The largest mode ratio of each MD cooling-state scene against L/L_c.
+pub struct Instability<'a> {
+    pub series: &'a [Series<'a>],
+}
+
+impl Figure for Instability<'_> {
+    fn stem(&self) -> String {
+        "fig8-instability".into()
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let groups = groups(self.series);
+        let points: Vec<f64> = groups
+            .iter()
+            .flat_map(|(_, v)| v.iter().filter_map(|(p, _)| p.summary.structure.as_ref()))
+            .map(|s| s.max_ratio.value)
+            .collect();
+        if points.is_empty() {
+            return no_data(
+                root,
+                "No MD scenes of the cooling state with Fourier modes.",
+            );
+        }
+        let x1 = groups
+            .iter()
+            .flat_map(|(_, v)| v.iter().map(|(_, x)| *x))
+            .fold(1.2, f64::max)
+            * 1.08;
+        let y1 = points.iter().copied().fold(10.0, f64::max) * 2.0;
+        let y0 = 0.5;
+        let mut chart = ChartBuilder::on(root)
+            .caption(
+                "Homogeneous cooling state by MD: the largest Fourier mode against the box side",
+                (FONT, CAPTION),
+            )
+            .margin(15)
+            .x_label_area_size(50)
+            .y_label_area_size(70)
+            .build_cartesian_2d(
+                0.0..x1,
+                (y0..y1).log_scale().with_key_points(log_ticks(y0, y1)),
+            )
+            .drawn()?;
+        styled_mesh!(
+            chart,
+            "L / L_c (L_c: critical side of the shear mode, dilute linear theory)",
+            "largest mode over its homogeneous value"
+        );
+        // The linear theory's enhancement of the shear mode below L_c, 1/(1 − (L/L_c)²).
+        let theory: Vec<(f64, f64)> = (0..=90)
+            .map(|i| 0.93 * i as f64 / 90.0)
+            .map(|x| (x, 1.0 / (1.0 - x * x)))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(theory, BLACK.stroke_width(2)))
+            .drawn()?
+            .label("shear mode, linear theory: 1/(1 − (L/L_c)²)")
+            .legend(legend_line(BLACK.stroke_width(2)));
+        let threshold = self
+            .series
+            .iter()
+            .flat_map(|s| &s.scenes)
+            .find_map(|p| p.summary.structure.as_ref().map(|s| s.threshold))
+            .unwrap_or(3.0);
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(0.0, threshold), (x1, threshold)],
+                6,
+                4,
+                BLACK.mix(0.5).stroke_width(1),
+            ))
+            .drawn()?
+            .label(format!("flagged inhomogeneous above {threshold}"))
+            .legend(legend_dashed!(BLACK.mix(0.5).stroke_width(1), 6));
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(1.0, y0), (1.0, y1)],
+                3,
+                3,
+                RED.mix(0.6).stroke_width(1),
+            ))
+            .drawn()?
+            .label("L = L_c")
+            .legend(legend_dashed!(RED.mix(0.6).stroke_width(1), 3));
+        for (k, (label, v)) in groups.iter().enumerate() {
+            let color = PALETTE[k % PALETTE.len()];
+            let pts: Vec<(f64, f64, f64)> = v
+                .iter()
+                .filter_map(|(p, x)| {
+                    let m = p.summary.structure.as_ref()?.max_ratio;
+                    Some((*x, m.value, m.error))
+                })
+                .collect();
+            chart
+                .draw_series(pts.iter().map(|&(x, y, e)| {
+                    ErrorBar::new_vertical(x, (y - e).max(y0), y, y + e, color.stroke_width(1), 5)
+                }))
+                .drawn()?;
+            chart
+                .draw_series(LineSeries::new(
+                    pts.iter().map(|&(x, y, _)| (x, y)),
+                    color.mix(0.5).stroke_width(1),
+                ))
+                .drawn()?;
+            chart
+                .draw_series(
+                    pts.iter()
+                        .map(|&(x, y, _)| Circle::new((x, y), 5, color.filled())),
+                )
+                .drawn()?
+                .label(label.clone())
+                .legend(move |(x, y)| Circle::new((x, y), 5, color.filled()));
+        }
+        finish_legend(&mut chart, SeriesLabelPosition::UpperLeft)
+    }
+}
+
+/// The modes' course over the trajectory: the largest velocity (shear) mode and the largest
+/// density mode, averaged over the trajectories the modes CSV holds, for each box of a few
+/// (d, α).
+pub struct ModeHistory<'a> {
+    pub series: &'a [Series<'a>],
+}
+
+/// (collisions per particle, largest velocity mode, largest density mode) per stretch.
+type Course = Vec<(f64, f64, f64)>;
+
+/// The mean course over the trajectories of the modes CSV.
+fn course(p: &ScenePlot) -> Course {
+    let mut by_bin: Vec<(f64, f64, f64, usize)> = Vec::new();
+    let mut last_traj = f64::NAN;
+    let mut k = 0;
+    for r in &p.modes {
+        if r[0] != last_traj {
+            last_traj = r[0];
+            k = 0;
+        }
+        let t = 0.5 * (r[1] + r[2]);
+        let density = r[4].max(r[5]).max(r[6]);
+        let velocity = r[7].max(r[8]).max(r[9]);
+        if by_bin.len() <= k {
+            by_bin.push((0.0, 0.0, 0.0, 0));
+        }
+        let b = &mut by_bin[k];
+        b.0 += t;
+        b.1 += velocity;
+        b.2 += density;
+        b.3 += 1;
+        k += 1;
+    }
+    by_bin
+        .into_iter()
+        .map(|(t, v, d, n)| (t / n as f64, v / n as f64, d / n as f64))
+        .collect()
+}
+
+impl Figure for ModeHistory<'_> {
+    fn stem(&self) -> String {
+        "fig9-mode-history".into()
+    }
+
+    fn size(&self) -> (u32, u32) {
+        (1400, 700)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let groups: Vec<(String, Vec<(&ScenePlot, f64)>)> = groups(self.series)
+            .into_iter()
+            .map(|(k, v)| {
+                (
+                    k,
+                    v.into_iter()
+                        .filter(|(p, _)| !p.modes.is_empty())
+                        .collect::<Vec<_>>(),
+                )
+            })
+            .filter(|(_, v)| !v.is_empty())
+            .take(3)
+            .collect();
+        if groups.is_empty() {
+            return no_data(
+                root,
+                "No Fourier-mode histories of MD cooling-state scenes.",
+            );
+        }
+        let root = root
+            .titled(
+                "Homogeneous cooling state by MD: the largest velocity mode (solid) and density mode (dashed) over time",
+                (FONT, CAPTION),
+            )
+            .drawn()?;
+        let panels = root.split_evenly((1, groups.len()));
+        for ((label, v), panel) in groups.iter().zip(panels.iter()) {
+            let courses: Vec<(f64, Course)> = v.iter().map(|(p, x)| (*x, course(p))).collect();
+            let t1 = courses
+                .iter()
+                .flat_map(|(_, c)| c.iter().map(|r| r.0))
+                .fold(1.0, f64::max);
+            let y1 = courses
+                .iter()
+                .flat_map(|(_, c)| c.iter().map(|r| r.1.max(r.2)))
+                .fold(10.0, f64::max)
+                * 2.0;
+            let y0 = 0.3;
+            let mut chart = ChartBuilder::on(panel)
+                .caption(label, (FONT, 18))
+                .margin(12)
+                .x_label_area_size(45)
+                .y_label_area_size(60)
+                .build_cartesian_2d(
+                    0.0..t1,
+                    (y0..y1).log_scale().with_key_points(log_ticks(y0, y1)),
+                )
+                .drawn()?;
+            styled_mesh!(
+                chart,
+                "collisions per particle",
+                "mode over its homogeneous value"
+            );
+            for (k, (x, c)) in courses.iter().enumerate() {
+                let color = PALETTE[k % PALETTE.len()];
+                chart
+                    .draw_series(LineSeries::new(
+                        c.iter().map(|r| (r.0, r.1.max(y0))),
+                        color.stroke_width(2),
+                    ))
+                    .drawn()?
+                    .label(format!("L = {x:.2} L_c"))
+                    .legend(legend_line(color.stroke_width(2)));
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        c.iter().map(|r| (r.0, r.2.max(y0))).collect::<Vec<_>>(),
+                        6,
+                        4,
+                        color.stroke_width(2),
+                    ))
+                    .drawn()?;
+            }
+            finish_legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
+        }
+        Ok(())
+    }
+}

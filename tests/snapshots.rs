@@ -1,0 +1,147 @@
+//! Snapshots of the flow: they leave the trajectory as it is, hold a valid configuration,
+//! read back as written, and travel through `usf run` and `usf plot`.
+
+mod common;
+
+use common::{scratch, usf};
+use usf::config::RunConfig;
+use usf::snapshot::Snapshot;
+use usf::trajectory::{SnapshotsInMemory, run, run_with_snapshots};
+
+const CONFIG: &str = r#"
+name = "shots"
+seed = 5
+[[scene]]
+model = "md"
+particles = 300
+density = 0.02
+alpha = 0.8
+shear_rate = 0.0
+trajectories = 2
+warmup = 10.0
+measure = 200.0
+max_lag = 5.0
+snapshots = [0.0, 50.0, 210.0]
+"#;
+
+#[test]
+fn snapshots_leave_the_trajectory_as_it_is_and_hold_the_gas() {
+    let cfg = RunConfig::from_toml(CONFIG).unwrap();
+    let scene = &cfg.scenes().unwrap()[0];
+    let request = &cfg.snapshots().unwrap()[0];
+    assert_eq!(request.trajectories, vec![0]);
+    let mut plain: Vec<f64> = Vec::new();
+    let end_plain = run(scene, cfg.seed, 0, &mut plain).unwrap();
+    let mut shot: Vec<f64> = Vec::new();
+    let mut shots = SnapshotsInMemory {
+        times: request.cpp.clone(),
+        taken: Vec::new(),
+    };
+    let end_shot = run_with_snapshots(scene, cfg.seed, 0, &mut shot, &mut shots).unwrap();
+    // Bit for bit: an extra stop of the model changes nothing of the trajectory.
+    assert_eq!(plain, shot);
+    assert_eq!(end_plain.collisions, end_shot.collisions);
+    assert_eq!(
+        end_plain.pressure_over_density,
+        end_shot.pressure_over_density
+    );
+    assert_eq!(shots.taken.len(), 3);
+    for s in &shots.taken {
+        let c = &s.config;
+        assert_eq!((c.dim, c.particles.len()), (2, 300));
+        let l = c.side;
+        assert!(
+            c.particles
+                .iter()
+                .all(|(r, _)| (0.0..l).contains(&r[0]) && (0.0..l).contains(&r[1]) && r[2] == 0.0)
+        );
+        let mut closest = f64::INFINITY;
+        for (i, (a, _)) in c.particles.iter().enumerate() {
+            for (b, _) in &c.particles[i + 1..] {
+                let d = |k: usize| {
+                    let x = (a[k] - b[k]).abs();
+                    x.min(l - x)
+                };
+                closest = closest.min(d(0).hypot(d(1)));
+            }
+        }
+        let momentum: [f64; 2] =
+            std::array::from_fn(|k| c.particles.iter().map(|(_, v)| v[k]).sum::<f64>() / 300.0);
+        let temperature = c
+            .particles
+            .iter()
+            .map(|(_, v)| v[0] * v[0] + v[1] * v[1])
+            .sum::<f64>()
+            / 600.0;
+        println!(
+            "cpp {}: closest pair {closest:.6}σ, momentum {momentum:?}, T = {temperature:.4}",
+            s.cpp
+        );
+        assert!(closest > 1.0 - 1e-9, "overlap: {closest}");
+        assert!(momentum.iter().all(|m| m.abs() < 1e-9));
+        // Held near T_ref = 1 by the anti-drag (300 particles: a few percent).
+        assert!((temperature - 1.0).abs() < 0.15, "{temperature}");
+        let back = Snapshot::from_xyz(&s.to_xyz()).unwrap();
+        assert_eq!(back.config.particles.len(), 300);
+        let worst = back
+            .config
+            .particles
+            .iter()
+            .zip(&c.particles)
+            .flat_map(|((r, v), (r0, v0))| {
+                (0..3).map(move |k| ((r[k] - r0[k]).abs(), (v[k] - v0[k]).abs()))
+            })
+            .fold((0.0f64, 0.0f64), |w, (dr, dv)| (w.0.max(dr), w.1.max(dv)));
+        assert!(worst.0 < 1e-5 && worst.1 < 1e-5, "{worst:?}");
+    }
+}
+
+#[test]
+fn usf_run_writes_lists_and_pictures_the_snapshots() {
+    let dir = scratch("snapshots-run");
+    let config = dir.join("shots.toml");
+    std::fs::write(&config, CONFIG).unwrap();
+    let out = dir.join("out");
+    let (code, _, err) = usf(&[
+        "run",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--workers",
+        "2",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let results = out.join("shots");
+    let names: Vec<String> = usf::snapshot::list(&results)
+        .iter()
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(
+        names,
+        [
+            "scene-00-traj-000-cpp-0000000.xyz",
+            "scene-00-traj-000-cpp-0000050.xyz",
+            "scene-00-traj-000-cpp-0000210.xyz"
+        ]
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(results.join("summary.json")).unwrap())
+            .unwrap();
+    let listed = summary["scenes"][0]["snapshots"].as_array().unwrap();
+    assert_eq!(listed.len(), 3);
+    assert!(
+        listed
+            .iter()
+            .all(|p| results.join(p.as_str().unwrap()).exists())
+    );
+    let flags = summary["scenes"][0]["flags"].to_string();
+    assert!(!flags.contains("critical_side"), "{flags}");
+    let (code, _, err) = usf(&["plot", results.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    for n in &names {
+        let png = results
+            .join("figures")
+            .join(format!("snapshot-{}.png", n.trim_end_matches(".xyz")));
+        assert!(png.exists(), "{}", png.display());
+    }
+}
