@@ -47,7 +47,19 @@ impl Figure for Instability<'_> {
         "fig8-instability".into()
     }
 
+    fn size(&self) -> (u32, u32) {
+        (1600, 700)
+    }
+
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let (left, right) = root.split_horizontally(850);
+        self.draw_modes(&left)?;
+        self.draw_n_eps2(&right)
+    }
+}
+
+impl Instability<'_> {
+    fn draw_modes<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
         let groups = groups(self.series);
         let points: Vec<f64> = groups
             .iter()
@@ -69,7 +81,7 @@ impl Figure for Instability<'_> {
         let y0 = 0.5;
         let mut chart = ChartBuilder::on(root)
             .caption(
-                "Homogeneous cooling state by MD: the largest Fourier mode against the box side",
+                "Cooling state by MD: the largest Fourier mode against the box side",
                 (FONT, CAPTION),
             )
             .margin(15)
@@ -154,6 +166,101 @@ impl Figure for Instability<'_> {
     }
 }
 
+impl Instability<'_> {
+    /// N⟨ε²⟩ over the cooling state's 4 a₃₃ against L/L_c, with DSMC's ratio (no box) as a
+    /// dashed line where the folders hold it for the same (d, α).
+    fn draw_n_eps2<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()> {
+        let groups = groups(self.series);
+        let ratio = |p: &ScenePlot| -> Option<(f64, f64)> {
+            let th = prediction(
+                p.summary.alpha,
+                crate::theory::Dim::new(p.summary.dim).ok()?,
+            )?;
+            let e = p.summary.n_eps2?;
+            Some((e.value / th.hcs_n_eps2, e.error / th.hcs_n_eps2))
+        };
+        let pts: Vec<Vec<(f64, f64, f64)>> = groups
+            .iter()
+            .map(|(_, v)| {
+                v.iter()
+                    .filter_map(|(p, x)| ratio(p).map(|(r, e)| (*x, r, e)))
+                    .collect()
+            })
+            .collect();
+        let dsmc: Vec<Option<(f64, f64)>> = groups
+            .iter()
+            .map(|(_, v)| {
+                let (d, a) = (v[0].0.summary.dim, v[0].0.summary.alpha);
+                self.series
+                    .iter()
+                    .filter(|s| s.model == "dsmc" && s.hcs)
+                    .flat_map(|s| &s.scenes)
+                    .find(|p| p.summary.dim == d && p.summary.alpha == a)
+                    .and_then(|p| ratio(p))
+            })
+            .collect();
+        let x1 = groups
+            .iter()
+            .flat_map(|(_, v)| v.iter().map(|(_, x)| *x))
+            .fold(1.2, f64::max)
+            * 1.08;
+        let ys: Vec<f64> = pts.iter().flatten().map(|p| p.1).collect();
+        if ys.is_empty() {
+            return no_data(root, "No N⟨ε²⟩ of MD cooling-state scenes.");
+        }
+        let y1 = ys.iter().copied().fold(1.2, f64::max) * 1.3;
+        let y0 = ys.iter().copied().fold(0.8, f64::min) * 0.9;
+        let mut chart = ChartBuilder::on(root)
+            .caption("N⟨ε²⟩ over the cooling state's 4 a₃₃", (FONT, CAPTION))
+            .margin(15)
+            .x_label_area_size(50)
+            .y_label_area_size(70)
+            .build_cartesian_2d(
+                0.0..x1,
+                (y0..y1).log_scale().with_key_points(log_ticks(y0, y1)),
+            )
+            .drawn()?;
+        styled_mesh!(chart, "L / L_c", "N⟨ε²⟩ / 4 a₃₃");
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(1.0, y0), (1.0, y1)],
+                3,
+                3,
+                RED.mix(0.6).stroke_width(1),
+            ))
+            .drawn()?;
+        for (k, ((label, _), p)) in groups.iter().zip(&pts).enumerate() {
+            let color = PALETTE[k % PALETTE.len()];
+            if let Some((r, _)) = dsmc[k] {
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        [(0.0, r), (x1, r)],
+                        8,
+                        5,
+                        color.stroke_width(2),
+                    ))
+                    .drawn()?
+                    .label(format!("DSMC (homogeneous, no box), {label}"))
+                    .legend(legend_dashed!(color.stroke_width(2), 7));
+            }
+            chart
+                .draw_series(p.iter().map(|&(x, y, e)| {
+                    ErrorBar::new_vertical(x, (y - e).max(y0), y, y + e, color.stroke_width(1), 5)
+                }))
+                .drawn()?;
+            chart
+                .draw_series(
+                    p.iter()
+                        .map(|&(x, y, _)| Circle::new((x, y), 5, color.filled())),
+                )
+                .drawn()?
+                .label(format!("MD, {label}"))
+                .legend(move |(x, y)| Circle::new((x, y), 5, color.filled()));
+        }
+        finish_legend(&mut chart, SeriesLabelPosition::UpperLeft)
+    }
+}
+
 /// The modes' course over the trajectory: the largest velocity (shear) mode and the largest
 /// density mode, averaged over the trajectories the modes CSV holds, for each box of a few
 /// (d, α).
@@ -164,9 +271,12 @@ pub struct ModeHistory<'a> {
 /// (collisions per particle, largest velocity mode, largest density mode) per stretch.
 type Course = Vec<(f64, f64, f64)>;
 
-/// The mean course over the trajectories of the modes CSV.
+/// The mean course over the trajectories of the modes CSV: each axis averaged over them
+/// first, then the largest axis (the largest of noisy values would sit above 1 in a
+/// homogeneous gas: 1.5 for two exponential variables).
 fn course(p: &ScenePlot) -> Course {
-    let mut by_bin: Vec<(f64, f64, f64, usize)> = Vec::new();
+    // Per stretch: Σ time, Σ density per axis, Σ velocity per axis, trajectories.
+    let mut by_bin: Vec<(f64, [f64; 3], [f64; 3], usize)> = Vec::new();
     let mut last_traj = f64::NAN;
     let mut k = 0;
     for r in &p.modes {
@@ -174,22 +284,25 @@ fn course(p: &ScenePlot) -> Course {
             last_traj = r[0];
             k = 0;
         }
-        let t = 0.5 * (r[1] + r[2]);
-        let density = r[4].max(r[5]).max(r[6]);
-        let velocity = r[7].max(r[8]).max(r[9]);
         if by_bin.len() <= k {
-            by_bin.push((0.0, 0.0, 0.0, 0));
+            by_bin.push((0.0, [0.0; 3], [0.0; 3], 0));
         }
         let b = &mut by_bin[k];
-        b.0 += t;
-        b.1 += velocity;
-        b.2 += density;
+        b.0 += 0.5 * (r[1] + r[2]);
+        for a in 0..3 {
+            b.1[a] += r[4 + a];
+            b.2[a] += r[7 + a];
+        }
         b.3 += 1;
         k += 1;
     }
+    let largest = |x: [f64; 3], n: f64| x.iter().fold(0.0f64, |m, v| m.max(v / n));
     by_bin
         .into_iter()
-        .map(|(t, v, d, n)| (t / n as f64, v / n as f64, d / n as f64))
+        .map(|(t, d, v, n)| {
+            let n = n as f64;
+            (t / n, largest(v, n), largest(d, n))
+        })
         .collect()
 }
 
