@@ -33,10 +33,13 @@ fn folders() -> Vec<String> {
 
 /// (figures folder, the folders `usf plot` draws them from), as results/README.md and
 /// scripts/stability.sh make them.
-const FIGURES: [(&str, &[&str]); 8] = [
+const FIGURES: [(&str, &[&str]); 11] = [
     ("paper-fig1/figures", &["paper-fig1"]),
     ("models/figures", &["models", "paper-fig1"]),
     ("hcs/figures", &["hcs"]),
+    ("hcs-md/figures", &["hcs-md"]),
+    ("hcs-instability/figures", &["hcs-instability", "hcs-md"]),
+    ("flow-pictures/figures", &["flow-pictures"]),
     ("d3/figures", &["d3"]),
     ("theory-comparison/figures", &["paper-fig1", "models", "d3"]),
     ("stability/alpha/figures", &["stability/alpha"]),
@@ -91,6 +94,15 @@ fn committed_summaries_are_rederived_from_their_partials() {
         let f = f.as_str();
         let out = dir.join(f.replace('/', "-"));
         let partial = results(&format!("{f}/partial.postcard"));
+        // The summary lists the snapshots that lie beside it: the workers wrote them, the
+        // partial does not hold them.
+        let shots = Path::new(&results(f)).join("snapshots");
+        if shots.is_dir() {
+            std::fs::create_dir_all(out.join("snapshots")).unwrap();
+            for e in std::fs::read_dir(&shots).unwrap().flatten() {
+                std::fs::copy(e.path(), out.join("snapshots").join(e.file_name())).unwrap();
+            }
+        }
         let (code, _, err) = usf(&["merge", &partial, "-o", out.to_str().unwrap()]);
         assert_eq!(code, 0, "usf merge {partial}: {err}");
         let physics = |n: &str| n == "summary.json" || n.ends_with(".csv");

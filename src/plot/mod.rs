@@ -71,16 +71,23 @@ pub trait Figure {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<()>;
 }
 
-/// Draws `fig` as OUT/STEM.png and OUT/STEM.svg.
-pub fn render<F: Figure>(fig: &F, out: &Path) -> Result<[PathBuf; 2]> {
+/// Draws `fig` as OUT/STEM.png only: the pictures of thousands of particles, whose SVG
+/// would be megabytes.
+pub fn render_png<F: Figure>(fig: &F, out: &Path) -> Result<PathBuf> {
     let png = out.join(format!("{}.png", fig.stem()));
-    let svg = out.join(format!("{}.svg", fig.stem()));
     {
         let root = BitMapBackend::new(&png, fig.size()).into_drawing_area();
         root.fill(&WHITE).drawn()?;
         fig.draw(&root)?;
         root.present().drawn()?;
     }
+    Ok(png)
+}
+
+/// Draws `fig` as OUT/STEM.png and OUT/STEM.svg.
+pub fn render<F: Figure>(fig: &F, out: &Path) -> Result<[PathBuf; 2]> {
+    let png = render_png(fig, out)?;
+    let svg = out.join(format!("{}.svg", fig.stem()));
     {
         let root = SVGBackend::new(&svg, fig.size()).into_drawing_area();
         root.fill(&WHITE).drawn()?;
@@ -303,7 +310,7 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
                 label,
                 run: set.name.clone(),
             };
-            files.extend(render(&fig, out)?);
+            files.push(render_png(&fig, out)?);
         }
     }
     Ok(files)
