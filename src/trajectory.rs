@@ -107,10 +107,12 @@ pub struct ModeBin {
     pub velocity: [f32; 3],
 }
 
-/// At most this many stretches in a trajectory's mode history: when one more would be
-/// needed, neighbours are joined in pairs (the stretches double), so that a history costs
-/// the same in a trajectory of any length.
+/// At most this many stretches in a trajectory's mode history: the first
+/// [`HISTORY_EARLY`] looks each on their own (an instability grows early), then stretches
+/// that, when one more would be needed, are joined in pairs (they double), so that a
+/// history costs the same in a trajectory of any length.
 pub const HISTORY_BINS: usize = 32;
+pub const HISTORY_EARLY: usize = 16;
 
 /// Binary collisions per particle (20 collisions per particle, each collision counting for
 /// both) between two looks at the Fourier modes: an O(N) sweep per look costs MD about 2%
@@ -291,10 +293,15 @@ impl ModeSums {
         self.samples += 1;
         let cpp = 2.0 * collisions as f64 / particles as f64;
         self.per_bin = self.per_bin.max(1);
-        let full = self.history.last().is_none_or(|b| b.2 >= self.per_bin);
+        if self.history.len() < HISTORY_EARLY {
+            self.history.push((cpp, cpp, 1, m));
+            return;
+        }
+        let full = self.history.last().is_none_or(|b| b.2 >= self.per_bin)
+            || self.history.len() == HISTORY_EARLY;
         if full && self.history.len() == HISTORY_BINS {
-            self.history = self
-                .history
+            let late = self.history.split_off(HISTORY_EARLY);
+            let joined: Vec<_> = late
                 .chunks(2)
                 .map(|pair| {
                     let mut b = pair[0];
@@ -306,10 +313,12 @@ impl ModeSums {
                     b
                 })
                 .collect();
+            self.history.extend(joined);
             self.per_bin *= 2;
         }
+        let late = self.history.len() > HISTORY_EARLY;
         match self.history.last_mut() {
-            Some(b) if b.2 < self.per_bin => {
+            Some(b) if late && b.2 < self.per_bin => {
                 add_modes(&mut b.3, &m);
                 b.1 = cpp;
                 b.2 += 1;

@@ -268,6 +268,10 @@ pub struct ModeHistory<'a> {
     pub series: &'a [Series<'a>],
 }
 
+/// The time axis starts here (collisions per particle): the first stretches start at 0, and
+/// a log axis shows the early growth as well as the late course.
+const T0: f64 = 5.0;
+
 /// (collisions per particle, largest velocity mode, largest density mode) per stretch.
 type Course = Vec<(f64, f64, f64)>;
 
@@ -347,7 +351,8 @@ impl Figure for ModeHistory<'_> {
             let t1 = courses
                 .iter()
                 .flat_map(|(_, c)| c.iter().map(|r| r.0))
-                .fold(1.0, f64::max);
+                .fold(10.0 * T0, f64::max)
+                * 1.2;
             let y1 = courses
                 .iter()
                 .flat_map(|(_, c)| c.iter().map(|r| r.1.max(r.2)))
@@ -360,20 +365,20 @@ impl Figure for ModeHistory<'_> {
                 .x_label_area_size(45)
                 .y_label_area_size(60)
                 .build_cartesian_2d(
-                    0.0..t1,
+                    (T0..t1).log_scale().with_key_points(log_ticks(T0, t1)),
                     (y0..y1).log_scale().with_key_points(log_ticks(y0, y1)),
                 )
                 .drawn()?;
             styled_mesh!(
                 chart,
-                "collisions per particle",
+                "collisions per particle (counted: clusters and the flow's energy raise their rate)",
                 "mode over its homogeneous value"
             );
             for (k, (x, c)) in courses.iter().enumerate() {
                 let color = PALETTE[k % PALETTE.len()];
                 chart
                     .draw_series(LineSeries::new(
-                        c.iter().map(|r| (r.0, r.1.max(y0))),
+                        c.iter().map(|r| (r.0.max(T0), r.1.max(y0))),
                         color.stroke_width(2),
                     ))
                     .drawn()?
@@ -381,7 +386,9 @@ impl Figure for ModeHistory<'_> {
                     .legend(legend_line(color.stroke_width(2)));
                 chart
                     .draw_series(DashedLineSeries::new(
-                        c.iter().map(|r| (r.0, r.2.max(y0))).collect::<Vec<_>>(),
+                        c.iter()
+                            .map(|r| (r.0.max(T0), r.2.max(y0)))
+                            .collect::<Vec<_>>(),
                         6,
                         4,
                         color.stroke_width(2),

@@ -295,7 +295,7 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
                     |p| {
                         let s = &p.summary;
                         let flow = if p.is_hcs() {
-                            "homogeneous cooling state".to_string()
+                            "cooling state".to_string()
                         } else {
                             format!("a = {:.3e}", s.shear_rate)
                         };

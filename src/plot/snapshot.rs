@@ -85,19 +85,20 @@ impl Figure for SnapshotFigure<'_> {
             / (n * c.dim as f64);
         let thermal = t.sqrt().max(f64::MIN_POSITIVE);
         let slab = if c.dim == 3 {
-            format!(", the slab |z − L/2| < {:.1}σ", (SLAB * l).max(1.0))
+            format!(
+                "; the slab |z − L/2| < {:.1}σ ({} of {})",
+                (SLAB * l).max(1.0),
+                shown.len(),
+                c.particles.len()
+            )
         } else {
             String::new()
         };
         let title = format!(
-            "{}: {}, trajectory {} at {:.0} collisions per particle ({} particles shown{slab})",
-            self.run,
-            self.label,
-            self.shot.trajectory,
-            self.shot.cpp,
-            shown.len()
+            "{}: {}, trajectory {} at {:.0} collisions per particle{slab}",
+            self.run, self.label, self.shot.trajectory, self.shot.cpp
         );
-        let root = root.titled(&title, (FONT, 20)).drawn()?;
+        let root = root.titled(&title, (FONT, 18)).drawn()?;
         let (left, right) = root.split_horizontally(700);
 
         // The coarse-grained velocity field, which also picks the colour's component.
