@@ -8,6 +8,7 @@ use super::{Drawn, FONT, Figure};
 use crate::snapshot::Snapshot;
 use anyhow::Result;
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 /// Coarse-graining cells per side: arrows, and the density map.
@@ -128,27 +129,14 @@ impl Figure for SnapshotFigure<'_> {
             .max(f64::MIN_POSITIVE);
 
         // Particles and the velocity field.
-        let mut chart = ChartBuilder::on(&left)
-            .caption(
-                format!(
-                    "particles coloured by {name} / √T (blue −{COLOUR_RANGE}, red +{COLOUR_RANGE}); arrows: mean velocity in {ARROW_CELLS}² cells, the longest {:.2} √T",
-                    fastest / thermal
-                ),
-                (FONT, 15),
-            )
-            .margin(10)
-            .x_label_area_size(35)
-            .y_label_area_size(50)
-            .build_cartesian_2d(0.0..l, 0.0..l)
-            .drawn()?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("x / σ")
-            .y_desc("y / σ")
-            .label_style((FONT, 13))
-            .draw()
-            .drawn()?;
+        let mut chart = panel(
+            &left,
+            format!(
+                "particles coloured by {name} / √T (blue −{COLOUR_RANGE}, red +{COLOUR_RANGE}); arrows: mean velocity in {ARROW_CELLS}² cells, the longest {:.2} √T",
+                fastest / thermal
+            ),
+            l,
+        )?;
         let (x_px, _) = chart.plotting_area().get_pixel_range();
         let px_per_sigma = (x_px.end - x_px.start) as f64 / l;
         // At least 2 pixels: a dilute gas of σ-sized disks would be dust.
@@ -192,26 +180,13 @@ impl Figure for SnapshotFigure<'_> {
         let mean = n / (g * g) as f64;
         let densest = count.iter().copied().max().unwrap_or(0) as f64 / mean;
         let top = densest.max(2.0);
-        let mut chart = ChartBuilder::on(&right)
-            .caption(
-                format!(
-                    "density in {g}² cells over its mean: white 0, black {top:.1} (densest {densest:.2})"
-                ),
-                (FONT, 15),
-            )
-            .margin(10)
-            .x_label_area_size(35)
-            .y_label_area_size(50)
-            .build_cartesian_2d(0.0..l, 0.0..l)
-            .drawn()?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("x / σ")
-            .y_desc("y / σ")
-            .label_style((FONT, 13))
-            .draw()
-            .drawn()?;
+        let mut chart = panel(
+            &right,
+            format!(
+                "density in {g}² cells over its mean: white 0, black {top:.1} (densest {densest:.2})"
+            ),
+            l,
+        )?;
         chart
             .draw_series(count.iter().enumerate().map(|(k, &m)| {
                 let (i, j) = ((k % g) as f64, (k / g) as f64);
@@ -223,6 +198,30 @@ impl Figure for SnapshotFigure<'_> {
             .drawn()?;
         Ok(())
     }
+}
+
+/// A square panel of the box [0, L)², axes in σ.
+fn panel<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: String,
+    l: f64,
+) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, 15))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..l, 0.0..l)
+        .drawn()?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x / σ")
+        .y_desc("y / σ")
+        .label_style((FONT, 13))
+        .draw()
+        .drawn()?;
+    Ok(chart)
 }
 
 fn cell(x: f64, w: f64, g: usize) -> usize {

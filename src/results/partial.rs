@@ -344,11 +344,9 @@ impl Partial {
 /// The first bytes of a partial file.
 pub(super) const PARTIAL_MAGIC: &[u8] = b"usf-partial\n";
 
-/// Format 3, read and upgraded: the same records without the Fourier modes, which were not
-/// measured then.
-mod v3 {
+/// The layout formats 3 and 4 share: the records of today with an older end record `E`.
+mod old {
     use super::{Histogram, Partial, SceneRecord, TrajectoryRecord};
-    use crate::model::Sym3;
     use crate::scene::Scene;
     use crate::stats::SeriesStats;
     use crate::trajectory::TrajectoryEnd;
@@ -356,32 +354,68 @@ mod v3 {
     use std::collections::BTreeMap;
 
     #[derive(Deserialize)]
-    pub struct PartialV3 {
-        version: u32,
+    pub struct OldPartial<E> {
+        pub version: u32,
         code: String,
         name: String,
         seed: u64,
         config_hash: u64,
         scenes: Vec<Scene>,
-        records: Vec<SceneRecordV3>,
+        records: Vec<OldSceneRecord<E>>,
     }
 
     #[derive(Deserialize)]
-    struct SceneRecordV3 {
-        done: BTreeMap<u64, TrajectoryRecordV3>,
-        failed: BTreeMap<u64, EndV3>,
+    struct OldSceneRecord<E> {
+        done: BTreeMap<u64, OldTrajectoryRecord<E>>,
+        failed: BTreeMap<u64, E>,
     }
 
     #[derive(Deserialize)]
-    struct TrajectoryRecordV3 {
+    struct OldTrajectoryRecord<E> {
         units: Vec<SeriesStats>,
         half_means: [f64; 2],
         histogram: Histogram,
-        end: EndV3,
+        end: E,
     }
 
+    /// Today's partial, each end record converted.
+    pub fn upgrade<E: Into<TrajectoryEnd>>(p: OldPartial<E>) -> Partial {
+        let records = p
+            .records
+            .into_iter()
+            .map(|r| SceneRecord {
+                done: r
+                    .done
+                    .into_iter()
+                    .map(|(k, t)| {
+                        let record = TrajectoryRecord {
+                            units: t.units,
+                            half_means: t.half_means,
+                            histogram: t.histogram,
+                            end: t.end.into(),
+                        };
+                        (k, record)
+                    })
+                    .collect(),
+                failed: r.failed.into_iter().map(|(k, e)| (k, e.into())).collect(),
+            })
+            .collect();
+        let mut out = Partial::new(&p.name, p.seed, p.config_hash, p.scenes, records);
+        out.code = p.code;
+        out
+    }
+}
+
+/// Format 3, read and upgraded: the same records without the Fourier modes, which were not
+/// measured then.
+mod v3 {
+    use super::old::OldPartial;
+    use crate::model::Sym3;
+    use crate::trajectory::TrajectoryEnd;
+    use serde::Deserialize;
+
     #[derive(Deserialize)]
-    struct EndV3 {
+    pub struct EndV3 {
         scene: u32,
         trajectory: u64,
         samples: u64,
@@ -414,69 +448,19 @@ mod v3 {
         }
     }
 
-    pub fn upgrade(p: PartialV3) -> Partial {
+    pub fn upgrade(p: OldPartial<EndV3>) -> super::Partial {
         debug_assert_eq!(p.version, 3);
-        let records = p
-            .records
-            .into_iter()
-            .map(|r| SceneRecord {
-                done: r
-                    .done
-                    .into_iter()
-                    .map(|(k, t)| {
-                        let record = TrajectoryRecord {
-                            units: t.units,
-                            half_means: t.half_means,
-                            histogram: t.histogram,
-                            end: t.end.into(),
-                        };
-                        (k, record)
-                    })
-                    .collect(),
-                failed: r.failed.into_iter().map(|(k, e)| (k, e.into())).collect(),
-            })
-            .collect();
-        let mut out = Partial::new(&p.name, p.seed, p.config_hash, p.scenes, records);
-        out.code = p.code;
-        out
+        super::old::upgrade(p)
     }
 }
 
 /// Format 4, read and upgraded: the Fourier modes' means without their history, which was
 /// not kept then.
 mod v4 {
-    use super::{Histogram, Partial, SceneRecord, TrajectoryRecord};
+    use super::old::OldPartial;
     use crate::model::{Modes, Sym3};
-    use crate::scene::Scene;
-    use crate::stats::SeriesStats;
     use crate::trajectory::{Structure, TrajectoryEnd};
     use serde::Deserialize;
-    use std::collections::BTreeMap;
-
-    #[derive(Deserialize)]
-    pub struct PartialV4 {
-        version: u32,
-        code: String,
-        name: String,
-        seed: u64,
-        config_hash: u64,
-        scenes: Vec<Scene>,
-        records: Vec<SceneRecordV4>,
-    }
-
-    #[derive(Deserialize)]
-    struct SceneRecordV4 {
-        done: BTreeMap<u64, TrajectoryRecordV4>,
-        failed: BTreeMap<u64, EndV4>,
-    }
-
-    #[derive(Deserialize)]
-    struct TrajectoryRecordV4 {
-        units: Vec<SeriesStats>,
-        half_means: [f64; 2],
-        histogram: Histogram,
-        end: EndV4,
-    }
 
     #[derive(Deserialize)]
     struct StructureV4 {
@@ -485,7 +469,7 @@ mod v4 {
     }
 
     #[derive(Deserialize)]
-    struct EndV4 {
+    pub struct EndV4 {
         scene: u32,
         trajectory: u64,
         samples: u64,
@@ -523,30 +507,8 @@ mod v4 {
         }
     }
 
-    pub fn upgrade(p: PartialV4) -> Partial {
+    pub fn upgrade(p: OldPartial<EndV4>) -> super::Partial {
         debug_assert_eq!(p.version, 4);
-        let records = p
-            .records
-            .into_iter()
-            .map(|r| SceneRecord {
-                done: r
-                    .done
-                    .into_iter()
-                    .map(|(k, t)| {
-                        let record = TrajectoryRecord {
-                            units: t.units,
-                            half_means: t.half_means,
-                            histogram: t.histogram,
-                            end: t.end.into(),
-                        };
-                        (k, record)
-                    })
-                    .collect(),
-                failed: r.failed.into_iter().map(|(k, e)| (k, e.into())).collect(),
-            })
-            .collect();
-        let mut out = Partial::new(&p.name, p.seed, p.config_hash, p.scenes, records);
-        out.code = p.code;
-        out
+        super::old::upgrade(p)
     }
 }
