@@ -38,7 +38,10 @@ const FIGURES: [(&str, &[&str]); 11] = [
     ("models/figures", &["models", "paper-fig1"]),
     ("hcs/figures", &["hcs"]),
     ("hcs-md/figures", &["hcs-md"]),
-    ("hcs-instability/figures", &["hcs-instability", "hcs-md"]),
+    (
+        "hcs-instability/figures",
+        &["hcs-instability", "hcs-onset", "hcs-md"],
+    ),
     ("flow-pictures/figures", &["flow-pictures"]),
     ("d3/figures", &["d3"]),
     ("theory-comparison/figures", &["paper-fig1", "models", "d3"]),

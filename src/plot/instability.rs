@@ -310,6 +310,23 @@ fn course(p: &ScenePlot) -> Course {
         .collect()
 }
 
+/// At most this many boxes per panel: more lines than the palette has colours are a tangle.
+const BOXES_SHOWN: usize = 5;
+
+/// Up to [`BOXES_SHOWN`] of the boxes (sorted by L/L_c), spread evenly from the smallest to
+/// the largest.
+fn spread<T: Copy>(v: Vec<T>) -> Vec<T> {
+    if v.len() <= BOXES_SHOWN {
+        return v;
+    }
+    let last = v.len() - 1;
+    let mut picked: Vec<usize> = (0..BOXES_SHOWN)
+        .map(|i| (i * last + (BOXES_SHOWN - 1) / 2) / (BOXES_SHOWN - 1))
+        .collect();
+    picked.dedup();
+    picked.into_iter().map(|i| v[i]).collect()
+}
+
 impl Figure for ModeHistory<'_> {
     fn stem(&self) -> String {
         "fig9-mode-history".into()
@@ -325,9 +342,11 @@ impl Figure for ModeHistory<'_> {
             .map(|(k, v)| {
                 (
                     k,
-                    v.into_iter()
-                        .filter(|(p, _)| !p.modes.is_empty())
-                        .collect::<Vec<_>>(),
+                    spread(
+                        v.into_iter()
+                            .filter(|(p, _)| !p.modes.is_empty())
+                            .collect::<Vec<_>>(),
+                    ),
                 )
             })
             .filter(|(_, v)| !v.is_empty())
@@ -371,7 +390,7 @@ impl Figure for ModeHistory<'_> {
                 .drawn()?;
             styled_mesh!(
                 chart,
-                "collisions per particle (counted: clusters and the flow's energy raise their rate)",
+                "collisions per particle (counted)",
                 "mode over its homogeneous value"
             );
             for (k, (x, c)) in courses.iter().enumerate() {
