@@ -32,6 +32,12 @@ impl Figure for NEps2<'_> {
             let sfx = dim_suffix(&dims, d);
             if has(self.series, d, true) {
                 lines.push(hcs_line(d, range, |p| p.hcs_n_eps2, "4 a₃₃", &sfx));
+                lines.push((
+                    curve(d, range, |p| p.hcs_n_eps2_moments),
+                    PALETTE[6].stroke_width(2),
+                    Some(10),
+                    format!("homogeneous cooling state, moment equations, 4(1 − α²)/d{sfx}"),
+                ));
             }
             if !has(self.series, d, false) {
                 continue;

@@ -189,6 +189,8 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             "zeta0_bar": th.zeta0_bar,
             "hcs_N_eps2": th.hcs_n_eps2,
             "hcs_decay_rate": th.hcs_decay_rate,
+            "hcs_N_eps2_moments": th.hcs_n_eps2_moments,
+            "hcs_moments_rate": th.hcs_moments_rate,
         })
     } else {
         json!({

@@ -698,15 +698,19 @@ pub fn print_table(dir: &Path, results: &[results::SceneResult]) {
             (Some(x), Some(e)) => format!("{x:.4} ± {e:.4}"),
             _ => "—".into(),
         };
-        // The fluctuating-moment line is for the sheared gas only.
+        // Each state its own fluctuating-moment line: the sheared one would mislead here.
         let moments = |key: &str| {
-            if hcs {
-                "—".to_string()
+            let key = if hcs {
+                match key {
+                    "N_eps2_moments" => "hcs_N_eps2_moments",
+                    _ => "hcs_moments_rate",
+                }
             } else {
-                s["theory"][key]
-                    .as_f64()
-                    .map_or("—".to_string(), |v| format!("{v:.4}"))
-            }
+                key
+            };
+            s["theory"][key]
+                .as_f64()
+                .map_or("—".to_string(), |v| format!("{v:.4}"))
         };
         let _ = writeln!(
             out,
@@ -735,7 +739,7 @@ pub fn print_table(dir: &Path, results: &[results::SceneResult]) {
         out,
         "theory: Eq. (4.6) with the Navier–Stokes viscosity and ζ̄0 (the paper's); moments: N⟨ε²⟩ and the slowest rate of the fluctuating moment equations{}",
         if any_hcs {
-            "; without shear (homogeneous cooling state): 4 a33 and ζ̄0/2"
+            "; without shear (homogeneous cooling state): 4 a33 and ζ̄0/2, and the moment equations at a = 0 with the anti-drag"
         } else {
             ""
         }

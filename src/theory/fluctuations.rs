@@ -324,6 +324,60 @@ impl FluctuatingMoments {
             covariance,
         })
     }
+    /// The homogeneous cooling state held steady by the anti-drag dV/dt = bV (a = 0), as the
+    /// cooling-state scenes run it: the drift gains 2b S, with b = ζ/2 of this closure's own
+    /// cooling rate at T = 1/2. N⟨ε²⟩ and the rates are scale-free (ζ ∝ T^{1/2}), so the
+    /// scene's b, set from ζ̄0 with a₂, leaves them unchanged. The energy mode decays at ζ/2
+    /// and decouples from the traceless stress by isotropy. α ∈ (0, 1): at α = 1 nothing
+    /// cools and E is a constant of motion.
+    pub fn cooling(alpha: f64, d: Dim) -> Result<FluctuatingMoments, TheoryError> {
+        let alpha = check_restitution(alpha)?;
+        if alpha == 1.0 {
+            return Err(TheoryError::NoSteadyState);
+        }
+        FluctuatingMoments::cooling_from(&CollisionIntegrals::new(alpha, d), d)
+    }
+
+    fn cooling_from(
+        integrals: &CollisionIntegrals,
+        d: Dim,
+    ) -> Result<FluctuatingMoments, TheoryError> {
+        let dn = d.get();
+        let m = dn + 1;
+        let mut steady = vec![T_STEADY; m];
+        steady[dn] = 0.0;
+        let (production, q) = integrals.evaluate(&steady, true)?;
+        let anti_drag = -production[0] / (2.0 * steady[0]);
+        let mut drift = linear_drift(integrals, &steady, 0.0)?;
+        for k in 0..m {
+            drift[(k, k)] += 2.0 * anti_drag;
+        }
+        let noise = Mat::from_fn(m, m, |a, b| q[a * m + b]);
+        let covariance = lyapunov(&drift, &noise);
+        Ok(FluctuatingMoments {
+            d: dn,
+            shear_rate: 0.0,
+            steady,
+            drift,
+            noise,
+            covariance,
+        })
+    }
+
+    /// The cooling state's energy for any α ∈ (0, 1]: at α = 1 the limit α → 1, where the
+    /// energy noise (∝ (1 − α²)²) vanishes faster than its decay rate (∝ 1 − α²).
+    pub fn cooling_energy_at(alpha: f64, d: Dim) -> Result<EnergyFluctuations, TheoryError> {
+        if check_restitution(alpha)? < 1.0 {
+            return FluctuatingMoments::cooling(alpha, d)?.energy();
+        }
+        Ok(EnergyFluctuations {
+            n_eps2: 0.0,
+            slow_rate: 0.0,
+            slow_amplitude: 1.0,
+            fast_rate: FluctuatingMoments::energy_at(1.0, d)?.fast_rate,
+        })
+    }
+
     /// E/N = wᵀ S/N.
     fn energy_weights(&self) -> Vec<f64> {
         let mut w = vec![0.5; self.d + 1];
@@ -704,6 +758,49 @@ mod tests {
             }
         }
     }
+    #[test]
+    fn cooling_state_in_closed_form() {
+        // Under the Gaussian closure the cooling state's energy is analytic: one collision
+        // loses (1 − α²)(g·σ̂)²/4, and the collision-weighted ⟨(g·σ̂)⁴⟩/⟨(g·σ̂)²⟩ = 8T, so
+        // N⟨ε²⟩ = Q_EE/(ζ ⟨E/N⟩²) = 4(1 − α²)/d, and the energy mode decays at ζ/2 with ζ
+        // the first Sonine cooling rate without a₂. The quadrature must reproduce both.
+        for d in [Dim::Two, Dim::Three] {
+            for alpha in [0.3, 0.5, 0.7, 0.9, 0.97, 0.999] {
+                let e = FluctuatingMoments::cooling(alpha, d)
+                    .unwrap()
+                    .energy()
+                    .unwrap();
+                let closed = 4.0 * (1.0 - alpha * alpha) / d.f();
+                let a2 = super::super::a2(alpha, d);
+                let zeta_gauss = super::super::cooling_rate_bar(alpha, d) / (1.0 + 3.0 * a2 / 16.0);
+                let four_a33 = 4.0 * super::super::a33(alpha, d);
+                println!(
+                    "d={d} α={alpha}: N<eps^2> {:.6} (4(1-α²)/d {closed:.6}, off by {:.1e}; 4a33 {four_a33:.5}, {:+.2}%), rate {:.6} (ζ_Gauss/2 {:.6}), A {:.9}, next rate {:.4}",
+                    e.n_eps2,
+                    e.n_eps2 / closed - 1.0,
+                    100.0 * (e.n_eps2 / four_a33 - 1.0),
+                    e.slow_rate,
+                    zeta_gauss / 2.0,
+                    e.slow_amplitude,
+                    e.fast_rate
+                );
+                // Central differences of the drift (h = 1e-5) leave ~1e-10 absolute in a rate
+                // that is 2e-3 at α = 0.999.
+                assert!((e.n_eps2 / closed - 1.0).abs() < 1e-6);
+                assert!((e.slow_rate / (zeta_gauss / 2.0) - 1.0).abs() < 1e-6);
+                // The energy decouples from the traceless stress: one exponential.
+                assert!((e.slow_amplitude - 1.0).abs() < 1e-9);
+                assert!(e.fast_rate > 2.0 * e.slow_rate);
+            }
+        }
+        assert_eq!(
+            FluctuatingMoments::cooling_energy_at(1.0, Dim::Two)
+                .unwrap()
+                .n_eps2,
+            0.0
+        );
+    }
+
     #[test]
     fn the_stress_noise_carries_most_of_the_energy_variance() {
         // The energy noise of the collisions alone, deposited isotropically, against the

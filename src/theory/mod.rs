@@ -315,6 +315,13 @@ pub struct Prediction {
     pub hcs_n_eps2: f64,
     /// Homogeneous cooling state: the energy fluctuations decay at ζ̄0/2.
     pub hcs_decay_rate: f64,
+    /// Homogeneous cooling state by the fluctuating moment equations at a = 0 with the
+    /// anti-drag ([`fluctuations::FluctuatingMoments::cooling`]): the Gaussian closure's
+    /// 4(1 − α²)/d.
+    #[serde(rename = "hcs_N_eps2_moments")]
+    pub hcs_n_eps2_moments: f64,
+    /// Their energy mode's rate, ζ/2 without a₂ (units of s).
+    pub hcs_moments_rate: f64,
     /// Slowest relaxation rate of the linearized moment equations (units of s).
     pub moment_rate: f64,
     /// N⟨ε²⟩ of the fluctuating moment equations ([`fluctuations`]).
@@ -339,6 +346,7 @@ impl Prediction {
         let stresses = relaxation::GradStresses::new(alpha, d);
         let moment_rate = relaxation::moment_rate(alpha, d)?;
         let moments = fluctuations::FluctuatingMoments::energy_at(alpha, d)?;
+        let cooling = fluctuations::FluctuatingMoments::cooling_energy_at(alpha, d)?;
         let p = Prediction {
             d: d.get() as u32,
             alpha,
@@ -365,6 +373,8 @@ impl Prediction {
             p_xy: stresses.p_xy,
             hcs_n_eps2: 4.0 * a33(alpha, d),
             hcs_decay_rate: cooling_rate_bar(alpha, d) / 2.0,
+            hcs_n_eps2_moments: cooling.n_eps2,
+            hcs_moments_rate: cooling.slow_rate,
             moment_rate,
             n_eps2_moments: moments.n_eps2,
             moments_slow_rate: moments.slow_rate,
