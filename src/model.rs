@@ -63,6 +63,13 @@ pub trait Model {
     fn modes(&self) -> Option<Modes> {
         None
     }
+    /// The complex amplitude of the slowest transverse velocity mode along each axis a,
+    /// Σ_j V⊥_j e^{ik·r_j}/√N as (re, im), with k and V⊥ as in [`Modes::velocity`] (z is 0
+    /// in d = 2), if the model has positions: its time correlation is the shear mode's
+    /// decay that fluctuating hydrodynamics predicts.
+    fn transverse_mode(&self) -> Option<[[f64; 2]; 3]> {
+        None
+    }
     /// Positions and peculiar velocities now, if the model has positions (MD): what a
     /// snapshot of the flow writes.
     fn configuration(&self) -> Option<Configuration> {

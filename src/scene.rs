@@ -107,6 +107,19 @@ pub struct Plan {
     pub samples: u64,
 }
 
+/// Lags of the transverse velocity mode's correlation that a trajectory keeps.
+pub const TRANSVERSE_LAGS: usize = 64;
+
+/// Where a trajectory looks at the slowest transverse velocity mode ([`Scene::transverse_plan`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TransversePlan {
+    /// Samples between looks: the lag step is `stride × sample_every` in s.
+    pub stride: u64,
+    pub lags: usize,
+    /// νk² − ζ/2 per unit s (`theory::stability::hcs_transverse_rate`).
+    pub theory_rate: f64,
+}
+
 /// Collisions per particle per unit s in the dilute gas: ν λ / v0 = 2^{d−1} (π/2)^{1/2}.
 pub fn collisions_per_unit_s(dim: Dim) -> f64 {
     2f64.powi(dim.get() as i32 - 1) * (PI / 2.0).sqrt()
@@ -300,6 +313,35 @@ impl Scene {
             && self.anti_drag() > 0.0
             && crate::theory::stability::hcs_critical_side(self.alpha, self.dim, self.density)
                 .is_some_and(|lc| self.box_side() > lc)
+    }
+
+    /// How a trajectory samples the slowest transverse velocity mode's time correlation:
+    /// MD without shear only (the cooling state and the elastic gas), where that mode is
+    /// fluctuating hydrodynamics' shear mode, decaying at νk² − ζ/2. The lags span six of
+    /// the theory's correlation times (past L_c, where the mode grows, the energy's lags),
+    /// at most a quarter of the measurement.
+    pub fn transverse_plan(&self) -> Option<TransversePlan> {
+        if self.model != ModelKind::Md || self.shear_rate != 0.0 {
+            return None;
+        }
+        let rate = crate::theory::stability::hcs_transverse_rate(
+            self.alpha,
+            self.dim,
+            self.density,
+            self.box_side(),
+        );
+        let window = if rate > 0.0 {
+            6.0 / rate
+        } else {
+            self.lags as f64 * self.sample_every
+        };
+        let window = window.min(self.measure / collisions_per_unit_s(self.dim) / 4.0);
+        let stride = (window / (TRANSVERSE_LAGS as f64 * self.sample_every)).round() as u64;
+        Some(TransversePlan {
+            stride: stride.max(1),
+            lags: TRANSVERSE_LAGS,
+            theory_rate: rate,
+        })
     }
 
     /// The cooling state's one line (scenes with an anti-drag): the anti-drag, and the box

@@ -382,7 +382,26 @@ impl Ensemble {
     }
 }
 
+/// A correlation function as the decay fit reads it: the bias-corrected estimates, the
+/// value of all units and each leave-one-out value, on lags `interval` apart.
+#[derive(Clone, Copy, Debug)]
+pub struct CorrelationView<'a> {
+    pub interval: f64,
+    pub correlation: &'a [Estimate],
+    pub full: &'a [f64],
+    pub jackknife: &'a [Vec<f64>],
+}
+
 impl Ensemble {
+    pub fn view(&self) -> CorrelationView<'_> {
+        CorrelationView {
+            interval: self.interval,
+            correlation: &self.correlation,
+            full: &self.full_correlation,
+            jackknife: &self.jackknife_correlation,
+        }
+    }
+
     /// N⟨ε²⟩ of every unit left out in turn, in unit order: the values its jackknife error
     /// comes from (`usf refit --units` shows which unit sets it).
     pub fn leave_one_out_n_eps2(&self) -> &[f64] {
@@ -539,6 +558,16 @@ pub fn fit_decay(
     rule: WindowRule,
     expected: ExpectedRates,
 ) -> Result<DecayFit, StatsError> {
+    fit_correlation(ens.view(), rule, expected)
+}
+
+/// [`fit_decay`] on any correlation function with its leave-one-out values (the energy's,
+/// or the transverse velocity mode's of `results::transverse`).
+pub fn fit_correlation(
+    ens: CorrelationView,
+    rule: WindowRule,
+    expected: ExpectedRates,
+) -> Result<DecayFit, StatsError> {
     if !(expected.slow.is_finite() && expected.slow > 0.0) {
         return Err(StatsError::NoWindow(format!(
             "needs a positive expected rate to place the window, got {}",
@@ -568,7 +597,7 @@ pub fn fit_decay(
 
 /// Value, bias-corrected value and error of a statistic from its full-sample value and its
 /// leave-one-out values.
-fn jackknife_of(full: f64, loo: &[f64]) -> Estimate {
+pub fn jackknife_of(full: f64, loo: &[f64]) -> Estimate {
     let m = loo.len() as f64;
     let mean = loo.iter().sum::<f64>() / m;
     let var = (m - 1.0) / m * loo.iter().map(|r| (r - mean).powi(2)).sum::<f64>();
@@ -579,11 +608,11 @@ fn jackknife_of(full: f64, loo: &[f64]) -> Estimate {
 }
 
 fn fit_window(
-    ens: &Ensemble,
+    ens: CorrelationView,
     rule: WindowRule,
     expected: ExpectedRates,
 ) -> Result<DecayFit, StatsError> {
-    let c = &ens.correlation;
+    let c = ens.correlation;
     let dt = ens.interval;
     let last = c.len() - 1;
     let scale = expected.slow;
@@ -614,9 +643,7 @@ fn fit_window(
     // The logarithm needs C* > 0 in every leave-one-out sample too: with many short units
     // one unit can hold C* up by more than its jackknife error, and a fit that reached that
     // lag failed outright (1 seed in 400 of 200 trajectories of 12 correlation times).
-    let positive = |k: usize| {
-        ens.full_correlation[k] > 0.0 && ens.jackknife_correlation.iter().all(|jc| jc[k] > 0.0)
-    };
+    let positive = |k: usize| ens.full[k] > 0.0 && ens.jackknife.iter().all(|jc| jc[k] > 0.0);
     let mut end = start;
     while end < nominal_end {
         let e = c[end + 1];
@@ -655,13 +682,13 @@ fn fit_window(
         }
         Ok((gamma, c0))
     };
-    let full = &ens.full_correlation;
+    let full = &ens.full;
     let (gamma, c0) = solve(&|k| full[k])?;
     let chi2 = (0..points)
         .map(|i| (weights[i] * (full[start + i].ln() - (c0 - gamma * s[i]))).powi(2))
         .sum::<f64>();
-    let mut loo = Vec::with_capacity(ens.jackknife_correlation.len());
-    for jc in &ens.jackknife_correlation {
+    let mut loo = Vec::with_capacity(ens.jackknife.len());
+    for jc in ens.jackknife {
         loo.push(solve(&|k| jc[k])?.0);
     }
     let rate = jackknife_of(gamma, &loo);
@@ -678,7 +705,7 @@ fn fit_window(
         };
         let value = gn(&|k| full[k])?;
         let loo: Vec<f64> = ens
-            .jackknife_correlation
+            .jackknife
             .iter()
             .map(|jc| gn(&|k| jc[k]))
             .collect::<Option<_>>()?;
@@ -711,7 +738,7 @@ fn weighted_log(corr: &dyn Fn(usize) -> f64, start: usize, weights: &[f64]) -> M
 /// κ/γ² of the weighted quadratic fit of ln C* over the window (see `DecayFit::curvature`),
 /// jackknifed over units; `None` with fewer than 4 points or a non-positive C* in a sample.
 fn curvature(
-    ens: &Ensemble,
+    ens: CorrelationView,
     s: &[f64],
     weights: &[f64],
     start: usize,
@@ -732,9 +759,9 @@ fn curvature(
         let k = x[(2, 0)] / (gamma * gamma);
         k.is_finite().then_some(k)
     };
-    let full = kappa(&|k| ens.full_correlation[k])?;
+    let full = kappa(&|k| ens.full[k])?;
     let loo: Vec<f64> = ens
-        .jackknife_correlation
+        .jackknife
         .iter()
         .map(|jc| kappa(&|k| jc[k]))
         .collect::<Option<_>>()?;

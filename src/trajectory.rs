@@ -75,6 +75,8 @@ pub struct TrajectoryEnd {
     pub guards: Vec<(String, u64)>,
     /// The lowest Fourier modes over the sampled part (models with positions).
     pub structure: Option<Structure>,
+    /// The slowest transverse velocity mode's time correlation (MD without shear).
+    pub transverse: Option<TransverseCorrelation>,
     /// CPU and wall time the trajectory took (not part of any physics result).
     pub cpu_seconds: f64,
     pub wall_seconds: f64,
@@ -91,6 +93,76 @@ pub struct Structure {
     /// Consecutive stretches of the measurement, in order, at most [`HISTORY_BINS`]: each
     /// the mean of the looks it holds.
     pub history: Vec<ModeBin>,
+}
+
+/// The time correlation of the slowest transverse velocity modes (`Model::transverse_mode`)
+/// over one trajectory, as sums that merge exactly across trajectories: the mean, over the
+/// looks t and the 2d real series (re and im on each axis, equivalent by symmetry), of
+/// x_t x_{t+k}. No mean is subtracted: the mode's mean is zero by translation invariance.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TransverseCorrelation {
+    /// Samples between looks: the lag step.
+    pub stride: u64,
+    pub looks: u64,
+    /// Per lag k = 0..lags, in units of T(0) (single precision: the end record travels in
+    /// one transport block). A lag longer than the looks holds 0.
+    pub products: Vec<f32>,
+}
+
+impl TransverseCorrelation {
+    /// Pairs (per series) that the product at lag k averages over.
+    pub fn pairs(&self, k: usize) -> u64 {
+        self.looks.saturating_sub(k as u64)
+    }
+}
+
+/// The running lag products of [`TransverseCorrelation`].
+struct TransverseSums {
+    stride: u64,
+    series: usize,
+    /// The last `lags` looks, newest first.
+    recent: std::collections::VecDeque<[f64; 6]>,
+    sums: Vec<f64>,
+    looks: u64,
+}
+
+impl TransverseSums {
+    fn new(plan: crate::scene::TransversePlan, dim: usize) -> TransverseSums {
+        TransverseSums {
+            stride: plan.stride,
+            series: 2 * dim,
+            recent: std::collections::VecDeque::with_capacity(plan.lags + 1),
+            sums: vec![0.0; plan.lags + 1],
+            looks: 0,
+        }
+    }
+
+    fn add(&mut self, amplitude: [[f64; 2]; 3]) {
+        let mut x = [0.0; 6];
+        for (k, v) in amplitude.iter().flatten().take(self.series).enumerate() {
+            x[k] = *v;
+        }
+        self.recent.push_front(x);
+        self.recent.truncate(self.sums.len());
+        for (lag, earlier) in self.recent.iter().enumerate() {
+            self.sums[lag] += x.iter().zip(earlier).map(|(a, b)| a * b).sum::<f64>();
+        }
+        self.looks += 1;
+    }
+
+    fn finish(&self) -> TransverseCorrelation {
+        let mut out = TransverseCorrelation {
+            stride: self.stride,
+            looks: self.looks,
+            products: Vec::with_capacity(self.sums.len()),
+        };
+        for (k, s) in self.sums.iter().enumerate() {
+            let pairs = out.pairs(k) as f64 * self.series as f64;
+            out.products
+                .push(if pairs > 0.0 { (s / pairs) as f32 } else { 0.0 });
+        }
+        out
+    }
 }
 
 /// The modes averaged over consecutive looks, in single precision: a picture of the
@@ -220,6 +292,9 @@ fn sample(
     let mut first: Option<First> = None;
     let mut modes = ModeSums::default();
     let modes_every = (MODES_EVERY * scene.particles as f64) as u64;
+    let mut transverse = scene
+        .transverse_plan()
+        .map(|plan| TransverseSums::new(plan, scene.dim.get()));
     let mut taken = 0;
     for k in 0..plan.samples {
         // Times from the index, never accumulated: no drift of the sampling grid.
@@ -241,6 +316,11 @@ fn sample(
         if modes.last.is_none_or(|c| d.collisions >= c + modes_every) {
             modes.add(model.as_ref(), d.collisions, scene.particles);
         }
+        if let Some(tr) = transverse.as_mut().filter(|tr| k % tr.stride == 0)
+            && let Some(a) = model.transverse_mode()
+        {
+            tr.add(a);
+        }
         let e = model.energy_per_particle();
         if !e.is_finite() {
             record(end, model.as_ref(), first.as_ref(), &pressure);
@@ -254,6 +334,10 @@ fn sample(
     }
     record(end, model.as_ref(), first.as_ref(), &pressure);
     end.structure = modes.finish();
+    end.transverse = transverse
+        .as_ref()
+        .filter(|tr| tr.looks > 0)
+        .map(TransverseSums::finish);
     // Snapshots after the last sample, up to the end of the measurement: after the end
     // record, which they must not change.
     snapshots_until(

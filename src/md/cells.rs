@@ -1211,6 +1211,16 @@ impl<const D: usize> Model for CellMd<D> {
             self.strain(self.t),
         ))
     }
+
+    fn transverse_mode(&self) -> Option<[[f64; 2]; 3]> {
+        Some(super::peculiar::transverse_mode(
+            self.body.iter().map(|b| (&b.r, &b.v, b.clock)),
+            self.t,
+            self.p.shear_rate,
+            self.l,
+            self.strain(self.t),
+        ))
+    }
 }
 
 #[cfg(test)]

@@ -220,6 +220,11 @@ impl Model for Md {
         dispatch!(&self.engine, s => s.modes())
     }
 
+    fn transverse_mode(&self) -> Option<[[f64; 2]; 3]> {
+        let f = self.factor();
+        dispatch!(&self.engine, s => s.transverse_mode()).map(|m| m.map(|z| z.map(|x| x * f)))
+    }
+
     fn configuration(&self) -> Option<Configuration> {
         Some(Md::configuration(self))
     }

@@ -88,22 +88,31 @@ pub fn configuration<'a, const D: usize>(
         .collect()
 }
 
-/// The lowest Fourier modes ([`crate::model::Modes`]) of particles in a box of side `l` at
-/// time t, with `strain` the Lees–Edwards strain a t reduced to [−½, ½): the sheared wave
-/// vector along x is the one every image of a particle agrees on.
-pub fn modes<'a, const D: usize>(
+/// Per axis: Σ e^{iθ} and Σ V⊥ e^{iθ} (as re, im), Σ V⊥², and the particles counted.
+struct FourierSums {
+    rho: [[f64; 2]; 3],
+    flow: [[f64; 2]; 3],
+    norm: [f64; 3],
+    n: usize,
+}
+
+/// The sums over the particles of a box of side `l` at time t, with `strain` the
+/// Lees–Edwards strain a t reduced to [−½, ½): the sheared wave vector along x is the one
+/// every image of a particle agrees on.
+fn fourier_sums<'a, const D: usize>(
     particles: impl Iterator<Item = (&'a [f64; D], &'a [f64; D], f64)>,
     t: f64,
     a: f64,
     l: f64,
     strain: f64,
-) -> crate::model::Modes {
+) -> FourierSums {
     let k = std::f64::consts::TAU / l;
-    // Per axis: Σ e^{iθ}, Σ V⊥ e^{iθ} (as re, im) and Σ V⊥².
-    let mut rho = [[0.0; 2]; 3];
-    let mut flow = [[0.0; 2]; 3];
-    let mut norm = [0.0; 3];
-    let mut n = 0usize;
+    let mut sums = FourierSums {
+        rho: [[0.0; 2]; 3],
+        flow: [[0.0; 2]; 3],
+        norm: [0.0; 3],
+        n: 0,
+    };
     for (r, v, c) in particles {
         let dt = t - c;
         let x = r[0] + v[0] * dt;
@@ -117,14 +126,27 @@ pub fn modes<'a, const D: usize>(
         }
         for ax in 0..D {
             let (s, co) = phase[ax].sin_cos();
-            rho[ax][0] += co;
-            rho[ax][1] += s;
-            flow[ax][0] += across[ax] * co;
-            flow[ax][1] += across[ax] * s;
-            norm[ax] += across[ax] * across[ax];
+            sums.rho[ax][0] += co;
+            sums.rho[ax][1] += s;
+            sums.flow[ax][0] += across[ax] * co;
+            sums.flow[ax][1] += across[ax] * s;
+            sums.norm[ax] += across[ax] * across[ax];
         }
-        n += 1;
+        sums.n += 1;
     }
+    sums
+}
+
+/// The lowest Fourier modes ([`crate::model::Modes`]) of particles in a box of side `l` at
+/// time t (see [`fourier_sums`]).
+pub fn modes<'a, const D: usize>(
+    particles: impl Iterator<Item = (&'a [f64; D], &'a [f64; D], f64)>,
+    t: f64,
+    a: f64,
+    l: f64,
+    strain: f64,
+) -> crate::model::Modes {
+    let FourierSums { rho, flow, norm, n } = fourier_sums(particles, t, a, l, strain);
     let mut m = crate::model::Modes::default();
     for ax in 0..D {
         m.density[ax] = (rho[ax][0].powi(2) + rho[ax][1].powi(2)) / n as f64;
@@ -135,6 +157,19 @@ pub fn modes<'a, const D: usize>(
         };
     }
     m
+}
+
+/// The transverse velocity modes' amplitudes (`Model::transverse_mode`): Σ V⊥ e^{iθ}/√N.
+pub fn transverse_mode<'a, const D: usize>(
+    particles: impl Iterator<Item = (&'a [f64; D], &'a [f64; D], f64)>,
+    t: f64,
+    a: f64,
+    l: f64,
+    strain: f64,
+) -> [[f64; 2]; 3] {
+    let sums = fourier_sums(particles, t, a, l, strain);
+    let scale = 1.0 / (sums.n.max(1) as f64).sqrt();
+    sums.flow.map(|z| z.map(|x| x * scale))
 }
 
 #[cfg(test)]

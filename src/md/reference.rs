@@ -459,4 +459,15 @@ impl<const D: usize> Model for ReferenceMd<D> {
             at - at.round(),
         ))
     }
+
+    fn transverse_mode(&self) -> Option<[[f64; 2]; 3]> {
+        let at = self.p.shear_rate * self.t;
+        Some(super::peculiar::transverse_mode(
+            self.particles(),
+            self.t,
+            self.p.shear_rate,
+            self.l,
+            at - at.round(),
+        ))
+    }
 }

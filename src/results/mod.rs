@@ -8,6 +8,8 @@
 //! - [`accumulator`]: [`TrajectoryAccumulator`], a trajectory's statistics in flight.
 //! - [`summary`]: [`scene_result`], a scene's summary.json entry and its CSV files (C*(s),
 //!   the energy distribution), reduced in trajectory order; [`target_reached`].
+//! - [`transverse`]: the slowest transverse velocity mode's time correlation and decay rate
+//!   (MD without shear).
 //! - [`detectors`]: the Fourier modes, collapses and halves behind the flags, and
 //!   [`live_detectors`] for `usf monitor`.
 //! - [`write`]: all of it into a results folder.
@@ -16,6 +18,7 @@ mod accumulator;
 mod detectors;
 mod partial;
 mod summary;
+mod transverse;
 
 pub use accumulator::{TrajectoryAccumulator, run_in_process};
 pub use detectors::live_detectors;
@@ -75,6 +78,9 @@ pub fn write(dir: &Path, partial: &Partial) -> Result<Vec<SceneResult>> {
         }
         if let Some(h) = &r.histogram_csv {
             std::fs::write(dir.join(format!("scene-{:02}-histogram.csv", s.index)), h)?;
+        }
+        if let Some(t) = &r.transverse_csv {
+            std::fs::write(dir.join(format!("scene-{:02}-transverse.csv", s.index)), t)?;
         }
         if let Some(m) = &r.modes_csv {
             std::fs::write(dir.join(format!("scene-{:02}-modes.csv", s.index)), m)?;

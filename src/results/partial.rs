@@ -1,6 +1,6 @@
 //! The mergeable record of a run: every finished trajectory's sufficient statistics, its
 //! histogram and its end record, keyed by (scene, trajectory), with the config hash.
-//! Versioned postcard, checksummed; formats 3 and 4 still read (`v3`, `v4`).
+//! Versioned postcard, checksummed; formats 3, 4 and 5 still read (`v3`, `v4`, `v5`).
 
 use crate::scene::Scene;
 use crate::stats::SeriesStats;
@@ -11,8 +11,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// 4: the trajectories' Fourier modes (`TrajectoryEnd::structure`); 5: their history over
-/// the trajectory (`Structure::history`). Formats 3 and 4 still read.
-pub const PARTIAL_VERSION: u32 = 5;
+/// the trajectory (`Structure::history`); 6: the transverse velocity mode's correlation
+/// (`TrajectoryEnd::transverse`). Formats 3, 4 and 5 still read.
+pub const PARTIAL_VERSION: u32 = 6;
 /// Histogram of z = √N (E/E_ref − 1): bins of 0.2 over ±12, wide enough for the few-percent
 /// offset between the predicted and the measured steady energy.
 pub(super) const BINS: usize = 120;
@@ -275,9 +276,10 @@ impl Partial {
         let (version, _) = postcard::take_from_bytes::<u32>(body).map_err(not_ours)?;
         let p: Partial = match version {
             PARTIAL_VERSION => postcard::from_bytes(body).map_err(not_ours)?,
+            5 => v5::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
             4 => v4::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
             3 => v3::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
-            v => bail!("partial format {v}, this usf reads {PARTIAL_VERSION}, 4 and 3"),
+            v => bail!("partial format {v}, this usf reads {PARTIAL_VERSION}, 5, 4 and 3"),
         };
         p.validate()
             .map_err(|e| anyhow::anyhow!("inconsistent: {e}"))?;
@@ -344,7 +346,7 @@ impl Partial {
 /// The first bytes of a partial file.
 pub(super) const PARTIAL_MAGIC: &[u8] = b"usf-partial\n";
 
-/// The layout formats 3 and 4 share: the records of today with an older end record `E`.
+/// The layout formats 3, 4 and 5 share: the records of today with an older end record `E`.
 mod old {
     use super::{Histogram, Partial, SceneRecord, TrajectoryRecord};
     use crate::scene::Scene;
@@ -441,6 +443,7 @@ mod v3 {
                 pressure_over_density: e.pressure_over_density,
                 guards: e.guards,
                 structure: None,
+                transverse: None,
                 cpu_seconds: e.cpu_seconds,
                 wall_seconds: e.wall_seconds,
                 error: e.error,
@@ -500,6 +503,7 @@ mod v4 {
                     mean: s.mean,
                     history: Vec::new(),
                 }),
+                transverse: None,
                 cpu_seconds: e.cpu_seconds,
                 wall_seconds: e.wall_seconds,
                 error: e.error,
@@ -509,6 +513,56 @@ mod v4 {
 
     pub fn upgrade(p: OldPartial<EndV4>) -> super::Partial {
         debug_assert_eq!(p.version, 4);
+        super::old::upgrade(p)
+    }
+}
+
+/// Format 5, read and upgraded: the same records without the transverse mode's
+/// correlation, which was not kept then.
+mod v5 {
+    use super::old::OldPartial;
+    use crate::model::Sym3;
+    use crate::trajectory::{Structure, TrajectoryEnd};
+    use serde::Deserialize;
+
+    #[derive(Deserialize)]
+    pub struct EndV5 {
+        scene: u32,
+        trajectory: u64,
+        samples: u64,
+        collisions: u64,
+        measured_collisions: u64,
+        events: u64,
+        pressure_over_density: Sym3,
+        guards: Vec<(String, u64)>,
+        structure: Option<Structure>,
+        cpu_seconds: f64,
+        wall_seconds: f64,
+        error: Option<String>,
+    }
+
+    impl From<EndV5> for TrajectoryEnd {
+        fn from(e: EndV5) -> TrajectoryEnd {
+            TrajectoryEnd {
+                scene: e.scene,
+                trajectory: e.trajectory,
+                samples: e.samples,
+                collisions: e.collisions,
+                measured_collisions: e.measured_collisions,
+                events: e.events,
+                pressure_over_density: e.pressure_over_density,
+                guards: e.guards,
+                structure: e.structure,
+                transverse: None,
+                cpu_seconds: e.cpu_seconds,
+                wall_seconds: e.wall_seconds,
+                error: e.error,
+            }
+        }
+    }
+
+    pub fn upgrade(p: OldPartial<EndV5>) -> super::Partial {
+        debug_assert_eq!(p.version, 5);
         super::old::upgrade(p)
     }
 }

@@ -55,6 +55,8 @@ pub struct SceneResult {
     pub histogram_csv: Option<String>,
     /// The Fourier modes' course over the first trajectories (models with positions).
     pub modes_csv: Option<String>,
+    /// The transverse velocity mode's correlation (MD without shear).
+    pub transverse_csv: Option<String>,
 }
 
 pub(super) fn est(e: Estimate) -> Value {
@@ -330,10 +332,12 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             ));
         }
         let stationarity = half_difference(rec);
-        // With fewer than 8 trajectories the spread is too uncertain for a 4σ test.
+        // With fewer than 8 trajectories the spread is too uncertain for a 4σ test; and a
+        // difference at round-off is no drift (the elastic gas conserves E exactly).
         if let Some(d) = stationarity
             && rec.done.len() >= 8
             && d.sigmas_from(0.0) > STATIONARITY_SIGMAS
+            && d.value.abs() > 1e-12
         {
             flags.push(format!(
                 "not_stationary: the mean energy of the second half of the measurement differs from the first by {:+.3}% ± {:.3}% ({:.1}σ): the warm-up was too short or the state drifts",
@@ -399,6 +403,10 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
                    "rounds": ran.div_ceil(scene.trajectories), "reached": reached}),
         );
     }
+    let transverse = super::transverse::transverse(scene, rec);
+    if let Some((entry, _)) = &transverse {
+        obj.insert("transverse".into(), entry.clone());
+    }
     obj.insert("failed".into(), json!(corr.is_none()));
     obj.insert("flags".into(), json!(flags));
     obj.insert("failures".into(), json!(failures));
@@ -407,6 +415,7 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         correlation_csv: corr,
         histogram_csv: hist,
         modes_csv: super::detectors::modes_csv(rec),
+        transverse_csv: transverse.map(|(_, csv)| csv),
     }
 }
 

@@ -6,11 +6,13 @@ use anyhow::{Result, bail};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bumped whenever the layout or meaning of [`Block`] changes (2: the run's token; 3: the
-/// Fourier modes in the end record; 4: their history).
-pub const FORMAT_VERSION: u32 = 4;
+/// Fourier modes in the end record; 4: their history; 5: the transverse mode's correlation).
+pub const FORMAT_VERSION: u32 = 5;
 /// Samples per block: 2 KiB of payload, well inside what the transport moves fastest.
 pub const BLOCK_SAMPLES: usize = 256;
-const DATA_BYTES: usize = BLOCK_SAMPLES * 8;
+/// Room for the largest end record (a full mode history, the transverse mode's lags and a
+/// long failure message: about 3 KiB); samples fill the first half.
+const DATA_BYTES: usize = 2 * BLOCK_SAMPLES * 8;
 
 pub const KIND_SAMPLES: u32 = 1;
 pub const KIND_END: u32 = 2;
@@ -154,6 +156,11 @@ mod tests {
                 samples: u64::MAX,
                 history: vec![bin; HISTORY_BINS],
                 ..Structure::default()
+            }),
+            transverse: Some(crate::trajectory::TransverseCorrelation {
+                stride: u64::MAX,
+                looks: u64::MAX,
+                products: vec![1.5; crate::scene::TRANSVERSE_LAGS + 1],
             }),
             error: Some("é".repeat(crate::trajectory::ERROR_CHARS) + "…"),
             ..TrajectoryEnd::default()

@@ -43,6 +43,19 @@ pub fn hcs_critical_side(alpha: f64, d: Dim, density: f64) -> Option<f64> {
         .then(|| 2.0 * PI * eta0(d) / density * (2.0 * viscosity_star(alpha, d) / zeta).sqrt())
 }
 
+/// Decay rate, per unit of the paper's s = v0 t/λ, of the homogeneous cooling state's
+/// slowest transverse velocity mode (k = 2π/L) as the anti-drag scenes see it, in the
+/// scaled time where the thermal speed is steady: νk² − ζ/2 with ν = η/ρ (fluctuating
+/// hydrodynamics, Navier–Stokes order, dilute), which is (ζ/2)((L_c/L)² − 1). Negative
+/// past L_c: the mode grows. At α = 1 it is νk², the elastic gas' shear mode.
+pub fn hcs_transverse_rate(alpha: f64, d: Dim, density: f64, side: f64) -> f64 {
+    let k = 2.0 * PI / side;
+    // At T = 1, σ = m = 1: ν = η* η0/n, ζ = ζ* n/η0 (units √T/σ), and s = t n √2.
+    let nu = viscosity_star(alpha, d) * eta0(d) / density;
+    let zeta = cooling_rate_star(alpha, d) * density / eta0(d);
+    (nu * k * k - zeta / 2.0) / (density * 2f64.sqrt())
+}
+
 /// Growth rate (largest real part of the eigenvalues, in units of √T/σ) of the linear
 /// Navier–Stokes waves of the uniform shear flow with wave vector k ŷ along the gradient
 /// (layers), around the Navier–Stokes steady state (viscous heating η a² = cooling
@@ -99,6 +112,32 @@ pub fn usf_growth_rate(alpha: f64, d: Dim, density: f64, k: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The transverse mode's rate vanishes at L_c, is (ζ̄0/2)((L_c/L)² − 1) in between (the
+    /// paper's ζ̄0, from another module's units), and at α = 1 is the elastic η̄ k² in s.
+    #[test]
+    fn the_transverse_rate_crosses_zero_at_the_critical_side() {
+        for d in [Dim::Two, Dim::Three] {
+            for (alpha, n) in [(0.9, 0.02), (0.7, 0.1)] {
+                let lc = hcs_critical_side(alpha, d, n).unwrap();
+                let zeta = crate::theory::cooling_rate_bar(alpha, d);
+                for x in [0.3, 0.7, 1.0, 1.5] {
+                    let got = hcs_transverse_rate(alpha, d, n, x * lc);
+                    let want = zeta / 2.0 * (1.0 / (x * x) - 1.0);
+                    println!(
+                        "d={d} α={alpha} L/L_c={x}: {got:.6} (ζ̄0/2 ((L_c/L)² − 1) = {want:.6})"
+                    );
+                    assert!((got - want).abs() < 1e-12 * zeta);
+                }
+            }
+            let (n, l) = (0.02, 150.0);
+            let k = 2.0 * PI / (n * l);
+            let elastic = crate::theory::elastic_viscosity_bar(d) * k * k;
+            let got = hcs_transverse_rate(1.0, d, n, l);
+            println!("d={d} α=1: {got:.6} (η̄ k² = {elastic:.6})");
+            assert!((got / elastic - 1.0).abs() < 1e-12);
+        }
+    }
 
     /// The HCS critical sides at the paper's n = 0.02 in d = 2 (the values the stability
     /// issue quotes: about 410σ at α = 0.9, 260σ at α = 0.7), growing as α → 1.
