@@ -116,7 +116,11 @@ pub struct TransversePlan {
     /// Samples between looks: the lag step is `stride × sample_every` in s.
     pub stride: u64,
     pub lags: usize,
-    /// νk² − ζ/2 per unit s (`theory::stability::hcs_transverse_rate`).
+    /// νk² per unit s (`theory::stability::shear_viscous_rate`).
+    pub viscous_rate: f64,
+    /// The scene's anti-drag b per unit s (0 in the elastic gas).
+    pub anti_drag_rate: f64,
+    /// νk² − b: fluctuating hydrodynamics' decay rate of the mode.
     pub theory_rate: f64,
 }
 
@@ -324,12 +328,12 @@ impl Scene {
         if self.model != ModelKind::Md || self.shear_rate != 0.0 {
             return None;
         }
-        let rate = crate::theory::stability::hcs_transverse_rate(
-            self.alpha,
-            self.dim,
-            self.density,
-            self.box_side(),
-        );
+        let (alpha, dim, n, side) = (self.alpha, self.dim, self.density, self.box_side());
+        // The lag grid follows the dilute theory's rate; the comparison takes the scene's
+        // own anti-drag (MD's carries χ), which is the mode's exact rate at k → 0.
+        let rate = crate::theory::stability::hcs_transverse_rate(alpha, dim, n, side);
+        let viscous = crate::theory::stability::shear_viscous_rate(alpha, dim, n, side);
+        let anti_drag = self.anti_drag() * self.time_per_s();
         let window = if rate > 0.0 {
             6.0 / rate
         } else {
@@ -340,7 +344,9 @@ impl Scene {
         Some(TransversePlan {
             stride: stride.max(1),
             lags: TRANSVERSE_LAGS,
-            theory_rate: rate,
+            viscous_rate: viscous,
+            anti_drag_rate: anti_drag,
+            theory_rate: viscous - anti_drag,
         })
     }
 

@@ -33,7 +33,7 @@ fn folders() -> Vec<String> {
 
 /// (figures folder, the folders `usf plot` draws them from), as results/README.md and
 /// scripts/stability.sh make them.
-const FIGURES: [(&str, &[&str]); 11] = [
+const FIGURES: [(&str, &[&str]); 12] = [
     ("paper-fig1/figures", &["paper-fig1"]),
     ("models/figures", &["models", "paper-fig1"]),
     ("hcs/figures", &["hcs"]),
@@ -42,6 +42,7 @@ const FIGURES: [(&str, &[&str]); 11] = [
         "hcs-instability/figures",
         &["hcs-instability", "hcs-onset", "hcs-md"],
     ),
+    ("hcs-transverse/figures", &["hcs-transverse"]),
     ("flow-pictures/figures", &["flow-pictures"]),
     ("d3/figures", &["d3"]),
     ("theory-comparison/figures", &["paper-fig1", "models", "d3"]),

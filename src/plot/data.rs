@@ -87,6 +87,18 @@ pub struct SceneSummary {
     pub structure: Option<StructureSummary>,
     #[serde(default)]
     pub tc_guard: Option<TcGuardSummary>,
+    /// The slowest transverse velocity mode's decay (MD without shear, format 6 on).
+    #[serde(default)]
+    pub transverse: Option<TransverseSummary>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct TransverseSummary {
+    pub k_lambda: f64,
+    pub theory_rate: f64,
+    pub viscous_rate: f64,
+    pub anti_drag_rate: f64,
+    pub rate: Option<Est>,
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -138,6 +150,9 @@ pub struct ScenePlot {
     /// The Fourier modes' course (scene-NN-modes.csv: trajectory, from and to in collisions
     /// per particle, looks, density x y z, velocity x y z); empty without one.
     pub modes: Vec<[f64; 10]>,
+    /// The transverse velocity mode's correlation (scene-NN-transverse.csv: s, C, error);
+    /// empty without one.
+    pub transverse: Vec<[f64; 3]>,
 }
 
 /// The estimates from the first `trajectories` trajectories and the CPU they took.
@@ -302,12 +317,21 @@ impl ResultsSet {
             } else {
                 Vec::new()
             };
+            let transverse = if file_of("transverse").exists() {
+                read_csv(&file_of("transverse"), 3)?
+                    .iter()
+                    .map(|r| [r[0], r[1], r[2]])
+                    .collect()
+            } else {
+                Vec::new()
+            };
             scenes.push(ScenePlot {
                 summary,
                 correlation,
                 histogram,
                 convergence,
                 modes,
+                transverse,
             });
         }
         Ok(ResultsSet {

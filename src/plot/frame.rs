@@ -43,7 +43,8 @@ pub(super) fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
 
 /// A tick label with three significant digits at most and no trailing zeros.
 pub(super) fn tick(v: &f64) -> String {
-    if *v == 0.0 || !v.is_finite() {
+    // A tick of a range through 0 can land a round-off away from it.
+    if v.abs() < 1e-12 || !v.is_finite() {
         return "0".into();
     }
     let decimals = (2 - v.abs().log10().floor() as i32).max(0) as usize;

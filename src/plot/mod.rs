@@ -8,7 +8,8 @@
 //!   the paper), [`correlation`] (Fig. 2), [`decay_rate`] (Fig. 3), [`distribution`] (the
 //!   energy distribution), [`speed_accuracy`] (speed against accuracy), [`theory_ratio`]
 //!   (N⟨ε²⟩ against the fluctuating-moment line), [`structure`] (the Fourier-mode detector),
-//!   [`instability`] (the cooling state's modes against the box and over time), [`snapshot`]
+//!   [`instability`] (the cooling state's modes against the box and over time),
+//!   [`transverse`] (the transverse velocity mode's correlation and decay rate), [`snapshot`]
 //!   (a picture of the flow, one per snapshot file).
 //!
 //! Text is set in DejaVu Sans compiled into the binary (the `dejavu` crate), registered with
@@ -25,6 +26,7 @@ pub mod snapshot;
 pub mod speed_accuracy;
 pub mod structure;
 pub mod theory_ratio;
+pub mod transverse;
 
 use anyhow::{Result, anyhow};
 use data::{ResultsSet, ScenePlot};
@@ -282,6 +284,9 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
     if instability::any(&all) {
         files.extend(render(&instability::Instability { series: &all }, out)?);
         files.extend(render(&instability::ModeHistory { series: &all }, out)?);
+    }
+    if transverse::any(&all) {
+        files.extend(render(&transverse::Transverse { series: &all }, out)?);
     }
     for set in &sets {
         for path in crate::snapshot::list(&set.dir) {

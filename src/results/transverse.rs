@@ -63,6 +63,8 @@ pub(super) fn transverse(scene: &Scene, rec: &SceneRecord) -> Option<(Value, Str
     let mut entry = json!({
         "k_lambda": std::f64::consts::TAU / (scene.box_side() / scene.mean_free_path()),
         "theory_rate": plan.theory_rate,
+        "viscous_rate": plan.viscous_rate,
+        "anti_drag_rate": plan.anti_drag_rate,
         "lag_step_s": step,
         "lags": lags,
         "trajectories": kept.len(),

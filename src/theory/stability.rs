@@ -49,11 +49,18 @@ pub fn hcs_critical_side(alpha: f64, d: Dim, density: f64) -> Option<f64> {
 /// hydrodynamics, Navier–Stokes order, dilute), which is (ζ/2)((L_c/L)² − 1). Negative
 /// past L_c: the mode grows. At α = 1 it is νk², the elastic gas' shear mode.
 pub fn hcs_transverse_rate(alpha: f64, d: Dim, density: f64, side: f64) -> f64 {
-    let k = 2.0 * PI / side;
-    // At T = 1, σ = m = 1: ν = η* η0/n, ζ = ζ* n/η0 (units √T/σ), and s = t n √2.
-    let nu = viscosity_star(alpha, d) * eta0(d) / density;
+    // At T = 1, σ = m = 1: ζ = ζ* n/η0 (units √T/σ), and s = t n √2.
     let zeta = cooling_rate_star(alpha, d) * density / eta0(d);
-    (nu * k * k - zeta / 2.0) / (density * 2f64.sqrt())
+    shear_viscous_rate(alpha, d, density, side) - zeta / 2.0 / (density * 2f64.sqrt())
+}
+
+/// νk² per unit s, k = 2π/L: the viscous part of the transverse mode's rate (dilute,
+/// first Sonine), the whole of it in the elastic gas. With the anti-drag b the mode decays
+/// at νk² − b exactly as k → 0 (collisions conserve momentum; the anti-drag amplifies it).
+pub fn shear_viscous_rate(alpha: f64, d: Dim, density: f64, side: f64) -> f64 {
+    let k = 2.0 * PI / side;
+    let nu = viscosity_star(alpha, d) * eta0(d) / density;
+    nu * k * k / (density * 2f64.sqrt())
 }
 
 /// Growth rate (largest real part of the eigenvalues, in units of √T/σ) of the linear
