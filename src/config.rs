@@ -228,11 +228,29 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
         crate::md::setup::check_placement(dim, particles, density)
             .map_err(|e| anyhow::anyhow!("density: {e}"))?;
     }
+    // Henderson's and Carnahan–Starling's contact values describe the fluid up to its
+    // freezing (φ ≈ 0.69 for disks, 0.49 for spheres); past it there is no homogeneous
+    // Enskog fluid to simulate.
+    if model == ModelKind::Enskog {
+        let (phi, freezing, law) = match dim {
+            Dim::Two => (std::f64::consts::PI / 4.0 * density, 0.69, "Henderson's"),
+            Dim::Three => (
+                std::f64::consts::PI / 6.0 * density,
+                0.49,
+                "Carnahan–Starling's",
+            ),
+        };
+        if phi >= freezing {
+            bail!(
+                "density: n = {density} is a packing fraction φ = {phi:.3}, past the fluid's freezing at φ ≈ {freezing} where {law} contact value χ (the Enskog rate) holds: model = \"enskog\" needs a fluid"
+            );
+        }
+    }
     // MD collides χ times more often than the dilute gas of the same density (Enskog), which
     // lowers its steady temperature by χ² at a given shear: the predicted temperature (that
     // sets the sampling grid) is the dilute one at density χ n. At n = 0.02 (d = 2) that is
     // −4.8%, most of MD's offset from Grad's dilute prediction. DSMC is the dilute gas.
-    let collision_density = if model == ModelKind::Md {
+    let collision_density = if matches!(model, ModelKind::Md | ModelKind::Enskog) {
         density * theory::contact_value(dim, density)
     } else {
         density

@@ -11,6 +11,16 @@
 //!   rate, bounded over a short window; accepted with probability |g|/G: no time-step error.
 //! - The scattering direction σ̂ has density ∝ (ĝ·σ̂) on the forward hemisphere.
 //! - Initial state: Maxwellian, zero total momentum, scaled to the exact temperature.
+//!
+//! With `enskog`, the same gas obeys the homogeneous Enskog equation (Montanero & Santos,
+//! Phys. Fluids 9, 2057 (1997)): a pair collides χ times as often (χ the contact value
+//! `theory::contact_value`, Henderson's for disks, Carnahan–Starling's for spheres), at a
+//! contact σ̂ uniform in direction, the partner sitting at r + σσ̂, so that under shear its
+//! flow velocity differs by a σ σ̂_y x̂: the pair meets with g·σ̂ − aσ σ̂_x σ̂_y > 0 and that
+//! is what it exchanges. Both partners are updated (the total energy's noise needs the pair),
+//! and each collision moves momentum across σσ̂: the collisional transfer of the stress, and
+//! the collisional share of the viscous heating. Without shear it is the Boltzmann gas with
+//! every rate times χ.
 
 use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward, check_scene};
 use crate::rng::TrajectoryRng;
@@ -32,6 +42,8 @@ pub struct DsmcParams {
     pub anti_drag: f64,
     /// Initial temperature (Maxwellian, zero total momentum).
     pub temperature: f64,
+    /// The Enskog equation instead of Boltzmann's (see the module documentation).
+    pub enskog: bool,
 }
 
 impl DsmcParams {
@@ -83,6 +95,13 @@ pub struct DsmcState<const D: usize> {
     collisions: u64,
     candidates: u64,
     violations: u64,
+    /// Enskog: the shear offset aσ across a contact (0 for Boltzmann or without shear).
+    offset: f64,
+    /// Enskog: the candidate rate of the offset's share of the majorant,
+    /// (χ/V) aσ M_d N(N − 1)/2 with M_d = ∫|σ̂_x σ̂_y| dσ̂.
+    offset_rate: f64,
+    /// Enskog: Σ_collisions Δp_i ⊗ r_ij (xx, yy, zz, xy, xz, yz), σ = 1.
+    transfer: [f64; 6],
 }
 
 impl<const D: usize> DsmcState<D> {
@@ -115,6 +134,15 @@ impl<const D: usize> DsmcState<D> {
             .for_each(|vi| vi.iter_mut().for_each(|c| *c *= scale));
         let beta = if D == 2 { 2.0 } else { PI };
         let volume = n as f64 / p.density;
+        let dim = if D == 2 { Dim::Two } else { Dim::Three };
+        let chi = if p.enskog {
+            crate::theory::contact_value(dim, p.density)
+        } else {
+            1.0
+        };
+        let offset = if p.enskog { p.shear_rate } else { 0.0 };
+        let m_d = if D == 2 { 2.0 } else { 8.0 / 3.0 };
+        let pairs = 0.5 * n as f64 * (n as f64 - 1.0);
         let mut s = DsmcState {
             p,
             rng,
@@ -128,12 +156,15 @@ impl<const D: usize> DsmcState<D> {
             wsum: 0.0,
             vmax: 0.0,
             growth: 1.0,
-            pair_rate: beta / volume,
+            pair_rate: chi * beta / volume,
             rate_per_weight: 0.0,
             next_candidate: 0.0,
             collisions: 0,
             candidates: 0,
             violations: 0,
+            offset,
+            offset_rate: chi / volume * offset * m_d * pairs,
+            transfer: [0.0; 6],
         };
         s.rebase();
         Ok(s)
@@ -210,7 +241,7 @@ impl<const D: usize> DsmcState<D> {
     /// Candidates come at the rate Σ_{i<j} pair_rate (w_i + w_j) G = pair_rate (N − 1) W G,
     /// the majorant of the true rate Σ_{i<j} pair_rate |g_ij|, since |g_ij| ≤ |V_i| + |V_j|.
     fn draw_candidate(&mut self) {
-        let rate = self.rate_per_weight * self.wsum;
+        let rate = self.rate_per_weight * self.wsum + self.offset_rate;
         let wait: f64 = Exp1.sample(&mut self.rng);
         self.next_candidate = self.t + wait / rate;
     }
@@ -247,6 +278,9 @@ impl<const D: usize> DsmcState<D> {
     }
 
     fn candidate(&mut self) {
+        if self.p.enskog {
+            return self.candidate_enskog();
+        }
         self.candidates += 1;
         let n = self.v.len();
         // A pair with probability ∝ w_i + w_j: i ∝ w_i (by rejection against vmax, one
@@ -285,6 +319,93 @@ impl<const D: usize> DsmcState<D> {
         let v2n: [f64; D] = std::array::from_fn(|k| v2[k] + f * impulse[k]);
         self.store(i, v1n);
         self.store(j, v2n);
+        self.collisions += 1;
+    }
+
+    /// Particle i ∝ w_i, by rejection against vmax (one 64-bit draw per try: the index from
+    /// the high half, the uniform from the low half).
+    fn weighted_particle(&mut self) -> usize {
+        let n = self.v.len();
+        loop {
+            let x = self.rng.next_u64();
+            let k = (((x >> 32) * n as u64) >> 32) as usize;
+            let u = (x & 0xFFFF_FFFF) as f64 * (1.0 / 4_294_967_296.0);
+            if u * self.vmax < self.w[k] {
+                break k;
+            }
+        }
+    }
+
+    /// A particle other than i, uniformly.
+    fn other_particle(&mut self, i: usize) -> usize {
+        let n = self.v.len() as u64;
+        let mut j = (((self.rng.next_u64() >> 32) * (n - 1)) >> 32) as usize;
+        if j >= i {
+            j += 1;
+        }
+        j
+    }
+
+    /// An Enskog candidate: a pair and a contact direction from the majorant
+    /// κ[(w_i + w_j) e^{bτ} (ĝ·σ̂)⁺ + aσ |σ̂_x σ̂_y|], κ = χσ^{d−1}/V, sampled as its two parts
+    /// (pairs ∝ w_i + w_j with σ̂ ∝ (ĝ·σ̂)⁺, as the Boltzmann candidates; uniform pairs with
+    /// σ̂ ∝ |σ̂_x σ̂_y|), accepted with the true rate κ (g·σ̂ − aσ σ̂_x σ̂_y)⁺ over it. Without
+    /// shear this is the Boltzmann candidate, χ times as often.
+    fn candidate_enskog(&mut self) {
+        self.candidates += 1;
+        let a1 = self.rate_per_weight * self.wsum;
+        let shear_part = self.rng.random::<f64>() * (a1 + self.offset_rate) < self.offset_rate;
+        let (i, j, sigma) = if shear_part {
+            let i = (((self.rng.next_u64() >> 32) * self.v.len() as u64) >> 32) as usize;
+            let j = self.other_particle(i);
+            (i, j, shear_direction::<D>(&mut self.rng))
+        } else {
+            let i = self.weighted_particle();
+            let j = self.other_particle(i);
+            let (v1, v2) = (self.velocity(i), self.velocity(j));
+            let g: [f64; D] = std::array::from_fn(|k| v1[k] - v2[k]);
+            let p = normal_impulse(&g, norm2(&g), &mut self.rng);
+            let size = norm2(&p).sqrt();
+            if size == 0.0 {
+                return;
+            }
+            (i, j, p.map(|c| c / size))
+        };
+        let (v1, v2) = (self.velocity(i), self.velocity(j));
+        let g: [f64; D] = std::array::from_fn(|k| v1[k] - v2[k]);
+        let speed = norm2(&g).sqrt();
+        let gs: f64 = (0..D).map(|k| g[k] * sigma[k]).sum();
+        let xy = sigma[0] * sigma[1];
+        let approach = gs - self.offset * xy;
+        let forward = if speed > 0.0 {
+            (gs / speed).max(0.0)
+        } else {
+            0.0
+        };
+        let bound = (self.w[i] + self.w[j]) * self.growth * forward + self.offset * xy.abs();
+        if approach > bound * (1.0 + 1e-12) {
+            self.violations += 1;
+        }
+        if approach <= 0.0 || self.rng.random::<f64>() * bound >= approach {
+            return;
+        }
+        let f = 0.5 * (1.0 + self.p.restitution);
+        let kick: [f64; D] = sigma.map(|c| f * approach * c);
+        let v1n: [f64; D] = std::array::from_fn(|k| v1[k] - kick[k]);
+        let v2n: [f64; D] = std::array::from_fn(|k| v2[k] + kick[k]);
+        self.store(i, v1n);
+        self.store(j, v2n);
+        // Δp_i ⊗ r_ij with Δp_i = −kick and r_ij = −σ̂ (σ = 1).
+        let z = if D == 3 { sigma[2] } else { 0.0 };
+        let k = f * approach;
+        let (x, y) = (sigma[0], sigma[1]);
+        for (t, v) in self
+            .transfer
+            .iter_mut()
+            .zip([x * x, y * y, z * z, x * y, x * z, y * z])
+        {
+            *t += k * v;
+        }
         self.collisions += 1;
     }
 
@@ -379,6 +500,27 @@ fn normal_impulse<const D: usize>(g: &[f64; D], speed2: f64, rng: &mut impl Rng)
     }
 }
 
+/// A contact direction with density ∝ |σ̂_x σ̂_y| (the shear offset's share of the Enskog
+/// majorant): in d = 2, θ in a random quadrant with density ∝ sin 2θ within it; in d = 3
+/// the same for the azimuth, and cos θ with density ∝ 1 − cos²θ (by rejection).
+fn shear_direction<const D: usize>(rng: &mut impl Rng) -> [f64; D] {
+    let quadrant = (rng.next_u64() >> 62) as f64;
+    let u: f64 = rng.random();
+    let phi = 0.5 * (1.0 - 2.0 * u).acos() + quadrant * PI / 2.0;
+    let (s, c) = phi.sin_cos();
+    if D == 2 {
+        return std::array::from_fn(|k| if k == 0 { c } else { s });
+    }
+    let z = loop {
+        let z: f64 = 2.0 * rng.random::<f64>() - 1.0;
+        if rng.random::<f64>() < 1.0 - z * z {
+            break z;
+        }
+    };
+    let r = (1.0 - z * z).sqrt();
+    std::array::from_fn(|k| [r * c, r * s, z][k])
+}
+
 impl<const D: usize> Model for DsmcState<D> {
     fn time(&self) -> f64 {
         self.t
@@ -420,7 +562,7 @@ impl<const D: usize> Model for DsmcState<D> {
             collisions: self.collisions,
             events: self.candidates,
             pressure_over_density: self.pressure(),
-            collisional_transfer: [0.0; 6],
+            collisional_transfer: self.transfer.map(|t| t / self.v.len() as f64),
             guards: vec![("majorant_violations".into(), self.violations)],
         }
     }
@@ -486,6 +628,7 @@ mod tests {
             shear_rate: a,
             anti_drag: 0.0,
             temperature: 1.0,
+            enskog: false,
         }
     }
 
@@ -520,6 +663,122 @@ mod tests {
                 assert!(mom.iter().all(|p| p.abs() < 1e-10), "{mom:?}");
             }
         }
+    }
+
+    /// The elastic Enskog gas at rest: the Enskog collision rate, χ times Boltzmann's, and the
+    /// collisional pressure of the hard-particle equation of state, p/(nT) − 1 = 2φχ (disks)
+    /// or 4φχ (spheres), that the transfer across σσ̂ must add to the kinetic nT.
+    #[test]
+    fn the_elastic_enskog_gas_has_the_enskog_rate_and_pressure() {
+        for (d, density) in [(Dim::Two, 0.3), (Dim::Three, 0.2)] {
+            let p = DsmcParams {
+                density,
+                enskog: true,
+                ..params(1.0, 0.0)
+            };
+            let mut m = Dsmc::new(d, p, seeded(7)).unwrap();
+            let t = 200.0;
+            m.advance_to(t).unwrap();
+            let diag = m.diagnostics();
+            let chi = crate::theory::contact_value(d, density);
+            let mean_g = match d {
+                Dim::Two => 2f64.sqrt() * (PI / 2.0).sqrt(),
+                Dim::Three => 2f64.sqrt() * (8.0 / PI).sqrt(),
+            };
+            let beta = if d == Dim::Two { 2.0 } else { PI };
+            let expected = chi * 0.5 * 500.0 * (499.0 * density / 500.0) * beta * mean_g * t;
+            let collisions = diag.collisions as f64;
+            let phi = match d {
+                Dim::Two => PI / 4.0 * density,
+                Dim::Three => PI / 6.0 * density,
+            };
+            let virial = if d == Dim::Two { 2.0 } else { 4.0 } * phi * chi;
+            // T = 1 exactly (elastic); the transfer per particle over the time.
+            let pc: Vec<f64> = (0..3).map(|k| diag.collisional_transfer[k] / t).collect();
+            let pc = if d == Dim::Two { &pc[..2] } else { &pc[..] };
+            let mean = pc.iter().sum::<f64>() / pc.len() as f64;
+            // Each collision adds (g·σ̂)² ~ 2T with relative spread ~1: the mean over C of them
+            // is known to about (2/C)^{1/2} of its value.
+            let tol = 4.0 * (2.0 / collisions).sqrt() * virial;
+            println!(
+                "d={d} n={density}: {collisions} collisions (Enskog χ = {chi:.4}: {expected:.0} ± {:.0}); P^c/(nT) {pc:.5?} (2φχ or 4φχ = {virial:.5}, ± {tol:.5}), xy {:.2e}",
+                expected.sqrt(),
+                diag.collisional_transfer[3] / t
+            );
+            assert!((collisions - expected).abs() < 4.0 * expected.sqrt());
+            assert!((mean - virial).abs() < tol, "{mean} vs {virial}");
+            assert!((diag.collisional_transfer[3] / t).abs() < tol);
+        }
+    }
+
+    /// Under shear the partner above moves faster: the pairs meet preferentially with
+    /// σ̂_x σ̂_y < 0, so the collisional shear stress has the kinetic one's sign (both make
+    /// the viscosity positive); and in the elastic gas every collision's energy change is
+    /// the offset's work, so the gas heats as −a (P^k_xy + P^c_xy) per unit volume, which
+    /// the energy's growth must match.
+    #[test]
+    fn the_collisional_shear_stress_has_the_kinetic_sign_and_does_the_work() {
+        for d in [Dim::Two, Dim::Three] {
+            let a = 0.05;
+            let p = DsmcParams {
+                density: 0.3,
+                enskog: true,
+                ..params(1.0, a)
+            };
+            let mut m = Dsmc::new(d, p, seeded(8)).unwrap();
+            let (n, dt, steps) = (500.0, 0.002, 20000);
+            let e0 = m.energy_per_particle();
+            let mut kinetic_work = 0.0;
+            let mut last = m.diagnostics().pressure_over_density[3];
+            for k in 1..=steps {
+                m.advance_to(k as f64 * dt).unwrap();
+                let now = m.diagnostics().pressure_over_density[3];
+                kinetic_work -= a * 0.5 * (last + now) * dt;
+                last = now;
+            }
+            let diag = m.diagnostics();
+            let (pk, pc) = (
+                -kinetic_work / (a * steps as f64 * dt),
+                diag.collisional_transfer[3] / (steps as f64 * dt),
+            );
+            let gain = m.energy_per_particle() - e0;
+            let work = kinetic_work - a * diag.collisional_transfer[3];
+            println!(
+                "d={d}: P^k_xy/n = {pk:.5}, P^c_xy/n = {pc:.5}; energy gained {gain:.6} per particle, shear work {work:.6} (of it collisional {:.6}), N = {n}",
+                -a * diag.collisional_transfer[3]
+            );
+            assert!(pk < 0.0 && pc < 0.0, "P^c_xy {pc} against P^k_xy {pk}");
+            // The trapezoid over steps of ~1/60 of a collision time misses a little of the
+            // kinetic stress' jumps: 1% is a hundred times the collisional part's own error.
+            assert!((gain / work - 1.0).abs() < 0.01, "{gain} vs {work}");
+        }
+    }
+
+    /// The shear offset's contact directions: unit vectors with density ∝ |σ̂_x σ̂_y|, whose
+    /// ⟨|σ̂_x σ̂_y|⟩ is ⟨(xy)²⟩/⟨|xy|⟩ of the uniform law: π/8 (d = 2), π/10 (d = 3).
+    #[test]
+    fn shear_directions_follow_their_law() {
+        fn check<const D: usize>(want: f64) {
+            let mut rng = seeded(9);
+            let n = 40000;
+            let mut mean = 0.0;
+            let mut quadrants = [0usize; 4];
+            for _ in 0..n {
+                let s: [f64; D] = shear_direction(&mut rng);
+                assert!((norm2(&s) - 1.0).abs() < 1e-12);
+                mean += (s[0] * s[1]).abs() / n as f64;
+                quadrants[(s[0] > 0.0) as usize * 2 + (s[1] > 0.0) as usize] += 1;
+            }
+            println!("d = {D}: ⟨|xy|⟩ = {mean:.4} (want {want:.4}); quadrants {quadrants:?}");
+            assert!((mean - want).abs() < 0.006);
+            assert!(
+                quadrants
+                    .iter()
+                    .all(|&q| (q as f64 - n as f64 / 4.0).abs() < 500.0)
+            );
+        }
+        check::<2>(PI / 8.0);
+        check::<3>(PI / 10.0);
     }
 
     #[test]

@@ -42,6 +42,8 @@ pub const BATCH_UNITS: u64 = 32;
 pub enum ModelKind {
     Md,
     Dsmc,
+    /// DSMC of the Enskog equation: the dense rung between DSMC and MD.
+    Enskog,
     Langevin,
 }
 
@@ -50,6 +52,7 @@ impl ModelKind {
         match self {
             ModelKind::Md => "md",
             ModelKind::Dsmc => "dsmc",
+            ModelKind::Enskog => "enskog",
             ModelKind::Langevin => "langevin",
         }
     }
@@ -151,7 +154,7 @@ pub fn expected_rates(model: ModelKind, shear_rate: f64, p: &Prediction) -> Expe
 /// (see [`Scene::anti_drag`]).
 pub fn cooling_anti_drag(model: ModelKind, dim: Dim, alpha: f64, density: f64, t: f64) -> f64 {
     let collision_density = match model {
-        ModelKind::Md => density * crate::theory::contact_value(dim, density),
+        ModelKind::Md | ModelKind::Enskog => density * crate::theory::contact_value(dim, density),
         _ => density,
     };
     // ζ0 = ζ* p/η0 with p = n T and η0 = η̄0 (2T)^{1/2} σ^{-(d-1)} (dilute, first Sonine).
@@ -251,7 +254,7 @@ impl Scene {
                 LangevinParams::new(self.alpha, self.dim, self.particles)?,
                 rng,
             )),
-            ModelKind::Dsmc => Box::new(Dsmc::new(
+            ModelKind::Dsmc | ModelKind::Enskog => Box::new(Dsmc::new(
                 self.dim,
                 DsmcParams {
                     particles,
@@ -260,6 +263,7 @@ impl Scene {
                     shear_rate: self.shear_rate,
                     anti_drag: self.anti_drag(),
                     temperature: self.initial_temperature,
+                    enskog: self.model == ModelKind::Enskog,
                 },
                 rng,
             )?),

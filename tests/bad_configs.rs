@@ -89,7 +89,12 @@ const CASES: &[(&str, &str, &str)] = &[
     (
         "an unknown model",
         "model = \"dsnc\"",
-        "unknown variant `dsnc`, expected one of `md`, `dsmc`, `langevin`: did you mean `dsmc`?",
+        "unknown variant `dsnc`, expected one of `md`, `dsmc`, `enskog`, `langevin`: did you mean `dsmc`?",
+    ),
+    (
+        "an Enskog gas past freezing",
+        "model = \"enskog\"\ndensity = 0.9",
+        "past the fluid's freezing at φ ≈ 0.69",
     ),
     (
         "a typo in a key",

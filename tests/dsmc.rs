@@ -24,6 +24,7 @@ fn scene(
         shear_rate,
         anti_drag,
         temperature,
+        enskog: false,
     }
 }
 

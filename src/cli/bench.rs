@@ -74,6 +74,8 @@ fn median_run(runs: usize, mut once: impl FnMut() -> Result<Timed>) -> Result<(T
 pub enum BenchModel {
     Langevin,
     Dsmc,
+    /// The DSMC of the Enskog equation, on DSMC's scenes.
+    Enskog,
     Md,
 }
 
@@ -97,7 +99,8 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
             check_scene(args.scene.as_deref(), ["paper-2d"].into_iter())?;
             bench_langevin(args, out)
         }
-        BenchModel::Dsmc => bench_dsmc(args, out),
+        BenchModel::Dsmc => bench_dsmc(args, out, false),
+        BenchModel::Enskog => bench_dsmc(args, out, true),
         BenchModel::Md => bench_md(args, out),
     }
 }
@@ -131,10 +134,17 @@ fn bench_langevin(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
     Ok(())
 }
 
-fn bench_dsmc(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
+/// DSMC's scenes, by the Boltzmann or (`enskog`) the Enskog collision rule; the Enskog gas
+/// starts at its own steady temperature (the dilute one at density χn).
+fn bench_dsmc(args: &BenchArgs, out: &mut impl Write, enskog: bool) -> Result<()> {
     let only = args.scene.as_deref();
     let th = Prediction::new(0.9, Dim::Two)?;
     let a = 6.32e-3;
+    let chi = if enskog {
+        crate::theory::contact_value(Dim::Two, 0.02)
+    } else {
+        1.0
+    };
     let scenes = [
         (
             "paper-2d",
@@ -145,7 +155,8 @@ fn bench_dsmc(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
                 restitution: 0.9,
                 shear_rate: a,
                 anti_drag: 0.0,
-                temperature: steady_temperature(a, 0.02, th.a_s_grad)?,
+                temperature: steady_temperature(a, 0.02 * chi, th.a_s_grad)?,
+                enskog,
             },
         ),
         (
@@ -158,6 +169,7 @@ fn bench_dsmc(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
                 shear_rate: 0.0,
                 anti_drag: 0.0,
                 temperature: 1.0,
+                enskog,
             },
         ),
     ];
@@ -185,7 +197,7 @@ fn bench_dsmc(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
             })
         })?;
         let line = serde_json::json!({
-            "scene": name, "model": "dsmc", "dim": dim.get(), "particles": p.particles,
+            "scene": name, "model": if enskog { "enskog" } else { "dsmc" }, "dim": dim.get(), "particles": p.particles,
             "collisions": run.work, "events": run.events, "seconds": run.seconds,
             "collisions_per_second": run.rate(),
             "events_per_collision": run.events as f64 / run.work as f64,

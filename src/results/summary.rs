@@ -90,7 +90,7 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
     let chi = crate::theory::contact_value(scene.dim, scene.density);
     if scene.model == crate::scene::ModelKind::Dsmc && chi - 1.0 > DENSE_FOR_DILUTE {
         flags.push(format!(
-            "dense_for_a_dilute_model: at n = {} the Enskog factor χ = {chi:.3} would raise the collision rate by {:.0}%, which DSMC (the dilute Boltzmann gas) leaves out",
+            "dense_for_a_dilute_model: at n = {} the Enskog factor χ = {chi:.3} would raise the collision rate by {:.0}%, which DSMC (the dilute Boltzmann gas) leaves out; model = \"enskog\" keeps it",
             scene.density,
             100.0 * (chi - 1.0)
         ));
