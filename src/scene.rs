@@ -42,9 +42,10 @@ pub const BATCH_UNITS: u64 = 32;
 pub enum ModelKind {
     Md,
     Dsmc,
-    /// DSMC of the Enskog equation: the dense rung between DSMC and MD.
-    Enskog,
     Langevin,
+    /// DSMC of the Enskog equation: the dense rung between DSMC and MD. Last: a partial
+    /// stores the variant by its position, and the older ones must keep theirs.
+    Enskog,
 }
 
 impl ModelKind {
@@ -387,5 +388,28 @@ impl Scene {
             .map(|p| p.a_s_grad)
             .unwrap_or(0.0);
         a_s * (2.0 * temperature).sqrt() * density
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ModelKind;
+
+    /// A partial stores each scene's model by its variant's position: a new model goes last,
+    /// or every older partial reads back with the wrong models.
+    #[test]
+    fn model_kinds_keep_their_positions_in_a_partial() {
+        for (kind, index) in [
+            (ModelKind::Md, 0u8),
+            (ModelKind::Dsmc, 1),
+            (ModelKind::Langevin, 2),
+            (ModelKind::Enskog, 3),
+        ] {
+            assert_eq!(
+                postcard::to_allocvec(&kind).unwrap(),
+                vec![index],
+                "{kind:?}"
+            );
+        }
     }
 }

@@ -33,7 +33,7 @@ fn folders() -> Vec<String> {
 
 /// (figures folder, the folders `usf plot` draws them from), as results/README.md and
 /// scripts/stability.sh make them.
-const FIGURES: [(&str, &[&str]); 12] = [
+const FIGURES: [(&str, &[&str]); 13] = [
     ("paper-fig1/figures", &["paper-fig1"]),
     ("models/figures", &["models", "paper-fig1"]),
     ("hcs/figures", &["hcs"]),
@@ -43,6 +43,7 @@ const FIGURES: [(&str, &[&str]); 12] = [
         &["hcs-instability", "hcs-onset", "hcs-md"],
     ),
     ("hcs-transverse/figures", &["hcs-transverse"]),
+    ("density/figures", &["density"]),
     ("flow-pictures/figures", &["flow-pictures"]),
     ("d3/figures", &["d3"]),
     ("theory-comparison/figures", &["paper-fig1", "models", "d3"]),

@@ -90,6 +90,16 @@ pub struct SceneSummary {
     /// The slowest transverse velocity mode's decay (MD without shear, format 6 on).
     #[serde(default)]
     pub transverse: Option<TransverseSummary>,
+    /// The steady state's temperature and rheology.
+    #[serde(default)]
+    pub steady: Option<SteadySummary>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct SteadySummary {
+    pub a_s: Option<Est>,
+    #[serde(rename = "P_xy")]
+    pub p_xy: Option<Est>,
 }
 
 #[derive(Clone, Debug, Deserialize)]

@@ -9,7 +9,8 @@
 //!   energy distribution), [`speed_accuracy`] (speed against accuracy), [`theory_ratio`]
 //!   (N⟨ε²⟩ against the fluctuating-moment line), [`structure`] (the Fourier-mode detector),
 //!   [`instability`] (the cooling state's modes against the box and over time),
-//!   [`transverse`] (the transverse velocity mode's correlation and decay rate), [`snapshot`]
+//!   [`transverse`] (the transverse velocity mode's correlation and decay rate), [`density`]
+//!   (the sheared gas against the packing fraction, by model), [`snapshot`]
 //!   (a picture of the flow, one per snapshot file).
 //!
 //! Text is set in DejaVu Sans compiled into the binary (the `dejavu` crate), registered with
@@ -18,6 +19,7 @@
 pub mod correlation;
 pub mod data;
 pub mod decay_rate;
+pub mod density;
 pub mod distribution;
 mod frame;
 pub mod instability;
@@ -284,6 +286,9 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
     if instability::any(&all) {
         files.extend(render(&instability::Instability { series: &all }, out)?);
         files.extend(render(&instability::ModeHistory { series: &all }, out)?);
+    }
+    if density::any(&all) {
+        files.extend(render(&density::Density { series: &all }, out)?);
     }
     if transverse::any(&all) {
         files.extend(render(&transverse::Transverse { series: &all }, out)?);

@@ -69,6 +69,10 @@ pub(super) const FEW_UNITS: usize = 8;
 /// χ − 1 beyond which a dilute model's scene is flagged: 5% (the paper's n = 0.02 in d = 2
 /// gives 2.5%, where DSMC and MD agree to 2% on N⟨ε²⟩ at α ≥ 0.9).
 pub(super) const DENSE_FOR_DILUTE: f64 = 0.05;
+/// The packing fraction beyond which the Enskog DSMC's energy fluctuations are flagged:
+/// results/density found its N⟨ε²⟩ with MD's at φ = 0.016 (+1.2%, α = 0.9) and 3.3% below
+/// it at φ = 0.05, 9–23% below from φ = 0.1 on, while its rheology stayed within 3%.
+pub(super) const ENSKOG_FLUCTUATIONS: f64 = 0.03;
 /// How far Eq. (4.5) may be from the fluctuating-moment line before a Langevin scene is
 /// flagged as outside its range.
 pub(super) const THEORY_OFF: f64 = 0.05;
@@ -93,6 +97,20 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             "dense_for_a_dilute_model: at n = {} the Enskog factor χ = {chi:.3} would raise the collision rate by {:.0}%, which DSMC (the dilute Boltzmann gas) leaves out; model = \"enskog\" keeps it",
             scene.density,
             100.0 * (chi - 1.0)
+        ));
+    }
+    // The Enskog gas collides without correlations: its collisional stress is white noise,
+    // where a dense gas' has memory, and the energy's variance that the stress feeds is lost.
+    let phi = match scene.dim {
+        crate::theory::Dim::Two => std::f64::consts::PI / 4.0 * scene.density,
+        crate::theory::Dim::Three => std::f64::consts::PI / 6.0 * scene.density,
+    };
+    if scene.model == crate::scene::ModelKind::Enskog
+        && scene.shear_rate > 0.0
+        && phi > ENSKOG_FLUCTUATIONS
+    {
+        flags.push(format!(
+            "model_outside_its_range: at φ = {phi:.3} the Enskog DSMC's rheology follows MD's within 3% but its N⟨ε²⟩ does not (results/density: 3% below MD at φ = 0.05, 9–23% below from φ = 0.1): its collisions are uncorrelated, and so is its collisional stress"
         ));
     }
     // The Langevin model is Eq. (4.5) itself: where that is more than 5% from the
