@@ -16,8 +16,8 @@ use std::path::PathBuf;
     after_help = "Examples:\n  usf sweep --model dsmc --alpha 0.7:0.99:0.02 --trajectories 8 --measure 2000"
 )]
 pub struct SweepArgs {
-    /// Model: md, dsmc or langevin.
-    #[arg(long, value_parser = ["md", "dsmc", "langevin"], default_value = "md")]
+    /// Model: md, dsmc, langevin or enskog.
+    #[arg(long, value_parser = ["md", "dsmc", "langevin", "enskog"], default_value = "md")]
     pub model: String,
     /// Restitution coefficients: a list and/or ranges, e.g. 0.7:0.99:0.02 or 0.8,0.9.
     #[arg(long)]

@@ -107,6 +107,7 @@ pub enum Marker {
     Circle,
     Triangle,
     Square,
+    Diamond,
 }
 
 impl Marker {
@@ -114,6 +115,7 @@ impl Marker {
         match model {
             "md" => Marker::Circle,
             "dsmc" => Marker::Triangle,
+            "enskog" => Marker::Diamond,
             _ => Marker::Square,
         }
     }
@@ -134,6 +136,7 @@ impl Marker {
             Marker::Circle => ring(16, 0.0, r),
             Marker::Triangle => ring(3, -std::f64::consts::FRAC_PI_2, r * 1.3),
             Marker::Square => ring(4, std::f64::consts::FRAC_PI_4, r * 1.2),
+            Marker::Diamond => ring(4, 0.0, r * 1.35),
         }
     }
 

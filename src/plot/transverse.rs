@@ -10,6 +10,7 @@ use super::frame::*;
 use super::{Drawn, FONT, Figure, PALETTE, Series};
 use anyhow::Result;
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 /// Scenes with a transverse-mode entry, grouped by (d, α), each group by increasing box.
@@ -208,19 +209,12 @@ impl Transverse<'_> {
                     Some((k2(p)?, r.value, r.error))
                 })
                 .collect();
-            chart
-                .draw_series(pts.iter().map(|&(x, y, e)| {
-                    ErrorBar::new_vertical(x, y - e, y, y + e, color.stroke_width(1), 6)
-                }))
-                .drawn()?;
-            chart
-                .draw_series(
-                    pts.iter()
-                        .map(|&(x, y, _)| Circle::new((x, y), 5, color.filled())),
-                )
-                .drawn()?
-                .label(format!("{}: MD", group_label(*alpha, *d)))
-                .legend(move |(x, y)| Circle::new((x, y), 5, color.filled()));
+            points(
+                &mut chart,
+                &pts,
+                color,
+                format!("{}: MD", group_label(*alpha, *d)),
+            )?;
         }
         finish_legend(&mut chart, SeriesLabelPosition::UpperLeft)
     }
@@ -265,25 +259,38 @@ impl Transverse<'_> {
         for (k, ((alpha, d, _), pts)) in groups.iter().zip(&pts).enumerate() {
             let color = PALETTE[k % PALETTE.len()];
             chart
-                .draw_series(pts.iter().map(|&(x, y, e)| {
-                    ErrorBar::new_vertical(x, y - e, y, y + e, color.stroke_width(1), 6)
-                }))
-                .drawn()?;
-            chart
                 .draw_series(LineSeries::new(
                     pts.iter().map(|&(x, y, _)| (x, y)),
                     color.mix(0.5).stroke_width(1),
                 ))
                 .drawn()?;
-            chart
-                .draw_series(
-                    pts.iter()
-                        .map(|&(x, y, _)| Circle::new((x, y), 5, color.filled())),
-                )
-                .drawn()?
-                .label(group_label(*alpha, *d))
-                .legend(move |(x, y)| Circle::new((x, y), 5, color.filled()));
+            points(&mut chart, pts, color, group_label(*alpha, *d))?;
         }
         finish_legend(&mut chart, SeriesLabelPosition::LowerLeft)
     }
+}
+
+/// Points (x, y, error) with their error bars, in one colour, under one legend entry.
+fn points<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    pts: &[(f64, f64, f64)],
+    color: RGBColor,
+    label: String,
+) -> Result<()> {
+    chart
+        .draw_series(
+            pts.iter().map(|&(x, y, e)| {
+                ErrorBar::new_vertical(x, y - e, y, y + e, color.stroke_width(1), 6)
+            }),
+        )
+        .drawn()?;
+    chart
+        .draw_series(
+            pts.iter()
+                .map(|&(x, y, _)| Circle::new((x, y), 5, color.filled())),
+        )
+        .drawn()?
+        .label(label)
+        .legend(move |(x, y)| Circle::new((x, y), 5, color.filled()));
+    Ok(())
 }

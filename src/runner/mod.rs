@@ -120,7 +120,7 @@ mod tests {
     fn setup_and_jobs_cross_the_pipe_bit_exactly() {
         let alphas: Vec<String> = (50..100).map(|k| format!("{}", k as f64 / 100.0)).collect();
         let mut scenes = Vec::new();
-        for model in ["langevin", "dsmc", "md"] {
+        for model in ["langevin", "dsmc", "enskog", "md"] {
             for dim in [2, 3] {
                 let text = format!(
                     "name = \"t\"\nseed = 1\n[defaults]\ndensity = 0.0137\nshear_rate = 0.00417\n\
@@ -169,7 +169,7 @@ mod tests {
             "{} scenes, {checked} floats compared bit for bit",
             back.scenes.len()
         );
-        assert_eq!(back.scenes.len(), 300);
+        assert_eq!(back.scenes.len(), 400);
     }
 
     #[test]
