@@ -232,13 +232,10 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
     // freezing (φ ≈ 0.69 for disks, 0.49 for spheres); past it there is no homogeneous
     // Enskog fluid to simulate.
     if model == ModelKind::Enskog {
-        let (phi, freezing, law) = match dim {
-            Dim::Two => (std::f64::consts::PI / 4.0 * density, 0.69, "Henderson's"),
-            Dim::Three => (
-                std::f64::consts::PI / 6.0 * density,
-                0.49,
-                "Carnahan–Starling's",
-            ),
+        let phi = theory::packing_fraction(dim, density);
+        let (freezing, law) = match dim {
+            Dim::Two => (0.69, "Henderson's"),
+            Dim::Three => (0.49, "Carnahan–Starling's"),
         };
         if phi >= freezing {
             bail!(

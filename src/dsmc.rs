@@ -283,17 +283,8 @@ impl<const D: usize> DsmcState<D> {
         }
         self.candidates += 1;
         let n = self.v.len();
-        // A pair with probability ∝ w_i + w_j: i ∝ w_i (by rejection against vmax, one
-        // 64-bit draw per try: index from the high half, the uniform from the low half),
-        // j uniform among the others.
-        let i = loop {
-            let x = self.rng.next_u64();
-            let k = (((x >> 32) * n as u64) >> 32) as usize;
-            let u = (x & 0xFFFF_FFFF) as f64 * (1.0 / 4_294_967_296.0);
-            if u * self.vmax < self.w[k] {
-                break k;
-            }
-        };
+        // A pair with probability ∝ w_i + w_j: i ∝ w_i, j uniform among the others.
+        let i = self.weighted_particle();
         // j and the acceptance uniform from one draw, as for i.
         let x = self.rng.next_u64();
         let mut j = (((x >> 32) * (n as u64 - 1)) >> 32) as usize;
@@ -688,10 +679,7 @@ mod tests {
             let beta = if d == Dim::Two { 2.0 } else { PI };
             let expected = chi * 0.5 * 500.0 * (499.0 * density / 500.0) * beta * mean_g * t;
             let collisions = diag.collisions as f64;
-            let phi = match d {
-                Dim::Two => PI / 4.0 * density,
-                Dim::Three => PI / 6.0 * density,
-            };
+            let phi = crate::theory::packing_fraction(d, density);
             let virial = if d == Dim::Two { 2.0 } else { 4.0 } * phi * chi;
             // T = 1 exactly (elastic); the transfer per particle over the time.
             let pc: Vec<f64> = (0..3).map(|k| diag.collisional_transfer[k] / t).collect();

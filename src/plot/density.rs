@@ -10,14 +10,11 @@ use anyhow::Result;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-/// φ of a scene (disks π n/4, spheres π n/6).
+/// φ of a scene (a scene of another dimension than 2 or 3 is never written).
 fn packing(p: &ScenePlot) -> f64 {
-    let n = p.summary.density;
-    if p.summary.dim == 2 {
-        std::f64::consts::PI / 4.0 * n
-    } else {
-        std::f64::consts::PI / 6.0 * n
-    }
+    crate::theory::Dim::new(p.summary.dim).map_or(f64::NAN, |d| {
+        crate::theory::packing_fraction(d, p.summary.density)
+    })
 }
 
 /// Sheared scenes grouped by (model, d, α), each by increasing φ; only groups of three

@@ -101,10 +101,7 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
     }
     // The Enskog gas collides without correlations: its collisional stress is white noise,
     // where a dense gas' has memory, and the energy's variance that the stress feeds is lost.
-    let phi = match scene.dim {
-        crate::theory::Dim::Two => std::f64::consts::PI / 4.0 * scene.density,
-        crate::theory::Dim::Three => std::f64::consts::PI / 6.0 * scene.density,
-    };
+    let phi = crate::theory::packing_fraction(scene.dim, scene.density);
     if scene.model == crate::scene::ModelKind::Enskog
         && scene.shear_rate > 0.0
         && phi > ENSKOG_FLUCTUATIONS

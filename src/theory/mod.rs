@@ -235,15 +235,19 @@ pub fn reduced_shear_rate(alpha: f64, d: Dim, eta_bar: f64) -> f64 {
 /// density `density` (σ = 1): the Enskog factor by which a dense gas collides more often
 /// than a Boltzmann one. At the paper's n = 0.02 in d = 2, χ = 1.025.
 pub fn contact_value(d: Dim, density: f64) -> f64 {
+    let phi = packing_fraction(d, density);
     match d {
-        Dim::Two => {
-            let phi = PI / 4.0 * density;
-            (1.0 - 7.0 * phi / 16.0) / (1.0 - phi).powi(2)
-        }
-        Dim::Three => {
-            let phi = PI / 6.0 * density;
-            (1.0 - phi / 2.0) / (1.0 - phi).powi(3)
-        }
+        Dim::Two => (1.0 - 7.0 * phi / 16.0) / (1.0 - phi).powi(2),
+        Dim::Three => (1.0 - phi / 2.0) / (1.0 - phi).powi(3),
+    }
+}
+
+/// The packing fraction φ of hard disks (π n/4) or spheres (π n/6) at number density n
+/// (σ = 1).
+pub fn packing_fraction(d: Dim, density: f64) -> f64 {
+    match d {
+        Dim::Two => PI / 4.0 * density,
+        Dim::Three => PI / 6.0 * density,
     }
 }
 
