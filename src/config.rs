@@ -244,13 +244,25 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
         }
     }
     // MD collides χ times more often than the dilute gas of the same density (Enskog), which
-    // lowers its steady temperature by χ² at a given shear: the predicted temperature (that
-    // sets the sampling grid) is the dilute one at density χ n. At n = 0.02 (d = 2) that is
-    // −4.8%, most of MD's offset from Grad's dilute prediction. DSMC is the dilute gas.
-    let collision_density = if matches!(model, ModelKind::Md | ModelKind::Enskog) {
+    // lowers its steady temperature by χ² at a given shear: the dilute prediction at density
+    // χ n. The collisional transfer (the shear carried across the contact) then raises it by
+    // a factor from Grad's closure of the Enskog equation, +3% at the paper's n = 0.02 and
+    // ×1.8 at φ = 0.2 (α = 0.9, d = 2). Together they set the sampling grid to within ~2% of
+    // MD's and the Enskog DSMC's steady T at α = 0.9 up to φ = 0.2 (results/density). DSMC is
+    // the dilute gas.
+    let dense = matches!(model, ModelKind::Md | ModelKind::Enskog);
+    let collision_density = if dense {
         density * theory::contact_value(dim, density)
     } else {
         density
+    };
+    let sheared =
+        spec.steady_temperature.is_some() || spec.shear_rate.unwrap_or(PAPER_SHEAR_RATE) > 0.0;
+    let transfer = if dense && sheared && alpha < 1.0 {
+        theory::enskog::transfer_temperature_factor(alpha, dim, density)
+            .with_context(|| format!("the Enskog temperature at n = {density}"))?
+    } else {
+        1.0
     };
     let (shear_rate, reference_temperature) = match (spec.shear_rate, spec.steady_temperature) {
         (Some(_), Some(_)) => bail!("give shear_rate or steady_temperature, not both"),
@@ -260,7 +272,12 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
                 bail!("an elastic gas has no steady sheared state: steady_temperature needs α < 1");
             }
             (
-                crate::scene::Scene::shear_for_temperature(dim, alpha, collision_density, t),
+                crate::scene::Scene::shear_for_temperature(
+                    dim,
+                    alpha,
+                    collision_density,
+                    t / transfer,
+                ),
                 t,
             )
         }
@@ -273,7 +290,7 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
                 bail!("an elastic gas under shear heats up forever: no steady state at α = 1");
             }
             let t = if a > 0.0 {
-                theory::steady_temperature(a, collision_density, prediction.a_s_grad)?
+                transfer * theory::steady_temperature(a, collision_density, prediction.a_s_grad)?
             } else {
                 spec.initial_temperature.unwrap_or(1.0)
             };

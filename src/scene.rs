@@ -5,8 +5,9 @@
 //! Time conventions. Durations are given as the paper counts them: `warmup` and `measure`
 //! in collisions per particle, `sample_every` and lags in the paper's s = v0 t/λ. Both are
 //! turned into model time with the dilute (Boltzmann) collision rate of the *predicted*
-//! steady temperature T_ref (Grad's a_s for a sheared scene, the initial temperature
-//! otherwise): ν λ/v0 = 2^{d−1} (π/2)^{1/2}, that is 2.507 collisions per particle per unit
+//! steady temperature T_ref (Grad's a_s for a sheared scene — for MD and the Enskog DSMC at
+//! collision density χn and with the collisional transfer of `theory::enskog` — the initial
+//! temperature otherwise): ν λ/v0 = 2^{d−1} (π/2)^{1/2}, that is 2.507 collisions per particle per unit
 //! s for disks and 5.013 for spheres. The sampling grid is therefore fixed before the run;
 //! the aggregator reports the interval in s of the *measured* steady temperature.
 

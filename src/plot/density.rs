@@ -1,11 +1,13 @@
 //! The density study: N⟨ε²⟩, the decay rate, the reduced shear rate a_s and −P_xy/p of the
 //! sheared gas against the packing fraction φ, one line per (model, α), with the dilute
-//! fluctuating-moment line beside N⟨ε²⟩. Drawn where a folder holds one model and α of the
+//! fluctuating-moment line beside N⟨ε²⟩ and Grad's closure of the Enskog equation beside a_s
+//! and −P_xy/p. Drawn where a folder holds one model and α of the
 //! sheared gas at three densities or more.
 
 use super::data::{Est, ScenePlot};
 use super::frame::*;
 use super::{Drawn, FONT, Figure, PALETTE, Series};
+use crate::theory::enskog::EnskogRheology;
 use anyhow::Result;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -53,6 +55,15 @@ pub struct Density<'a> {
 
 type Quantity = fn(&ScenePlot) -> Option<Est>;
 
+/// The theory line a panel carries: the dilute fluctuating-moment N⟨ε²⟩ (flat in φ), or a
+/// quantity of Grad's closure of the Enskog equation along φ.
+#[derive(Clone, Copy)]
+enum Line {
+    None,
+    Moments,
+    Enskog(fn(&EnskogRheology) -> f64),
+}
+
 fn model_color(model: &str) -> RGBColor {
     match model {
         "md" => PALETTE[0],
@@ -76,8 +87,8 @@ impl Figure for Density<'_> {
         alphas.sort_by(|a, b| b.total_cmp(a));
         alphas.dedup();
         let panels = root.split_evenly((4, alphas.len().max(1)));
-        let quantities: [(&str, &str, Quantity, bool); 4] = [
-            ("N⟨ε²⟩", "N⟨ε²⟩", |p| p.summary.n_eps2, true),
+        let quantities: [(&str, &str, Quantity, Line); 4] = [
+            ("N⟨ε²⟩", "N⟨ε²⟩", |p| p.summary.n_eps2, Line::Moments),
             (
                 "decay rate γ",
                 "γ (units of v0/λ)",
@@ -87,13 +98,13 @@ impl Figure for Density<'_> {
                         error: f.error,
                     })
                 },
-                false,
+                Line::None,
             ),
             (
                 "reduced shear rate a_s = aλ/v0",
                 "a_s",
                 |p| p.summary.steady.as_ref()?.a_s,
-                false,
+                Line::Enskog(|e| e.a_s),
             ),
             (
                 "shear stress −P_xy/p",
@@ -104,13 +115,13 @@ impl Figure for Density<'_> {
                         error: e.error,
                     })
                 },
-                false,
+                Line::Enskog(|e| -e.p_xy),
             ),
         ];
-        for (row, (title, y_desc, f, moments)) in quantities.into_iter().enumerate() {
+        for (row, (title, y_desc, f, line)) in quantities.into_iter().enumerate() {
             for (col, &alpha) in alphas.iter().enumerate() {
                 let area = &panels[row * alphas.len() + col];
-                self.draw_panel(area, alpha, title, y_desc, f, moments)?;
+                self.draw_panel(area, alpha, title, y_desc, f, line)?;
             }
         }
         Ok(())
@@ -125,7 +136,7 @@ impl Density<'_> {
         title: &str,
         y_desc: &str,
         f: Quantity,
-        moments: bool,
+        line: Line,
     ) -> Result<()> {
         let mut groups = groups(self.series);
         groups.retain(|g| g.2 == alpha);
@@ -137,15 +148,39 @@ impl Density<'_> {
                     .collect()
             })
             .collect();
+        let x_max = pts.iter().flatten().map(|p| p.0).fold(0.0, f64::max);
+        let x1 = x_max * 1.1;
+        // Grad–Enskog along φ, one curve per dimension among the groups.
+        let mut curves: Vec<(u32, Vec<(f64, f64)>)> = Vec::new();
+        if let Line::Enskog(of) = line {
+            for (_, d, alpha, _) in &groups {
+                if curves.iter().any(|c| c.0 == *d) {
+                    continue;
+                }
+                let Ok(dim) = crate::theory::Dim::new(*d) else {
+                    continue;
+                };
+                let per_phi = crate::theory::packing_fraction(dim, 1.0);
+                let curve: Vec<(f64, f64)> = (1..=40)
+                    .filter_map(|k| {
+                        let phi = x1 * k as f64 / 40.0;
+                        EnskogRheology::new(*alpha, dim, phi / per_phi)
+                            .ok()
+                            .map(|e| (phi, of(&e)))
+                    })
+                    .collect();
+                curves.push((*d, curve));
+            }
+        }
         let ys: Vec<f64> = pts
             .iter()
             .flatten()
             .flat_map(|(_, e)| [e.value - e.error, e.value + e.error])
+            .chain(curves.iter().flat_map(|c| c.1.iter().map(|p| p.1)))
             .collect();
         if ys.is_empty() {
             return no_data(root, &format!("No {title} in these results."));
         }
-        let x1 = pts.iter().flatten().map(|p| p.0).fold(0.0, f64::max) * 1.1;
         let (lo, hi) = ys
             .iter()
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &y| {
@@ -160,7 +195,24 @@ impl Density<'_> {
             .build_cartesian_2d(0.0..x1, (lo - pad)..(hi + 5.0 * pad))
             .drawn()?;
         styled_mesh!(chart, "packing fraction φ", y_desc);
-        if moments {
+        for (d, curve) in &curves {
+            let label = if curves.len() > 1 {
+                format!("Grad's closure of the Enskog equation, d = {d}")
+            } else {
+                "Grad's closure of the Enskog equation".to_string()
+            };
+            chart
+                .draw_series(LineSeries::new(
+                    curve.iter().copied(),
+                    BLACK.mix(0.6).stroke_width(2),
+                ))
+                .drawn()?
+                .label(label)
+                .legend(|(x, y)| {
+                    PathElement::new([(x - 12, y), (x + 12, y)], BLACK.mix(0.6).stroke_width(2))
+                });
+        }
+        if matches!(line, Line::Moments) {
             let mut done: Vec<(u32, f64)> = Vec::new();
             for (_, d, alpha, _) in &groups {
                 if done.contains(&(*d, *alpha)) {

@@ -228,6 +228,10 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         "hcs_decay_rate": th.hcs_decay_rate,
         })
     };
+    let mut theory = theory;
+    if let Some(e) = enskog_theory(scene) {
+        theory["enskog"] = e;
+    }
     let failures: Vec<Value> = rec
         .failed
         .iter()
@@ -464,6 +468,33 @@ pub(super) const FIT_REJECTED_SIGMAS: f64 = 4.0;
 /// changes by more than 10% (5κ). Smaller curvatures, such as the −0.004 that the pooled
 /// mean's bias leaves on the exact Langevin model at 0.1% precision, are no reason to doubt γ.
 pub(super) const FIT_REJECTED_CURVATURE: f64 = 0.02;
+
+/// The steady rheology of Grad's closure of the Enskog equation ([`crate::theory::enskog`]) for a
+/// sheared gas of finite particles (MD and the Enskog DSMC; DSMC is the dilute gas): a_s,
+/// the total pressure tensor over p, p/(nT), and the temperature at the scene's shear rate.
+fn enskog_theory(scene: &Scene) -> Option<Value> {
+    if !matches!(scene.model, ModelKind::Md | ModelKind::Enskog) || scene.shear_rate == 0.0 {
+        return None;
+    }
+    let e =
+        crate::theory::enskog::EnskogRheology::new(scene.alpha, scene.dim, scene.density).ok()?;
+    let v0 = scene.shear_rate * scene.mean_free_path() / e.a_s;
+    let mut out = json!({
+        "phi": e.phi,
+        "chi": e.chi,
+        "a_s": e.a_s,
+        "temperature": v0 * v0 / 2.0,
+        "P_xx": e.p_xx,
+        "P_yy": e.p_yy,
+        "P_xy": e.p_xy,
+        "p_over_nT": e.compressibility,
+        "collisional_shear_share": e.collisional_shear_share,
+    });
+    if scene.dim == crate::theory::Dim::Three {
+        out["P_zz"] = json!(e.p_zz);
+    }
+    Some(out)
+}
 
 /// The decay rate of C*(s): the single-exponential fit of the tail on the window the theory's
 /// rates place (`stats::fit_decay` says why), always by the log-linear least squares — the

@@ -48,7 +48,7 @@ fn components(d: usize) -> Vec<(usize, usize)> {
 }
 
 /// Gauss–Legendre nodes and weights on [−1, 1] (Newton on P_n from the Chebyshev guess).
-fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
+pub(super) fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
     (0..n)
         .map(|i| {
             let mut x = (PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();

@@ -13,6 +13,7 @@
 //!
 //! Units: σ = m = k_B = 1, λ = 1/(n σ^{d−1}), v0 = (2T/m)^{1/2} with T the steady temperature.
 
+pub mod enskog;
 pub mod fluctuations;
 pub mod relaxation;
 pub mod stability;
