@@ -22,6 +22,7 @@ pub mod ipc;
 pub mod langevin;
 pub mod md;
 pub mod model;
+pub mod planner;
 pub mod plot;
 pub mod results;
 pub mod rng;

@@ -1,0 +1,503 @@
+//! Which model a scene needs: for each model that can run it, its expected systematic error
+//! on N⟨ε²⟩ at this scene and where that figure comes from, and the cheapest one whose
+//! systematic is below the accuracy asked.
+//!
+//! The ladder, cheapest first: the Langevin equation (the paper's theory, a scalar SDE),
+//! the Boltzmann DSMC, the Enskog DSMC (1.4× DSMC's cost per collision, χ times its
+//! collisions), MD (8–21× DSMC's CPU to the same error bar: BENCHMARKS.md). The order is
+//! the same at every scene, so the choice rests on the config alone — never on a timing —
+//! and a run is byte-identical whatever the machine.
+//!
+//! The systematic of a model is its N⟨ε²⟩ over MD's in the same gas, minus one. MD is the
+//! reference (the scene itself: its N, its box). The others' figures come from theory where
+//! theory can give them — the Langevin equation is Eq. (4.5), whose distance from the
+//! fluctuating moment equations is computed; a homogeneous model in a cooling box near or
+//! past the critical side L_c misses the shear mode's enhancement (linear theory) — and
+//! from the committed studies where it cannot ([`evidence`]), never extrapolated.
+//!
+//! The rule: a model qualifies where |bias| + error ≤ target (its systematic is below the
+//! target even at one standard error of the evidence); the cheapest that qualifies runs.
+//! Where none does, or none is known, MD runs, and the plan says why.
+
+pub mod evidence;
+
+use crate::scene::{ModelKind, Scene};
+use crate::theory::{Dim, Prediction, packing_fraction, stability};
+use evidence::Lookup;
+use serde_json::{Value, json};
+
+/// The ladder, cheapest first.
+pub const LADDER: [ModelKind; 4] = [
+    ModelKind::Langevin,
+    ModelKind::Dsmc,
+    ModelKind::Enskog,
+    ModelKind::Md,
+];
+
+/// The fluctuating moment equations follow DSMC to about this much on N⟨ε²⟩ (r.m.s.
+/// 2.1% in the cooling state, within 1% in the paper's sheared gas: docs/study.md); the
+/// Langevin equation's systematic adds it to the computed distance of Eq. (4.5).
+const MOMENTS_VS_DSMC: f64 = 0.01;
+
+/// Enhancement 1/(1 − (L/L_c)²) of the cooling state's shear mode past which a homogeneous
+/// model misses what MD measures (results/hcs-md: +3.7% at 0.61 L_c, +6.5% at 0.77): the
+/// same bound as the `near_critical_side` flag.
+const NEAR_CRITICAL: f64 = 1.5;
+
+/// Nominal throughputs for the costs a summary records (AMD EPYC, BENCHMARKS.md): collisions
+/// per CPU second (MD per dimension), and the aggregator's samples per second with the
+/// default 120 lags (which bounds a Langevin run).
+const MD_RATE: [f64; 2] = [0.55e6, 0.3e6];
+const DSMC_RATE: f64 = 9.8e6;
+const ENSKOG_RATE: f64 = 6.9e6;
+const LANGEVIN_SAMPLES: f64 = 4.0e6;
+
+/// What a plan is asked: the gas, the accuracy, and what the config restricts.
+#[derive(Clone, Debug)]
+pub struct PlanInput {
+    pub dim: Dim,
+    pub particles: u64,
+    pub density: f64,
+    pub alpha: f64,
+    pub sheared: bool,
+    /// Relative error asked of N⟨ε²⟩.
+    pub target: f64,
+    /// Whether `target` is the config's `target_error` (else the scene's own statistics').
+    pub target_given: bool,
+    /// A key only MD takes, which restricts the choice to it.
+    pub md_only: Option<&'static str>,
+}
+
+/// A model's expected systematic on N⟨ε²⟩ at one scene.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Systematic {
+    /// MD: the scene itself.
+    Reference,
+    Known {
+        bias: f64,
+        error: f64,
+        source: String,
+    },
+    Unknown(String),
+    /// The model cannot run this scene at all.
+    CannotRun(String),
+}
+
+impl Systematic {
+    fn qualifies(&self, target: f64) -> bool {
+        match self {
+            Systematic::Known { bias, error, .. } => bias.abs() + error <= target,
+            _ => false,
+        }
+    }
+
+    /// One phrase for tables: "+0.4% ± 0.8%", "reference", "unknown", "cannot run".
+    pub fn short(&self) -> String {
+        match self {
+            Systematic::Reference => "reference".into(),
+            Systematic::Known { bias, error, .. } => {
+                format!("{:+.1}% ± {:.1}%", 100.0 * bias, 100.0 * error)
+            }
+            Systematic::Unknown(_) => "unknown".into(),
+            Systematic::CannotRun(_) => "cannot run".into(),
+        }
+    }
+
+    /// Where the figure comes from, or why there is none.
+    pub fn why(&self) -> &str {
+        match self {
+            Systematic::Reference => "MD is the scene itself: its N, its box",
+            Systematic::Known { source, .. } => source,
+            Systematic::Unknown(w) | Systematic::CannotRun(w) => w,
+        }
+    }
+
+    fn json(&self) -> Value {
+        match self {
+            Systematic::Reference => json!({"kind": "reference", "source": self.why()}),
+            Systematic::Known {
+                bias,
+                error,
+                source,
+            } => json!({"kind": "known", "bias": bias, "error": error, "source": source}),
+            Systematic::Unknown(w) => json!({"kind": "unknown", "why": w}),
+            Systematic::CannotRun(w) => json!({"kind": "cannot_run", "why": w}),
+        }
+    }
+}
+
+/// One rung of the ladder at one scene.
+#[derive(Clone, Debug)]
+pub struct Candidate {
+    pub model: ModelKind,
+    pub systematic: Systematic,
+}
+
+/// The plan of one scene.
+#[derive(Clone, Debug)]
+pub struct Plan {
+    pub input: PlanInput,
+    pub candidates: Vec<Candidate>,
+    pub choice: ModelKind,
+    pub reason: String,
+}
+
+impl PlanInput {
+    /// The plan's view of a resolved scene (its target, or the error its planned
+    /// trajectories would give).
+    pub fn of_scene(scene: &Scene) -> PlanInput {
+        let given = scene.target.and_then(|t| t.n_eps2);
+        PlanInput {
+            dim: scene.dim,
+            particles: scene.particles,
+            density: scene.density,
+            alpha: scene.alpha,
+            sheared: scene.shear_rate > 0.0,
+            target: given.unwrap_or_else(|| expected_error(scene, scene.trajectories)),
+            target_given: given.is_some(),
+            md_only: (scene.tc_guard > 0.0).then_some("tc_guard"),
+        }
+    }
+
+    fn phi(&self) -> f64 {
+        packing_fraction(self.dim, self.density)
+    }
+
+    /// The box side in mean free paths.
+    fn side(&self) -> f64 {
+        self.density * (self.particles as f64 / self.density).powf(1.0 / self.dim.f())
+    }
+}
+
+/// The relative error of N⟨ε²⟩ that `trajectories` of `scene` give, for a Gaussian energy
+/// whose C*(s) is one exponential at the theory's rate γ: δ² = 2/(γ S), S the total measured
+/// s (the variance of a variance estimate over a correlated series).
+pub fn expected_error(scene: &Scene, trajectories: u64) -> f64 {
+    let gamma = scene.expected_decay_rates().slow;
+    let measured = scene.measure / crate::scene::collisions_per_unit_s(scene.dim);
+    if gamma > 0.0 && measured > 0.0 {
+        (2.0 / (gamma * measured * trajectories as f64)).sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// Trajectories `scene` needs to reach `target` by the same estimate, in whole rounds and
+/// within its cap.
+pub fn trajectories_to(scene: &Scene, target: f64) -> u64 {
+    let round = scene.trajectories.max(1);
+    let one = expected_error(scene, 1);
+    let need = if one.is_finite() {
+        (one / target).powi(2).ceil() as u64
+    } else {
+        round
+    };
+    let rounds = need.div_ceil(round).max(1);
+    (rounds * round).min(scene.max_trajectories().max(round))
+}
+
+/// Nominal CPU seconds of one trajectory of `scene` run by `model` (the nominal
+/// throughputs above; `usf plan` measures instead).
+pub fn nominal_cpu_per_trajectory(scene: &Scene, model: ModelKind) -> f64 {
+    let cpp = scene.warmup + scene.measure;
+    let chi = crate::theory::contact_value(scene.dim, scene.density);
+    let collisions = 0.5 * scene.particles as f64 * cpp;
+    match model {
+        ModelKind::Md => chi * collisions / MD_RATE[if scene.dim == Dim::Two { 0 } else { 1 }],
+        ModelKind::Enskog => chi * collisions / ENSKOG_RATE,
+        ModelKind::Dsmc => collisions / DSMC_RATE,
+        ModelKind::Langevin => {
+            let s = cpp / crate::scene::collisions_per_unit_s(scene.dim);
+            s / scene.sample_every / LANGEVIN_SAMPLES
+        }
+    }
+}
+
+/// The homogeneous cooling state's box against its critical side: `Some(why)` where a
+/// homogeneous model misses the shear mode's growth or enhancement that MD has.
+fn cooling_box_too_wide(input: &PlanInput) -> Option<String> {
+    if input.sheared {
+        return None;
+    }
+    let lc = stability::hcs_critical_side(input.alpha, input.dim, input.density)?;
+    let side = (input.particles as f64 / input.density).powf(1.0 / input.dim.f());
+    let x = side / lc;
+    if x >= 1.0 {
+        Some(format!(
+            "the box is {x:.2} L_c (L_c = {lc:.0}σ): its shear mode grows, which only MD has"
+        ))
+    } else if 1.0 / (1.0 - x * x) > NEAR_CRITICAL {
+        Some(format!(
+            "the box is {x:.2} L_c (L_c = {lc:.0}σ): the linear theory enhances its shear mode {:.1}-fold, which only MD has",
+            1.0 / (1.0 - x * x)
+        ))
+    } else {
+        None
+    }
+}
+
+fn from_lookup(l: Lookup) -> Systematic {
+    match l {
+        Lookup::Known {
+            bias,
+            error,
+            source,
+        } => Systematic::Known {
+            bias,
+            error,
+            source,
+        },
+        Lookup::Unknown(w) => Systematic::Unknown(w),
+    }
+}
+
+/// The systematic of each rung at `input`.
+fn systematic(model: ModelKind, input: &PlanInput, th: &Prediction) -> Systematic {
+    let (d, a, phi, side) = (input.dim, input.alpha, input.phi(), input.side());
+    if model == ModelKind::Md {
+        return Systematic::Reference;
+    }
+    if let Some(key) = input.md_only {
+        return Systematic::CannotRun(format!("{key} is a key of model = \"md\" only"));
+    }
+    if let Some(why) = cooling_box_too_wide(input) {
+        return Systematic::Unknown(why);
+    }
+    let lookup = |m| from_lookup(evidence::lookup(m, d, input.sheared, a, phi, side));
+    match model {
+        ModelKind::Langevin => {
+            if !input.sheared {
+                return Systematic::CannotRun(
+                    "the paper's Langevin equation is of the sheared gas".into(),
+                );
+            }
+            if a == 1.0 {
+                return Systematic::CannotRun("the Langevin model needs α < 1".into());
+            }
+            let theory = th.n_eps2_untruncated / th.n_eps2_moments - 1.0;
+            match lookup(ModelKind::Dsmc) {
+                Systematic::Known {
+                    bias,
+                    error,
+                    source,
+                } => Systematic::Known {
+                    bias: (1.0 + theory) * (1.0 + bias) - 1.0,
+                    error: (error * error + MOMENTS_VS_DSMC * MOMENTS_VS_DSMC).sqrt(),
+                    source: format!(
+                        "Eq. (4.5) is {:+.1}% from the fluctuating moment equations (computed), which follow DSMC to {:.0}%, and DSMC is {:+.1}% from MD: {source}",
+                        100.0 * theory,
+                        100.0 * MOMENTS_VS_DSMC,
+                        100.0 * bias
+                    ),
+                },
+                other => Systematic::Unknown(format!(
+                    "Eq. (4.5) is {:+.1}% from the fluctuating moment equations (computed), but the dilute gas' distance from MD here is not known: {}",
+                    100.0 * theory,
+                    other.why()
+                )),
+            }
+        }
+        // Without shear the Enskog gas is the Boltzmann gas with every rate times χ: its
+        // dimensionless fluctuations are DSMC's.
+        ModelKind::Enskog if !input.sheared => match lookup(ModelKind::Dsmc) {
+            Systematic::Known {
+                bias,
+                error,
+                source,
+            } => Systematic::Known {
+                bias,
+                error,
+                source: format!(
+                    "at a = 0 the Enskog gas is the Boltzmann gas with rates × χ, so DSMC's: {source}"
+                ),
+            },
+            other => other,
+        },
+        m => lookup(m),
+    }
+}
+
+/// The plan of one scene.
+pub fn plan(input: &PlanInput) -> Plan {
+    let th = Prediction::new(input.alpha, input.dim).expect("a resolved scene's α and d");
+    let candidates: Vec<Candidate> = LADDER
+        .iter()
+        .map(|&model| Candidate {
+            model,
+            systematic: systematic(model, input, &th),
+        })
+        .collect();
+    let target = input.target;
+    let pct = |x: f64| format!("{:.1}%", 100.0 * x);
+    let chosen = candidates
+        .iter()
+        .find(|c| c.model != ModelKind::Md && c.systematic.qualifies(target));
+    let others = |upto: ModelKind| -> String {
+        let v: Vec<String> = candidates
+            .iter()
+            .take_while(|c| c.model != upto)
+            .map(|c| format!("{} {}", c.model.name(), c.systematic.short()))
+            .collect();
+        v.join(", ")
+    };
+    let (choice, reason) = match chosen {
+        Some(c) => {
+            let cheaper = others(c.model);
+            (
+                c.model,
+                format!(
+                    "{}: its systematic {} is within the {} target{}",
+                    c.model.name(),
+                    c.systematic.short(),
+                    pct(target),
+                    if cheaper.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" (cheaper: {cheaper})")
+                    }
+                ),
+            )
+        }
+        None => {
+            let why = if let Some(key) = input.md_only {
+                format!("{key} restricts the choice to md")
+            } else {
+                format!(
+                    "no cheaper model is known to be within the {} target ({})",
+                    pct(target),
+                    others(ModelKind::Md)
+                )
+            };
+            (ModelKind::Md, format!("md: {why}"))
+        }
+    };
+    Plan {
+        input: input.clone(),
+        candidates,
+        choice,
+        reason,
+    }
+}
+
+impl Plan {
+    /// The plan as a summary records it, with the nominal cost of each rung to the target
+    /// for the durations of `scene`.
+    pub fn json(&self, scene: &Scene) -> Value {
+        let trajectories = trajectories_to(scene, self.input.target);
+        let candidates: Vec<Value> = self
+            .candidates
+            .iter()
+            .map(|c| {
+                let mut v = json!({
+                    "model": c.model.name(),
+                    "systematic": c.systematic.json(),
+                });
+                if !matches!(c.systematic, Systematic::CannotRun(_)) {
+                    v["nominal_cpu_seconds"] =
+                        json!(trajectories as f64 * nominal_cpu_per_trajectory(scene, c.model));
+                }
+                v
+            })
+            .collect();
+        json!({
+            "target": self.input.target,
+            "target_from": if self.input.target_given { "target_error" } else { "the scene's planned trajectories" },
+            "choice": self.choice.name(),
+            "reason": self.reason,
+            "trajectories_to_target": trajectories,
+            "candidates": candidates,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn paper(alpha: f64, target: f64) -> PlanInput {
+        PlanInput {
+            dim: Dim::Two,
+            particles: 2000,
+            density: 0.02,
+            alpha,
+            sheared: true,
+            target,
+            target_given: true,
+            md_only: None,
+        }
+    }
+
+    fn show(p: &Plan) {
+        for c in &p.candidates {
+            println!(
+                "  {:8} {:>16}  {}",
+                c.model.name(),
+                c.systematic.short(),
+                c.systematic.why()
+            );
+        }
+        println!("  → {}", p.reason);
+    }
+
+    #[test]
+    fn the_paper_gas_at_two_percent() {
+        // α = 0.9: DSMC is within 1% of MD (results/models, paper-fig1, density), the
+        // Langevin equation 24% off.
+        let p = plan(&paper(0.9, 0.02));
+        show(&p);
+        assert_eq!(p.choice, ModelKind::Dsmc);
+        // α = 0.7: the dilute gas is 4.7% below MD (the disks band): MD.
+        let p = plan(&paper(0.7, 0.02));
+        show(&p);
+        assert_eq!(p.choice, ModelKind::Md);
+        assert!(p.reason.contains("dsmc -"), "{}", p.reason);
+    }
+
+    #[test]
+    fn a_target_below_every_known_systematic_runs_md() {
+        let p = plan(&paper(0.9, 0.002));
+        show(&p);
+        assert_eq!(p.choice, ModelKind::Md);
+        assert!(p.reason.starts_with("md: no cheaper model"));
+    }
+
+    #[test]
+    fn a_cooling_box_past_the_critical_side_needs_md() {
+        // α = 0.7, n = 0.02: L_c = 260σ; N = 4000 disks make L = 447σ.
+        let p = plan(&PlanInput {
+            sheared: false,
+            particles: 4000,
+            ..paper(0.7, 0.05)
+        });
+        show(&p);
+        assert_eq!(p.choice, ModelKind::Md);
+        let dsmc = &p.candidates[1].systematic;
+        assert!(dsmc.why().contains("L_c"), "{}", dsmc.why());
+        // The small box of results/hcs-md (N = 500, 0.61 L_c at α = 0.7 ... 0.38 at 0.9).
+        let p = plan(&PlanInput {
+            sheared: false,
+            particles: 500,
+            ..paper(0.9, 0.05)
+        });
+        show(&p);
+        assert_eq!(p.choice, ModelKind::Dsmc);
+    }
+
+    #[test]
+    fn a_dense_gas_and_a_key_of_md() {
+        // φ = 0.1 at α = 0.9: DSMC +2.6% (the Boltzmann gas misses χ), Enskog −13.6%.
+        let p = plan(&PlanInput {
+            density: 0.127,
+            particles: 315,
+            ..paper(0.9, 0.05)
+        });
+        show(&p);
+        let p = plan(&PlanInput {
+            md_only: Some("tc_guard"),
+            ..paper(0.9, 0.02)
+        });
+        show(&p);
+        assert_eq!(p.choice, ModelKind::Md);
+        assert!(p.reason.contains("tc_guard restricts"));
+    }
+}
