@@ -31,11 +31,35 @@ pub enum OneOrMany {
     Many(Vec<f64>),
 }
 
+/// The model a scene asks for: one of the models, or `auto`, the cheapest whose expected
+/// systematic on N⟨ε²⟩ at the scene is below its `target_error` ([`crate::planner`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelChoice {
+    Md,
+    Dsmc,
+    Langevin,
+    Enskog,
+    Auto,
+}
+
+impl ModelChoice {
+    pub fn fixed(self) -> Option<ModelKind> {
+        match self {
+            ModelChoice::Md => Some(ModelKind::Md),
+            ModelChoice::Dsmc => Some(ModelKind::Dsmc),
+            ModelChoice::Langevin => Some(ModelKind::Langevin),
+            ModelChoice::Enskog => Some(ModelKind::Enskog),
+            ModelChoice::Auto => None,
+        }
+    }
+}
+
 /// Keys of a scene; each falls back to `[defaults]`, then to the built-in default.
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SceneSpec {
-    pub model: Option<ModelKind>,
+    pub model: Option<ModelChoice>,
     pub dim: Option<u32>,
     pub particles: Option<u64>,
     pub density: Option<f64>,
@@ -144,6 +168,40 @@ impl RunConfig {
         Ok(self.expand_all()?.1)
     }
 
+    /// Every scene's plan ([`crate::planner`]) beside the scene each model would run, for
+    /// `usf plan`: the config's scenes in order, whatever model each names.
+    pub fn plan_rows(&self) -> Result<Vec<PlanRow>> {
+        let scenes = self.scenes()?;
+        let mut rows = Vec::new();
+        let mut index = 0;
+        for own in self.specs() {
+            let spec = own.or(&self.defaults);
+            for alpha in alphas(&spec, 0)? {
+                let scene = scenes[index].clone();
+                let plan = match spec.model {
+                    Some(ModelChoice::Auto) => choose(&spec, alpha)?,
+                    _ => crate::planner::plan(&crate::planner::PlanInput::of_scene(&scene)),
+                };
+                rows.push(PlanRow {
+                    requested: spec.model.unwrap_or(ModelChoice::Md),
+                    variants: variants(&spec, alpha),
+                    scene,
+                    plan,
+                });
+                index += 1;
+            }
+        }
+        Ok(rows)
+    }
+
+    fn specs(&self) -> Vec<SceneSpec> {
+        if self.scenes.is_empty() {
+            vec![SceneSpec::default()]
+        } else {
+            self.scenes.clone()
+        }
+    }
+
     fn expand_all(&self) -> Result<(Vec<Scene>, Vec<SnapshotRequest>)> {
         self.expand().with_context(|| match &self.source {
             Some(p) => format!("in config {}", p.display()),
@@ -152,16 +210,12 @@ impl RunConfig {
     }
 
     fn expand(&self) -> Result<(Vec<Scene>, Vec<SnapshotRequest>)> {
-        let specs = if self.scenes.is_empty() {
-            vec![SceneSpec::default()]
-        } else {
-            self.scenes.clone()
-        };
+        let specs = self.specs();
         let mut out = Vec::new();
         let mut shots = Vec::new();
         for (k, own) in specs.iter().enumerate() {
             let spec = own.or(&self.defaults);
-            if spec.model == Some(ModelKind::Langevin) {
+            if spec.model == Some(ModelChoice::Langevin) {
                 // The Langevin equation has no positions, shear or temperature of its own:
                 // such keys written for its scene would be silently without effect. (Keys
                 // of [defaults] meant for the other models' scenes are simply not used.)
@@ -183,17 +237,18 @@ impl RunConfig {
                     );
                 }
             }
-            let alphas = match &spec.alpha {
-                None => vec![0.9],
-                Some(OneOrMany::One(a)) => vec![*a],
-                Some(OneOrMany::Many(v)) if v.is_empty() => {
-                    bail!("scene {}: alpha is an empty list", k + 1)
-                }
-                Some(OneOrMany::Many(v)) => v.clone(),
-            };
-            for alpha in alphas {
+            for alpha in alphas(&spec, k)? {
                 let index = out.len() as u32;
-                let scene = resolve(&spec, alpha, index)
+                let model = match spec.model {
+                    Some(ModelChoice::Auto) => {
+                        choose(&spec, alpha)
+                            .with_context(|| format!("scene {} (α = {alpha})", k + 1))?
+                            .choice
+                    }
+                    Some(m) => m.fixed().unwrap_or(ModelKind::Md),
+                    None => ModelKind::Md,
+                };
+                let scene = resolve(&spec, alpha, index, model)
                     .with_context(|| format!("scene {} (α = {alpha})", k + 1))?;
                 shots.push(
                     resolve_snapshots(&spec, &scene)
@@ -206,6 +261,27 @@ impl RunConfig {
     }
 }
 
+/// One scene of `usf plan`: what the config asks, the scene it runs, its plan, and the
+/// scene of each model of the ladder (or why that model cannot run it).
+pub struct PlanRow {
+    pub requested: ModelChoice,
+    pub scene: Scene,
+    pub plan: crate::planner::Plan,
+    pub variants: Vec<(ModelKind, Result<Scene>)>,
+}
+
+/// The α of the `k`-th scene spec.
+fn alphas(spec: &SceneSpec, k: usize) -> Result<Vec<f64>> {
+    Ok(match &spec.alpha {
+        None => vec![0.9],
+        Some(OneOrMany::One(a)) => vec![*a],
+        Some(OneOrMany::Many(v)) if v.is_empty() => {
+            bail!("scene {}: alpha is an empty list", k + 1)
+        }
+        Some(OneOrMany::Many(v)) => v.clone(),
+    })
+}
+
 fn positive(what: &str, v: f64) -> Result<f64> {
     if v.is_finite() && v > 0.0 {
         Ok(v)
@@ -214,8 +290,37 @@ fn positive(what: &str, v: f64) -> Result<f64> {
     }
 }
 
-fn resolve(spec: &SceneSpec, alpha: f64, index: u32) -> Result<Scene> {
-    let model = spec.model.unwrap_or(ModelKind::Md);
+/// The plan of a scene written with `model = "auto"`: the gas as the spec gives it, judged
+/// against its `target_error` (which it needs: the choice is made for an accuracy).
+pub fn choose(spec: &SceneSpec, alpha: f64) -> Result<crate::planner::Plan> {
+    let Some(target) = spec.target_error else {
+        bail!(
+            "model = \"auto\" picks the cheapest model within the accuracy asked: give target_error (e.g. 0.02 for 2% on N⟨ε²⟩)"
+        );
+    };
+    if spec.snapshots.is_some() {
+        bail!(
+            "snapshots need particle positions, which only MD has: write model = \"md\" rather than \"auto\""
+        );
+    }
+    // Resolving the scene as MD validates every key once, with the errors MD gives.
+    let md = resolve(spec, alpha, 0, ModelKind::Md)?;
+    let mut input = crate::planner::PlanInput::of_scene(&md);
+    input.target = target;
+    input.target_given = true;
+    Ok(crate::planner::plan(&input))
+}
+
+/// Every model's scene for one α of `spec`, as `usf plan` compares them: the resolved scene,
+/// or why that model cannot run it.
+pub fn variants(spec: &SceneSpec, alpha: f64) -> Vec<(ModelKind, Result<Scene>)> {
+    crate::planner::LADDER
+        .iter()
+        .map(|&m| (m, resolve(spec, alpha, 0, m)))
+        .collect()
+}
+
+fn resolve(spec: &SceneSpec, alpha: f64, index: u32, model: ModelKind) -> Result<Scene> {
     let dim = Dim::new(spec.dim.unwrap_or(2)).context("dim")?;
     theory::check_restitution(alpha).context("alpha")?;
     let prediction = Prediction::new(alpha, dim)?;

@@ -44,6 +44,12 @@ struct Row {
     theory: Prediction,
 }
 
+/// The model the planner names for the scene's accuracy ("—" in summaries written before
+/// the planner).
+fn plan_choice(s: &SceneSummary) -> String {
+    s.plan.as_ref().map_or("—".into(), |p| p.choice.clone())
+}
+
 fn dev(theory: f64, value: f64, error: f64) -> (f64, f64) {
     (100.0 * (theory / value - 1.0), (theory - value) / error)
 }
@@ -95,6 +101,7 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
         for (stem, _) in RATES {
             head.extend([stem.to_string(), format!("{stem}_sigma")]);
         }
+        head.push("plan_choice".into());
         writeln!(out, "{}", head.join("\t"))?;
         for r in &rows {
             let e = r.scene.n_eps2.expect("kept with an estimate");
@@ -124,6 +131,7 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
                 }
                 None => v.extend(std::iter::repeat_n(String::new(), 4 + 2 * RATES.len())),
             }
+            v.push(plan_choice(&r.scene));
             writeln!(out, "{}", v.join("\t"))?;
         }
         return Ok(());
@@ -140,7 +148,11 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
     for (_, name, _) in LINES {
         write!(out, " {name:>20}")?;
     }
-    writeln!(out, " {:>22} {:>14}", "γ (1σ interval)", "moments γ")?;
+    writeln!(
+        out,
+        " {:>22} {:>14} {:>8}",
+        "γ (1σ interval)", "moments γ", "plan"
+    )?;
     for r in &rows {
         let e = r.scene.n_eps2.expect("kept with an estimate");
         write!(
@@ -166,18 +178,23 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
                 let t = r.theory.moments_slow_rate;
                 writeln!(
                     out,
-                    " {:>22} {:>14}",
+                    " {:>22} {:>14} {:>8}",
                     g.quoted(),
                     format!(
                         "{:+.1}% {:+.1}σ",
                         100.0 * (t / g.value - 1.0),
                         g.sigmas_to(t)
-                    )
+                    ),
+                    plan_choice(&r.scene)
                 )?;
             }
-            None => writeln!(out, " {:>22} {:>14}", "—", "—")?,
+            None => writeln!(out, " {:>22} {:>14} {:>8}", "—", "—", plan_choice(&r.scene))?,
         }
     }
+    writeln!(
+        out,
+        "plan: the model src/planner names for the scene's accuracy (its target_error, or the error its trajectories give): the summaries' `plan` says why"
+    )?;
     if skipped > 0 {
         writeln!(
             out,

@@ -19,7 +19,7 @@ const PROBE_CPU_SECONDS: f64 = 0.25;
 /// aggregator folds it: for the Langevin model that fold, not the model, sets the pace (its
 /// workers wait on a full stream). The estimate is then the aggregator's CPU, and an upper
 /// bound on the workers' (measured: equal to it in short runs, 40–60% of it in long ones).
-fn cpu_per_model_time(scene: &Scene, seed: u64) -> Result<f64> {
+pub(crate) fn cpu_per_model_time(scene: &Scene, seed: u64) -> Result<f64> {
     let mut model = scene.build(seed, 0)?;
     let mut fold = SeriesStats::new(scene.energy_reference(), scene.lags);
     let step = scene.plan().interval;
@@ -75,6 +75,12 @@ pub fn run(
         if let Some(note) = s.cooling_note() {
             writeln!(out, "  {note}")?;
         }
+        let p = crate::planner::plan(&crate::planner::PlanInput::of_scene(s));
+        writeln!(
+            out,
+            "  plan: {} (usf plan: every model's cost and systematic)",
+            p.reason
+        )?;
         writeln!(
             out,
             "  warm-up: {:.1} collisions per particle = {:.3} s = {:.4e} model time",

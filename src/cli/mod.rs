@@ -9,6 +9,7 @@
 //! - [`man`]: `usf man`, the man pages.
 //! - [`merge`]: `usf merge`, shards (or sittings) of a run combined exactly.
 //! - [`monitor`]: `usf monitor`, live view of running runs.
+//! - [`plan`]: `usf plan`, each model's cost and systematic at every scene, and the choice.
 //! - [`plot`]: `usf plot`, the study's figures from results folders.
 //! - [`refit`]: `usf refit`, decay rates refitted on other windows.
 //! - [`range`]: value lists such as `0.70:0.99:0.01`.
@@ -22,6 +23,7 @@ pub mod dry_run;
 pub mod man;
 pub mod merge;
 pub mod monitor;
+pub mod plan;
 pub mod plot;
 pub mod range;
 pub mod refit;
@@ -51,6 +53,8 @@ pub enum Command {
     Run(run::RunArgs),
     /// An α sweep from the command line: writes OUT/NAME/config.toml and runs it.
     Sweep(sweep::SweepArgs),
+    /// Each model's CPU and expected systematic at every scene, and the one `model = "auto"` runs.
+    Plan(plan::PlanArgs),
     /// Attach to running ensembles and show their progress.
     Monitor(monitor::MonitorArgs),
     /// Combine the partials of a run's shards into its results (byte-identical to one run).
@@ -108,6 +112,7 @@ where
         }
         Command::Run(args) => run::run(&args)?,
         Command::Sweep(args) => sweep::run(&args)?,
+        Command::Plan(args) => plan::run(&args, &mut out)?,
         Command::Monitor(args) => monitor::run(&args, &mut out)?,
         Command::Merge(args) => merge::run(&args, &mut out)?,
         Command::Plot(args) => plot::run(&args, &mut out)?,

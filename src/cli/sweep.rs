@@ -4,8 +4,8 @@
 //! as a file later.
 
 use super::range::parse_values;
+use crate::config::ModelChoice;
 use crate::runner::coordinator::{self, RunOptions};
-use crate::scene::ModelKind;
 use anyhow::{Context, Result};
 use clap::Args;
 use std::fmt::Write as _;
@@ -13,11 +13,12 @@ use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 #[command(
-    after_help = "Examples:\n  usf sweep --model dsmc --alpha 0.7:0.99:0.02 --trajectories 8 --measure 2000"
+    after_help = "Examples:\n  usf sweep --model dsmc --alpha 0.7:0.99:0.02 --trajectories 8 --measure 2000\n  usf sweep --model auto --alpha 0.7:0.99:0.05 --target-error 0.02"
 )]
 pub struct SweepArgs {
-    /// Model: md, dsmc, langevin or enskog.
-    #[arg(long, value_parser = ["md", "dsmc", "langevin", "enskog"], default_value = "md")]
+    /// Model: md, dsmc, langevin, enskog, or auto (the cheapest within --target-error, which
+    /// it needs: `usf plan` shows the choice).
+    #[arg(long, value_parser = ["md", "dsmc", "langevin", "enskog", "auto"], default_value = "md")]
     pub model: String,
     /// Restitution coefficients: a list and/or ranges, e.g. 0.7:0.99:0.02 or 0.8,0.9.
     #[arg(long)]
@@ -64,16 +65,21 @@ impl SweepArgs {
     /// The configuration file this sweep stands for.
     pub fn config_text(&self) -> Result<(String, String)> {
         let alphas = parse_values(&self.alpha).context("--alpha")?;
-        let model: ModelKind =
+        let model: ModelChoice =
             serde_json::from_value(serde_json::json!(self.model)).context("--model")?;
+        if model == ModelChoice::Auto && self.target_error.is_none() {
+            anyhow::bail!(
+                "--model auto picks the cheapest model within the accuracy asked: give --target-error (e.g. 0.02)"
+            );
+        }
         let name = self
             .name
             .clone()
-            .unwrap_or_else(|| format!("sweep-{}-d{}", model.name(), self.dim));
+            .unwrap_or_else(|| format!("sweep-{}-d{}", self.model, self.dim));
         let mut t = String::new();
         let _ = writeln!(t, "# Written by `usf sweep`; `usf run` reads it as it is.");
         let _ = writeln!(t, "name = {name:?}\nseed = {}\n\n[defaults]", self.seed);
-        let _ = writeln!(t, "model = {:?}\ndim = {}", model.name(), self.dim);
+        let _ = writeln!(t, "model = {:?}\ndim = {}", self.model, self.dim);
         let _ = writeln!(t, "trajectories = {}", self.trajectories);
         // f64's Display is the shortest text that reads back to the same bits.
         for (key, v) in [

@@ -5,7 +5,10 @@
 //! all the sources (inverse-variance mean), and each non-MD pool is paired with the MD pool
 //! of its gas: bias = x/MD − 1, its error from both. A query interpolates these points
 //! linearly — in α along a density, then in φ between two densities that both cover the
-//! query's α — and never past them: outside the measured α, φ or box, it is unknown.
+//! query's α — and never past them: outside the measured α, φ or box, it is unknown. One
+//! bound is taken: a gas more dilute than the lowest density measured, in a box no larger
+//! in mean free paths, inherits that density's figure (what the homogeneous models leave
+//! out, the density correction and the flow's long waves, both shrink there), and says so.
 //!
 //! Only the studies made to measure N⟨ε²⟩ are sources: results/stability runs short
 //! trajectories on purpose (its estimators' behaviour), and its N⟨ε²⟩ carry that bias.
@@ -16,7 +19,7 @@ use serde_json::Value;
 use std::sync::OnceLock;
 
 /// (folder under results/, its summary.json).
-const SOURCES: [(&str, &str); 6] = [
+const SOURCES: [(&str, &str); 7] = [
     (
         "paper-fig1",
         include_str!("../../results/paper-fig1/summary.json"),
@@ -32,6 +35,10 @@ const SOURCES: [(&str, &str); 6] = [
     ),
     ("hcs", include_str!("../../results/hcs/summary.json")),
     ("hcs-md", include_str!("../../results/hcs-md/summary.json")),
+    (
+        "planner-evidence",
+        include_str!("../../results/planner-evidence/summary.json"),
+    ),
 ];
 
 /// Densities closer than this (relative) are one line of the evidence.
@@ -206,8 +213,9 @@ impl Line<'_> {
         out
     }
 
-    /// (bias, error, the α bracket) at `alpha`, linear between the two measured neighbours.
-    fn at(&self, alpha: f64, side: f64) -> Option<(f64, f64, String)> {
+    /// (bias, error, the α bracket, the points used) at `alpha`, linear between the two
+    /// measured neighbours.
+    fn at(&self, alpha: f64, side: f64) -> Option<(f64, f64, String, Vec<&Point>)> {
         let eps = 1e-9;
         let pts = self.by_alpha(side);
         if let Some(p) = pts.iter().find(|p| (p.alpha - alpha).abs() < eps) {
@@ -215,6 +223,7 @@ impl Line<'_> {
                 p.bias,
                 p.error,
                 format!("α = {}, L = {:.1} λ", p.alpha, p.side),
+                vec![*p],
             ));
         }
         let hi = pts.iter().position(|p| p.alpha > alpha)?;
@@ -227,6 +236,7 @@ impl Line<'_> {
             a.bias + t * (b.bias - a.bias),
             a.error + t * (b.error - a.error),
             format!("linear in α between {} and {}", a.alpha, b.alpha),
+            vec![a, b],
         ))
     }
 
@@ -285,14 +295,12 @@ pub fn lookup(
         l.points.sort_by(|a, b| a.alpha.total_cmp(&b.alpha));
     }
     lines.sort_by(|a, b| a.phi.total_cmp(&b.phi));
-    let folders = |ls: &[&Line]| -> String {
+    let folders = |used: &[&Point]| -> String {
         let mut f: Vec<&str> = Vec::new();
-        for l in ls {
-            for p in &l.points {
-                for x in &p.folders {
-                    if !f.contains(x) {
-                        f.push(x);
-                    }
+        for p in used {
+            for x in &p.folders {
+                if !f.contains(x) {
+                    f.push(x);
                 }
             }
         }
@@ -304,10 +312,10 @@ pub fn lookup(
         .find(|l| (phi / l.phi - 1.0).abs() < SAME_DENSITY)
     {
         return match l.at(alpha, side) {
-            Some((bias, error, how)) => Lookup::Known {
+            Some((bias, error, how, used)) => Lookup::Known {
                 bias,
                 error,
-                source: format!("{} ({how}, φ = {:.3})", folders(&[l]), l.phi),
+                source: format!("{} ({how}, φ = {:.3})", folders(&used), l.phi),
             },
             None => Lookup::Unknown(format!(
                 "{} was compared with MD at φ = {:.3} for α = {} only",
@@ -326,19 +334,44 @@ pub fn lookup(
             measured.join(", ")
         ))
     };
+    // Below the lowest density measured, in a box no larger (in mean free paths) than its:
+    // both things a homogeneous model leaves out — the density correction and the flow's
+    // long waves — shrink there, so the lowest line's figure bounds the bias.
+    if above == Some(0) {
+        let low = &lines[0];
+        let smallest = low
+            .points
+            .iter()
+            .map(|p| p.side)
+            .fold(f64::INFINITY, f64::min);
+        if side <= smallest * (1.0 + SAME_DENSITY) {
+            if let Some((bias, error, how, used)) = low.at(alpha, side) {
+                return Lookup::Known {
+                    bias,
+                    error,
+                    source: format!(
+                        "{} ({how}, φ = {:.3}; a bound: this gas is more dilute, in a box no larger in mean free paths)",
+                        folders(&used),
+                        low.phi
+                    ),
+                };
+            }
+        }
+    }
     let Some(hi) = above.filter(|&h| h > 0) else {
         return unknown();
     };
     let (a, b) = (&lines[hi - 1], &lines[hi]);
     match (a.at(alpha, side), b.at(alpha, side)) {
-        (Some((ba, ea, _)), Some((bb, eb, _))) => {
+        (Some((ba, ea, _, mut used)), Some((bb, eb, _, more))) => {
+            used.extend(more);
             let t = (phi - a.phi) / (b.phi - a.phi);
             Lookup::Known {
                 bias: ba + t * (bb - ba),
                 error: ea + t * (eb - ea),
                 source: format!(
                     "{} (linear in φ between {:.3} and {:.3})",
-                    folders(&[a, b]),
+                    folders(&used),
                     a.phi,
                     b.phi
                 ),
@@ -389,14 +422,14 @@ mod tests {
         let Lookup::Known { bias: b7, .. } = l(ModelKind::Dsmc, 0.7, paper.0, paper.1) else {
             panic!("α = 0.7 is measured");
         };
-        let Lookup::Known { bias: b8, .. } = l(ModelKind::Dsmc, 0.8, paper.0, paper.1) else {
-            panic!("α = 0.8 is measured");
+        let Lookup::Known { bias: b75, .. } = l(ModelKind::Dsmc, 0.75, paper.0, paper.1) else {
+            panic!("α = 0.75 is measured (planner-evidence)");
         };
-        match l(ModelKind::Dsmc, 0.75, paper.0, paper.1) {
+        match l(ModelKind::Dsmc, 0.725, paper.0, paper.1) {
             Lookup::Known { bias, source, .. } => {
-                println!("α = 0.75: {bias:+.4} from {source}");
-                assert!((bias - 0.5 * (b7 + b8)).abs() < 1e-12);
-                assert!(source.contains("between 0.7 and 0.8"));
+                println!("α = 0.725: {bias:+.4} from {source}");
+                assert!((bias - 0.5 * (b7 + b75)).abs() < 1e-12);
+                assert!(source.contains("between 0.7 and 0.75"));
             }
             other => panic!("{other:?}"),
         }

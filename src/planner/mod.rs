@@ -260,20 +260,18 @@ fn systematic(model: ModelKind, input: &PlanInput, th: &Prediction) -> Systemati
     if let Some(key) = input.md_only {
         return Systematic::CannotRun(format!("{key} is a key of model = \"md\" only"));
     }
+    if model == ModelKind::Langevin && !input.sheared {
+        return Systematic::CannotRun("the paper's Langevin equation is of the sheared gas".into());
+    }
+    if model == ModelKind::Langevin && a == 1.0 {
+        return Systematic::CannotRun("the Langevin model needs α < 1".into());
+    }
     if let Some(why) = cooling_box_too_wide(input) {
         return Systematic::Unknown(why);
     }
     let lookup = |m| from_lookup(evidence::lookup(m, d, input.sheared, a, phi, side));
     match model {
         ModelKind::Langevin => {
-            if !input.sheared {
-                return Systematic::CannotRun(
-                    "the paper's Langevin equation is of the sheared gas".into(),
-                );
-            }
-            if a == 1.0 {
-                return Systematic::CannotRun("the Langevin model needs α < 1".into());
-            }
             let theory = th.n_eps2_untruncated / th.n_eps2_moments - 1.0;
             match lookup(ModelKind::Dsmc) {
                 Systematic::Known {

@@ -93,6 +93,15 @@ pub struct SceneSummary {
     /// The steady state's temperature and rheology.
     #[serde(default)]
     pub steady: Option<SteadySummary>,
+    /// The planner's choice for the scene's accuracy (src/planner).
+    #[serde(default)]
+    pub plan: Option<PlanSummary>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+pub struct PlanSummary {
+    pub choice: String,
+    pub reason: String,
 }
 
 #[derive(Clone, Debug, Deserialize)]

@@ -232,6 +232,9 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
     if let Some(e) = enskog_theory(scene) {
         theory["enskog"] = e;
     }
+    // Which model the scene needs at its accuracy (the choice of model = "auto"), beside the
+    // one it ran: a function of the scene alone.
+    let plan = crate::planner::plan(&crate::planner::PlanInput::of_scene(scene)).json(scene);
     let failures: Vec<Value> = rec
         .failed
         .iter()
@@ -250,6 +253,7 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         "samples": units.iter().map(|u| u.count).sum::<u64>(),
         "collisions": collisions,
         "theory": theory,
+        "plan": plan,
         "structure": structure.as_ref().map(Structure::json),
         "tc_guard": {"t_c": scene.tc_guard,
                      "fired": guards.get("tc_elastic").copied().unwrap_or(0),

@@ -734,6 +734,9 @@ pub fn print_table(dir: &Path, results: &[results::SceneResult]) {
         for f in s["flags"].as_array().into_iter().flatten() {
             let _ = writeln!(out, "      flag: {}", f.as_str().unwrap_or(""));
         }
+        if let Some(reason) = s["plan"]["reason"].as_str() {
+            let _ = writeln!(out, "      plan: {reason}");
+        }
     }
     let _ = writeln!(
         out,
