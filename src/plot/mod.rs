@@ -174,7 +174,8 @@ pub struct Series<'a> {
 }
 
 /// Groups every folder's scenes into series: by model, dimension, shear and TC guard, and
-/// by N where one folder holds the same α at several N (a box-size study).
+/// by N or by n where one folder holds the same α at several N (a box-size study) or
+/// densities (a density study), so that no series against α merges two gases unnamed.
 pub fn series(sets: &[ResultsSet]) -> Vec<Series<'_>> {
     let dims: std::collections::BTreeSet<u32> = sets
         .iter()
@@ -190,12 +191,21 @@ pub fn series(sets: &[ResultsSet]) -> Vec<Series<'_>> {
                     && q.summary.dim == p.summary.dim
             })
         });
+        let by_density = set.scenes.iter().any(|p| {
+            set.scenes.iter().any(|q| {
+                q.summary.density != p.summary.density
+                    && q.summary.alpha == p.summary.alpha
+                    && q.summary.model == p.summary.model
+                    && q.summary.dim == p.summary.dim
+            })
+        });
         let key = |p: &ScenePlot| SeriesKey {
             model: p.summary.model.clone(),
             dim: p.summary.dim,
             hcs: p.is_hcs(),
             guarded: p.summary.guarded(),
             particles: by_n.then_some(p.summary.particles),
+            density: by_density.then_some(p.summary.density.to_bits()),
         };
         let mut keys: Vec<SeriesKey> = Vec::new();
         for p in &set.scenes {
@@ -212,6 +222,9 @@ pub fn series(sets: &[ResultsSet]) -> Vec<Series<'_>> {
             }
             if dims.len() > 1 {
                 label = format!("{label}, d = {}", k.dim);
+            }
+            if let Some(n) = k.density {
+                label = format!("{label}, n = {}", f64::from_bits(n));
             }
             if let Some(n) = k.particles {
                 label = format!("{label}, N = {n}");
@@ -245,6 +258,7 @@ struct SeriesKey {
     hcs: bool,
     guarded: bool,
     particles: Option<u64>,
+    density: Option<u64>,
 }
 
 /// Draws every figure of `dirs` into `out`; returns the files written.
