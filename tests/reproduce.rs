@@ -33,7 +33,7 @@ fn folders() -> Vec<String> {
 
 /// (figures folder, the folders `usf plot` draws them from), as results/README.md and
 /// scripts/stability.sh make them.
-const FIGURES: [(&str, &[&str]); 14] = [
+const FIGURES: [(&str, &[&str]); 15] = [
     ("paper-fig1/figures", &["paper-fig1"]),
     ("models/figures", &["models", "paper-fig1"]),
     ("hcs/figures", &["hcs"]),
@@ -46,6 +46,7 @@ const FIGURES: [(&str, &[&str]); 14] = [
     ("density/figures", &["density"]),
     ("density-3d/figures", &["density-3d"]),
     ("flow-pictures/figures", &["flow-pictures"]),
+    ("auto-sweep/figures", &["auto-sweep", "paper-fig1"]),
     ("d3/figures", &["d3"]),
     ("theory-comparison/figures", &["paper-fig1", "models", "d3"]),
     ("stability/alpha/figures", &["stability/alpha"]),

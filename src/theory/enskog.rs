@@ -22,10 +22,13 @@
 //! the dilute Grad closure with every rate times χ (the pure Gaussian's, a₂ = 0), and in
 //! the elastic gas the transfer is the hard-disk/sphere virial 2^{d−1}φχ nT.
 //!
-//! The published closed forms of this calculation (Montanero, Garzó, Santos & Brey, J. Fluid
-//! Mech. 389, 391 (1999); Lutsko, Phys. Rev. Lett. 78, 243 (1997)) linearize the transfer in
-//! the shear as well; this one keeps it whole, which differs from them at second order in
-//! aσ/v0 = a_s σ/λ, a few parts in 10³ at φ = 0.2.
+//! The published solutions of the Enskog equation for the USF by moments (Lutsko, Phys. Rev.
+//! Lett. 78, 243 (1997); Montanero, Garzó, Santos & Brey, J. Fluid Mech. 389, 391 (1999),
+//! beside their DSMC) are of the same kind; their closed forms were not available here, so
+//! this is computed from the operator itself and held to the two limits above and to the
+//! simulations (results/density, density-3d), not to those formulas. The shear enters the
+//! moments exactly here; a closure that expands them in aσ/v0 = a_s σ/λ (0.22 at φ = 0.2,
+//! α = 0.9, d = 2) differs from it at second order in that number.
 
 use super::fluctuations::gauss_legendre;
 use super::{Dim, TheoryError, check_restitution, contact_value, packing_fraction};
