@@ -31,7 +31,7 @@ pub mod theory_ratio;
 pub mod transverse;
 
 use anyhow::{Result, anyhow};
-use data::{ResultsSet, ScenePlot};
+use data::{ResultsSet, ScenePlot, SceneSummary};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -183,22 +183,17 @@ pub fn series(sets: &[ResultsSet]) -> Vec<Series<'_>> {
         .collect();
     let mut out: Vec<Series> = Vec::new();
     for set in sets {
-        let by_n = set.scenes.iter().any(|p| {
-            set.scenes.iter().any(|q| {
-                q.summary.particles != p.summary.particles
-                    && q.summary.alpha == p.summary.alpha
-                    && q.summary.model == p.summary.model
-                    && q.summary.dim == p.summary.dim
+        // Whether one (model, d, α) stands in the folder at two values of a field.
+        let varies = |differ: fn(&SceneSummary, &SceneSummary) -> bool| {
+            set.scenes.iter().any(|p| {
+                set.scenes.iter().any(|q| {
+                    let (p, q) = (&p.summary, &q.summary);
+                    differ(p, q) && q.alpha == p.alpha && q.model == p.model && q.dim == p.dim
+                })
             })
-        });
-        let by_density = set.scenes.iter().any(|p| {
-            set.scenes.iter().any(|q| {
-                q.summary.density != p.summary.density
-                    && q.summary.alpha == p.summary.alpha
-                    && q.summary.model == p.summary.model
-                    && q.summary.dim == p.summary.dim
-            })
-        });
+        };
+        let by_n = varies(|p, q| p.particles != q.particles);
+        let by_density = varies(|p, q| p.density != q.density);
         let key = |p: &ScenePlot| SeriesKey {
             model: p.summary.model.clone(),
             dim: p.summary.dim,
