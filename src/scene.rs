@@ -60,6 +60,11 @@ impl ModelKind {
     }
 }
 
+/// The side (σ) of the cubic box that holds `particles` at number density `density`.
+pub fn box_side(dim: Dim, particles: u64, density: f64) -> f64 {
+    (particles as f64 / density).powf(1.0 / dim.f())
+}
+
 /// One resolved scene of a run.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Scene {
@@ -313,7 +318,7 @@ impl Scene {
 
     /// Box side L = (N/n)^{1/d}.
     pub fn box_side(&self) -> f64 {
-        (self.particles as f64 / self.density).powf(1.0 / self.dim.f())
+        box_side(self.dim, self.particles, self.density)
     }
 
     /// Whether the box is wider than the cooling state's critical side (scenes with an

@@ -171,14 +171,13 @@ pub fn points() -> &'static [Point] {
                     folders.push(f);
                 }
             }
-            let d = p.dim.f();
             out.push(Point {
                 model: p.model,
                 dim: p.dim,
                 sheared: p.sheared,
                 alpha: p.alpha,
                 phi: crate::theory::packing_fraction(p.dim, p.density),
-                side: p.density * (p.particles as f64 / p.density).powf(1.0 / d),
+                side: p.density * crate::scene::box_side(p.dim, p.particles, p.density),
                 bias: ratio - 1.0,
                 error: ratio * ((sx / x).powi(2) + (sy / y).powi(2)).sqrt(),
                 folders,

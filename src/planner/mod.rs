@@ -39,11 +39,6 @@ pub const LADDER: [ModelKind; 4] = [
 /// Langevin equation's systematic adds it to the computed distance of Eq. (4.5).
 const MOMENTS_VS_DSMC: f64 = 0.01;
 
-/// Enhancement 1/(1 − (L/L_c)²) of the cooling state's shear mode past which a homogeneous
-/// model misses what MD measures (results/hcs-md: +3.7% at 0.61 L_c, +6.5% at 0.77): the
-/// same bound as the `near_critical_side` flag.
-const NEAR_CRITICAL: f64 = 1.5;
-
 /// Nominal throughputs for the costs a summary records (AMD EPYC, BENCHMARKS.md): collisions
 /// per CPU second (MD per dimension), and the aggregator's samples per second with the
 /// default 120 lags (which bounds a Langevin run).
@@ -165,7 +160,7 @@ impl PlanInput {
 
     /// The box side in mean free paths.
     fn side(&self) -> f64 {
-        self.density * (self.particles as f64 / self.density).powf(1.0 / self.dim.f())
+        self.density * crate::scene::box_side(self.dim, self.particles, self.density)
     }
 }
 
@@ -220,16 +215,15 @@ fn cooling_box_too_wide(input: &PlanInput) -> Option<String> {
         return None;
     }
     let lc = stability::hcs_critical_side(input.alpha, input.dim, input.density)?;
-    let side = (input.particles as f64 / input.density).powf(1.0 / input.dim.f());
-    let x = side / lc;
+    let x = crate::scene::box_side(input.dim, input.particles, input.density) / lc;
     if x >= 1.0 {
         Some(format!(
             "the box is {x:.2} L_c (L_c = {lc:.0}σ): its shear mode grows, which only MD has"
         ))
-    } else if 1.0 / (1.0 - x * x) > NEAR_CRITICAL {
+    } else if stability::shear_mode_enhancement(x) > stability::NEAR_CRITICAL_ENHANCEMENT {
         Some(format!(
             "the box is {x:.2} L_c (L_c = {lc:.0}σ): the linear theory enhances its shear mode {:.1}-fold, which only MD has",
-            1.0 / (1.0 - x * x)
+            stability::shear_mode_enhancement(x)
         ))
     } else {
         None

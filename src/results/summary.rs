@@ -7,6 +7,7 @@ use super::detectors::{
 use super::partial::{BINS, Histogram, SceneRecord, Z_MAX};
 use crate::scene::{MIN_TRAJECTORIES_FOR_SPREAD, ModelKind, Scene};
 use crate::stats::{Ensemble, Estimate, ExpectedRates, SeriesStats, WindowRule, fit_decay};
+use crate::theory::stability::{NEAR_CRITICAL_ENHANCEMENT, shear_mode_enhancement};
 use anyhow::Result;
 use serde_json::{Value, json};
 use std::collections::BTreeMap;
@@ -76,10 +77,6 @@ pub(super) const ENSKOG_FLUCTUATIONS: f64 = 0.03;
 /// How far Eq. (4.5) may be from the fluctuating-moment line before a Langevin scene is
 /// flagged as outside its range.
 pub(super) const THEORY_OFF: f64 = 0.05;
-/// Enhancement of the cooling state's shear-mode fluctuations, 1/(1 − (L/L_c)²), beyond
-/// which an MD scene is flagged as near the critical side (L > 0.58 L_c): results/hcs-md
-/// measured N⟨ε²⟩ +3.7% above DSMC at 0.61 L_c (α = 0.7) and +6.5% at 0.77 (α = 0.9).
-pub(super) const NEAR_CRITICAL_ENHANCEMENT: f64 = 1.5;
 /// Relaxation times of the measured decay rate a warm-up must last.
 pub(super) const WARMUP_RELAXATIONS: f64 = 5.0;
 
@@ -183,10 +180,10 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
                 "past_critical_side: the box (L = {:.1}σ) is {x:.2} times the cooling state's critical side L_c = {lc:.1}σ: its shear mode grows into vortices, then clusters; this is no homogeneous cooling state",
                 scene.box_side()
             ));
-        } else if 1.0 / (1.0 - x * x) > NEAR_CRITICAL_ENHANCEMENT {
+        } else if shear_mode_enhancement(x) > NEAR_CRITICAL_ENHANCEMENT {
             flags.push(format!(
                 "near_critical_side: the box is {x:.2} L_c (L_c = {lc:.1}σ): the linear theory enhances the shear mode's fluctuations {:.1}-fold, which raises N⟨ε²⟩ above the homogeneous gas'",
-                1.0 / (1.0 - x * x)
+                shear_mode_enhancement(x)
             ));
         }
     }

@@ -396,14 +396,24 @@ impl EnskogRheology {
     }
 }
 
+/// a_s of the dilute gas in Grad's closure with the Gaussian's collision moments (a₂ = 0):
+/// what the operator gives without the shift across the contact, divided by χ.
+fn dilute_reduced_shear_rate(alpha: f64, d: Dim) -> f64 {
+    let df = d.f();
+    let zeta = (2.0 + df) / (4.0 * df) * (1.0 - alpha * alpha);
+    let nu = (3.0 - 3.0 * alpha + 2.0 * df) * (1.0 + alpha) / (4.0 * df);
+    let eta_g = (nu - zeta) / (nu * nu);
+    (df * zeta / (2.0 * eta_g)).sqrt() * super::rate_factor(d)
+}
+
 /// The steady temperature of the Enskog gas over that of the Boltzmann gas colliding χ
 /// times as often, at one shear rate: what the collisional transfer alone does to T.
 /// (a_s at a fixed T scales as the shear rate, and T ∝ (aλ/a_s)², so the ratio is
-/// (a_s without the shift / a_s with it)².)
+/// (a_s without the shift / a_s with it)²; without the shift a_s is χ times the dilute
+/// closure's, which `without_the_shift_it_is_grads_dilute_closure_times_chi` holds.)
 pub fn transfer_temperature_factor(alpha: f64, d: Dim, density: f64) -> Result<f64, TheoryError> {
     let with = EnskogRheology::new(alpha, d, density)?;
-    let without = EnskogRheology::without_shift(alpha, d, density)?;
-    Ok((without.a_s / with.a_s).powi(2))
+    Ok((with.chi * dilute_reduced_shear_rate(alpha, d) / with.a_s).powi(2))
 }
 
 #[cfg(test)]
@@ -435,6 +445,7 @@ mod tests {
                         e.a_s / e.chi
                     );
                     assert!((e.a_s / e.chi / a_s - 1.0).abs() < 1e-9);
+                    assert!((dilute_reduced_shear_rate(alpha, d) / a_s - 1.0).abs() < 1e-12);
                     println!(
                         "  P^k_xy/nT {:.10} (Grad {p_xy_kin:.10}), P^k_yy/nT {:.10} (Grad {p_yy_kin:.10})",
                         e.kinetic_p_xy, e.kinetic_p_yy

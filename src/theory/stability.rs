@@ -43,6 +43,17 @@ pub fn hcs_critical_side(alpha: f64, d: Dim, density: f64) -> Option<f64> {
         .then(|| 2.0 * PI * eta0(d) / density * (2.0 * viscosity_star(alpha, d) / zeta).sqrt())
 }
 
+/// Enhancement of the cooling state's shear-mode fluctuations, 1/(1 − (L/L_c)²), beyond
+/// which a box counts as near the critical side (L > 0.58 L_c): results/hcs-md measured MD's
+/// N⟨ε²⟩ +3.7% above DSMC at 0.61 L_c (α = 0.7) and +6.5% at 0.77 (α = 0.9).
+pub const NEAR_CRITICAL_ENHANCEMENT: f64 = 1.5;
+
+/// The linear theory's enhancement 1/(1 − x²) of the shear mode's fluctuations in a cooling
+/// box of side x L_c (x < 1).
+pub fn shear_mode_enhancement(x: f64) -> f64 {
+    1.0 / (1.0 - x * x)
+}
+
 /// Decay rate, per unit of the paper's s = v0 t/λ, of the homogeneous cooling state's
 /// slowest transverse velocity mode (k = 2π/L) as the anti-drag scenes see it, in the
 /// scaled time where the thermal speed is steady: νk² − ζ/2 with ν = η/ρ (fluctuating
