@@ -234,3 +234,68 @@ fn man_pages_are_written_for_usf_and_each_subcommand() {
         "a page for the hidden worker"
     );
 }
+
+/// The README's shell lines in fenced code blocks.
+fn readme_shell_lines() -> Vec<String> {
+    let text = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let mut lines = Vec::new();
+    let mut inside = false;
+    for line in text.lines() {
+        if line.trim_start().starts_with("```") {
+            inside = !inside;
+        } else if inside && !line.trim().is_empty() {
+            lines.push(line.to_string());
+        }
+    }
+    lines
+}
+
+/// Every README line that writes under `~` runs as printed on a fresh account (a scratch
+/// HOME with nothing in it), and leaves the file it names.
+#[test]
+fn readme_lines_that_write_under_home_run_as_printed() {
+    let home = scratch("readme-home");
+    let bin = Path::new(env!("CARGO_BIN_EXE_usf")).parent().unwrap();
+    let path = format!(
+        "{}:{}",
+        bin.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let lines: Vec<String> = readme_shell_lines()
+        .into_iter()
+        .filter(|l| l.contains("~/"))
+        .collect();
+    assert!(lines.len() >= 4, "the install lines: {lines:?}");
+    for line in &lines {
+        let out = std::process::Command::new("bash")
+            .args(["-c", line])
+            .env("HOME", &home)
+            .env("PATH", &path)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        println!("{line}: exit {:?}", out.status.code());
+        assert!(out.status.success(), "{line}: {err}");
+        // What the line writes: the target of `>` or of `--out`, below HOME.
+        let target = line
+            .split_once("> ~/")
+            .or_else(|| line.split_once("--out ~/"))
+            .map(|(_, t)| t.split_whitespace().next().unwrap().to_string())
+            .expect("a line that writes under ~ names its target");
+        let written = home.join(&target);
+        assert!(
+            written.exists(),
+            "{line}: {} not written",
+            written.display()
+        );
+        if written.is_file() {
+            assert!(
+                std::fs::metadata(&written).unwrap().len() > 100,
+                "{line}: {} is nearly empty",
+                written.display()
+            );
+        } else {
+            assert!(written.join("usf.1").is_file(), "{line}: no usf.1");
+        }
+    }
+}

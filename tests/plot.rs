@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{scratch, usf};
+use common::{decode_png, scratch, usf};
 use std::path::Path;
 
 const FIGURES: [&str; 6] = [
@@ -15,21 +15,6 @@ const FIGURES: [&str; 6] = [
     "fig5-speed-accuracy",
     "fig6-theory-ratio",
 ];
-
-/// Decodes a PNG: (width, height, RGB pixels).
-fn decode_png(path: &Path) -> (u32, u32, Vec<[u8; 3]>) {
-    let decoder = png::Decoder::new(std::fs::File::open(path).unwrap());
-    let mut reader = decoder.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    let channels = info.color_type.samples();
-    assert!(channels >= 3, "{}: not an RGB image", path.display());
-    let pixels = buf[..info.buffer_size()]
-        .chunks(channels)
-        .map(|c| [c[0], c[1], c[2]])
-        .collect();
-    (info.width, info.height, pixels)
-}
 
 fn is_dark(p: [u8; 3]) -> bool {
     p.iter().all(|&c| c < 100)
@@ -121,7 +106,7 @@ fn plot_draws_six_figures_and_compare_tabulates_the_theories() {
                 "md",
             ],
             "fig2-correlation" => vec![
-                "s = v0 t / λ",
+                "s = v₀ t / λ",
                 "α = 0.8",
                 "α = 0.9",
                 "fluctuating moment equations (no fit)",
@@ -132,7 +117,7 @@ fn plot_draws_six_figures_and_compare_tabulates_the_theories() {
                 "±5%",
                 "dsmc",
             ],
-            "fig3-decay-rate" => vec!["ζ̄0", "moment equations", "langevin"],
+            "fig3-decay-rate" => vec!["ζ̄₀", "moment equations", "langevin"],
             "fig4-distribution" => vec!["skewness", "excess kurtosis", "Gaussian"],
             _ => vec!["CPU seconds", "rel. error of γ", "1/√t"],
         };
@@ -207,6 +192,68 @@ fn compare_tabulates_every_line(results: &Path) {
                 "the fluctuating-moment line is {m}σ from DSMC"
             );
             assert!(ns < -4.0, "Eq. (4.6) only {ns}σ below DSMC");
+        }
+    }
+}
+
+/// `usf plot` draws what a folder's scenes vary along: the committed density study gets its
+/// density figure and the model comparison, not the figures against α that would stand its
+/// four densities side by side at one abscissa; the MD study of α alone gets those, and no
+/// speed chart (one model: nothing to compare).
+#[test]
+fn plot_draws_the_figures_that_read_along_the_study() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let cases: [(&str, &str, &[&str], &[&str]); 3] = [
+        (
+            "density",
+            "the density, α, the model",
+            &["fig11-density", "fig5-speed-accuracy"],
+            &[
+                "fig1-n-eps2",
+                "fig2-correlation",
+                "fig4-distribution",
+                "fig7-structure",
+            ],
+        ),
+        (
+            "paper-fig1",
+            "α",
+            &[
+                "fig1-n-eps2",
+                "fig2-correlation",
+                "fig6-theory-ratio",
+                "fig7-structure",
+            ],
+            &["fig5-speed-accuracy", "fig11-density", "fig8-instability"],
+        ),
+        (
+            "stability/size",
+            "the box side, α",
+            &["fig7-structure"],
+            &["fig1-n-eps2", "fig3-decay-rate", "fig5-speed-accuracy"],
+        ),
+    ];
+    for (folder, varies, drawn, not_drawn) in cases {
+        let out = scratch(&format!("plot-study-{}", folder.replace('/', "-")));
+        let dir = format!("{root}/results/{folder}");
+        let (code, stdout, err) = usf(&["plot", &dir, "--out", out.to_str().unwrap()]);
+        assert_eq!(code, 0, "{err}");
+        println!("{folder}: {}", stdout.lines().next().unwrap_or(""));
+        assert!(
+            stdout.contains(&format!("the scenes vary {varies}:")),
+            "{folder}: {stdout}"
+        );
+        for stem in drawn {
+            assert!(
+                out.join(format!("{stem}.png")).is_file(),
+                "{folder}: no {stem}"
+            );
+        }
+        for stem in not_drawn {
+            assert!(
+                !out.join(format!("{stem}.png")).exists(),
+                "{folder}: drew {stem}"
+            );
         }
     }
 }

@@ -93,6 +93,37 @@ fn same_files(committed: &Path, made: &Path, keep: impl Fn(&str) -> bool) -> Vec
     diffs
 }
 
+/// Text of the SVG figures in `dir` that spells a sub- or superscript as typed (`a_s`,
+/// `e^{…}`) or a subscript zero as a plain one (`v0`, `ζ̄0`): a label should draw what it
+/// means, or say it in words.
+fn typed_scripts(dir: &Path) -> Vec<String> {
+    let mut found = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let path = e.path();
+        if path.extension().is_none_or(|x| x != "svg") {
+            continue;
+        }
+        let svg = std::fs::read_to_string(&path).unwrap();
+        for piece in svg.split("<text").skip(1) {
+            let Some(text) = piece
+                .split_once('>')
+                .and_then(|(_, t)| t.split_once("</text>"))
+            else {
+                continue;
+            };
+            let text = text.0;
+            // Folder names (auto-sweep, stability/alpha) may hold what labels must not.
+            let bad = ['_', '^', '{', '}'].iter().any(|c| text.contains(*c))
+                || text.contains("v0")
+                || text.contains("ζ̄0");
+            if bad {
+                found.push(format!("{}: label {text:?}", path.display()));
+            }
+        }
+    }
+    found
+}
+
 #[test]
 fn committed_summaries_are_rederived_from_their_partials() {
     let dir = scratch("reproduce-summaries");
@@ -140,6 +171,7 @@ fn committed_figures_and_tables_are_redrawn_byte_for_byte() {
         let (code, _, err) = usf(&args);
         assert_eq!(code, 0, "usf {}: {err}", args.join(" "));
         let d = same_files(Path::new(&results(figs)), &out, |_| true);
+        diffs.extend(typed_scripts(&out));
         println!(
             "{figs}: {}",
             if d.is_empty() { "identical" } else { "DIFFERS" }

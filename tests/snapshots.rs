@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{scratch, usf};
+use common::{decode_png, scratch, usf};
 use usf::config::RunConfig;
 use usf::snapshot::Snapshot;
 use usf::trajectory::{SnapshotsInMemory, run, run_with_snapshots};
@@ -143,5 +143,55 @@ fn usf_run_writes_lists_and_pictures_the_snapshots() {
             .join("figures")
             .join(format!("snapshot-{}.png", n.trim_end_matches(".xyz")));
         assert!(png.exists(), "{}", png.display());
+    }
+}
+
+/// The committed pictures of the paper's flow keep their axes whole: a disk at the box's edge
+/// drawn over the axis line cut it, a gap that read as a white line across the box (at
+/// y ≈ 165σ in the α = 0.7 picture, x ≈ 125σ in the α = 0.9 one).
+#[test]
+fn snapshot_pictures_keep_their_axis_lines_whole() {
+    let out = scratch("snapshot-axes");
+    let folder = concat!(env!("CARGO_MANIFEST_DIR"), "/results/flow-pictures");
+    let (code, _, err) = usf(&["plot", folder, "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    let pictures: Vec<_> = std::fs::read_dir(&out)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .starts_with("snapshot-")
+        })
+        .collect();
+    assert_eq!(pictures.len(), 2);
+    for png in pictures {
+        let (w, h, px) = decode_png(&png);
+        let black = |x: u32, y: u32| px[(y * w + x) as usize] == [0, 0, 0];
+        // The particle panel is the left half; its axes are its longest black lines.
+        let half = w / 2;
+        let column = (0..half)
+            .max_by_key(|&x| (0..h).filter(|&y| black(x, y)).count())
+            .unwrap();
+        let row = (0..h)
+            .max_by_key(|&y| (0..half).filter(|&x| black(x, y)).count())
+            .unwrap();
+        let ys: Vec<u32> = (0..h).filter(|&y| black(column, y)).collect();
+        let xs: Vec<u32> = (0..half).filter(|&x| black(x, row)).collect();
+        let gaps = |v: &[u32]| v.windows(2).filter(|p| p[1] > p[0] + 1).count();
+        println!(
+            "{}: y axis at x = {column} over {} px, {} gaps; x axis at y = {row} over {} px, {} gaps",
+            png.display(),
+            ys.len(),
+            gaps(&ys),
+            xs.len(),
+            gaps(&xs)
+        );
+        assert!(ys.len() > 500 && xs.len() > 500, "axes not found");
+        // Ticks stand off the axis, never across it: the line itself has no gap.
+        assert_eq!(gaps(&ys), 0, "{}: y axis cut", png.display());
+        assert_eq!(gaps(&xs), 0, "{}: x axis cut", png.display());
     }
 }

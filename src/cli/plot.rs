@@ -29,9 +29,14 @@ pub fn run(args: &PlotArgs, out: &mut impl Write) -> Result<()> {
         .out
         .clone()
         .unwrap_or_else(|| args.results[0].join("figures"));
-    let files = plot::plot(&args.results, &dest)?;
-    writeln!(out, "figures in {}:", dest.display())?;
-    for f in files {
+    let drawn = plot::plot(&args.results, &dest)?;
+    writeln!(
+        out,
+        "the scenes vary {}: figures in {}:",
+        drawn.study.describe(),
+        dest.display()
+    )?;
+    for f in drawn.files {
         writeln!(out, "  {}", f.display())?;
     }
     Ok(())

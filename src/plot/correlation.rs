@@ -88,7 +88,7 @@ impl Figure for Correlation<'_> {
                 (y0..1.1).log_scale().with_key_points(log_ticks(y0, 1.1)),
             )
             .drawn()?;
-        styled_mesh!(chart, "s = v0 t / λ", "C*(s) = ⟨ε(s) ε(0)⟩ / ⟨ε²⟩");
+        styled_mesh!(chart, "s = v₀ t / λ", "C*(s) = ⟨ε(s) ε(0)⟩ / ⟨ε²⟩");
         let mut drew_theory = false;
         for (k, p) in self.0.scenes.iter().enumerate() {
             let color = PALETTE[k % PALETTE.len()];
@@ -143,7 +143,7 @@ impl Figure for Correlation<'_> {
         chart
             .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
             .drawn()?
-            .label("fitted A e^(−γ s) over its fit window")
+            .label("fitted A exp(−γ s) over its fit window")
             .legend(legend_line(BLACK.stroke_width(2)));
         if drew_theory {
             chart

@@ -29,7 +29,7 @@ impl Figure for DecayRate<'_> {
             let (ink, _) = inks(k);
             let sfx = dim_suffix(&dims, d);
             if has(self.series, d, true) {
-                lines.push(hcs_line(d, range, |p| p.hcs_decay_rate, "ζ̄0/2", &sfx));
+                lines.push(hcs_line(d, range, |p| p.hcs_decay_rate, "ζ̄₀/2", &sfx));
             }
             if !has(self.series, d, false) {
                 continue;
@@ -38,7 +38,7 @@ impl Figure for DecayRate<'_> {
                 curve(d, range, |p| p.zeta0_bar),
                 ink.stroke_width(2),
                 None,
-                format!("ζ̄0 (the paper's rate){sfx}"),
+                format!("ζ̄₀ (the paper's rate){sfx}"),
             ));
             lines.push((
                 curve(d, range, |p| p.moment_rate),
@@ -58,7 +58,7 @@ impl Figure for DecayRate<'_> {
             } else {
                 "Decay rate of the energy correlation C*(s) (paper Fig. 3)"
             },
-            y_desc: "decay rate γ  (per unit s = v0 t/λ)",
+            y_desc: "decay rate γ  (per unit s = v₀ t/λ)",
             alpha: range,
             y: 0.0..y1 * 1.08,
             floor: 0.0,

@@ -91,7 +91,7 @@ impl Figure for Density<'_> {
             ("N⟨ε²⟩", "N⟨ε²⟩", |p| p.summary.n_eps2, Line::Moments),
             (
                 "decay rate γ",
-                "γ (units of v0/λ)",
+                "γ (units of v₀/λ)",
                 |p| {
                     p.summary.decay_rate.as_ref().map(|f| Est {
                         value: f.value,
@@ -101,14 +101,14 @@ impl Figure for Density<'_> {
                 Line::None,
             ),
             (
-                "reduced shear rate a_s = aλ/v0",
-                "a_s",
+                "reduced shear rate aₛ = aλ/v₀",
+                "aₛ",
                 |p| p.summary.steady.as_ref()?.a_s,
                 Line::Enskog(|e| e.a_s),
             ),
             (
-                "shear stress −P_xy/p",
-                "−P_xy / p",
+                "shear stress over pressure, −P(xy)/p",
+                "−P(xy) / p",
                 |p| {
                     p.summary.steady.as_ref()?.p_xy.map(|e| Est {
                         value: -e.value,

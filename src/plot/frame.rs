@@ -496,12 +496,16 @@ pub(super) fn emptiest_corner(
     .expect("four corners")
 }
 
-/// The series whose curves figures 2 and 4 show: the one with the most fitted scenes,
-/// MD first among equals.
+/// The series whose curves figures 2 and 4 show: of the first folder given (the study's;
+/// the others are drawn beside it for comparison), the one with the most fitted scenes, MD
+/// first among equals.
 pub(super) fn showcase<'a, 'b>(series: &'b [Series<'a>]) -> Option<&'b Series<'a>> {
+    let estimated = |s: &&Series| s.scenes.iter().any(|p| p.summary.n_eps2.is_some());
+    let first = series.iter().find(estimated)?.set;
     series
         .iter()
-        .filter(|s| s.scenes.iter().any(|p| p.summary.n_eps2.is_some()))
+        .filter(estimated)
+        .filter(|s| std::ptr::eq(s.set, first))
         .max_by_key(|s| {
             (
                 s.scenes

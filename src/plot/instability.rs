@@ -94,7 +94,7 @@ impl Instability<'_> {
             .drawn()?;
         styled_mesh!(
             chart,
-            "L / L_c (L_c: critical side of the shear mode, dilute linear theory)",
+            "box side over the critical side of the shear mode (dilute linear theory)",
             "largest mode over its homogeneous value"
         );
         // The linear theory's enhancement of the shear mode below L_c, 1/(1 − (L/L_c)²).
@@ -105,7 +105,7 @@ impl Instability<'_> {
         chart
             .draw_series(LineSeries::new(theory, BLACK.stroke_width(2)))
             .drawn()?
-            .label("shear mode, linear theory: 1/(1 − (L/L_c)²)")
+            .label("shear mode, linear theory: 1/(1 − x²), x = box side / critical side")
             .legend(legend_line(BLACK.stroke_width(2)));
         let threshold = self
             .series
@@ -131,7 +131,7 @@ impl Instability<'_> {
                 RED.mix(0.6).stroke_width(1),
             ))
             .drawn()?
-            .label("L = L_c")
+            .label("box side = critical side")
             .legend(legend_dashed!(RED.mix(0.6).stroke_width(1), 3));
         for (k, (label, v)) in groups.iter().enumerate() {
             let color = PALETTE[k % PALETTE.len()];
@@ -220,7 +220,7 @@ impl Instability<'_> {
                 (y0..y1).log_scale().with_key_points(log_ticks(y0, y1)),
             )
             .drawn()?;
-        styled_mesh!(chart, "L / L_c", "N⟨ε²⟩ / 4 a₃₃");
+        styled_mesh!(chart, "box side / critical side", "N⟨ε²⟩ / 4 a₃₃");
         chart
             .draw_series(DashedLineSeries::new(
                 [(1.0, y0), (1.0, y1)],
@@ -401,7 +401,7 @@ impl Figure for ModeHistory<'_> {
                         color.stroke_width(2),
                     ))
                     .drawn()?
-                    .label(format!("L = {x:.2} L_c"))
+                    .label(format!("box side {x:.2} × critical"))
                     .legend(legend_line(color.stroke_width(2)));
                 chart
                     .draw_series(DashedLineSeries::new(

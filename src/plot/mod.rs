@@ -27,6 +27,7 @@ pub mod n_eps2;
 pub mod snapshot;
 pub mod speed_accuracy;
 pub mod structure;
+pub mod study;
 pub mod theory_ratio;
 pub mod transverse;
 
@@ -256,8 +257,15 @@ struct SeriesKey {
     density: Option<u64>,
 }
 
-/// Draws every figure of `dirs` into `out`; returns the files written.
-pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
+/// What `usf plot` drew: what the study varies, and the files written.
+pub struct Plotted {
+    pub study: study::Study,
+    pub files: Vec<PathBuf>,
+}
+
+/// Draws the figures of `dirs` that read along what their scenes vary ([`study::Study`])
+/// into `out`.
+pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Plotted> {
     register_fonts()?;
     let sets: Vec<ResultsSet> = dirs
         .iter()
@@ -265,27 +273,30 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
         .collect::<Result<_>>()?;
     std::fs::create_dir_all(out).map_err(|e| anyhow!("cannot create {}: {e}", out.display()))?;
     let all = series(&sets);
+    let study = study::Study::of(&all);
     let mut files = Vec::new();
-    files.extend(render(&n_eps2::NEps2 { series: &all }, out)?);
-    files.extend(render(&correlation::Correlation::new(&all), out)?);
-    files.extend(render(&decay_rate::DecayRate { series: &all }, out)?);
-    files.extend(render(&distribution::Distribution::new(&all), out)?);
-    files.extend(render(&speed_accuracy::SpeedAccuracy::new(&all), out)?);
-    // The fluctuating-moment theory is of the sheared gas: no figure for the cooling state.
-    if all.iter().any(|s| !s.hcs) {
-        files.extend(render(&theory_ratio::TheoryRatio { series: &all }, out)?);
+    if study.along_alpha() {
+        files.extend(render(&n_eps2::NEps2 { series: &all }, out)?);
+        files.extend(render(&correlation::Correlation::new(&all), out)?);
+        files.extend(render(&decay_rate::DecayRate { series: &all }, out)?);
+        files.extend(render(&distribution::Distribution::new(&all), out)?);
+        // The fluctuating-moment theory is of the sheared gas: no figure for the cooling
+        // state.
+        if all.iter().any(|s| !s.hcs) {
+            files.extend(render(&theory_ratio::TheoryRatio { series: &all }, out)?);
+        }
     }
-    // The Fourier modes exist for MD scenes (format 4 on): against α, and against N where
-    // a folder holds the same α at several N.
+    if study.compares_models() {
+        files.extend(render(&speed_accuracy::SpeedAccuracy::new(&all), out)?);
+    }
+    // The Fourier modes exist for MD scenes (format 4 on): against α in a study of α,
+    // against N in a study of the sheared box (the cooling state's boxes have fig8,
+    // against L/L_c).
     let modes = |p: &&ScenePlot| p.summary.structure.is_some();
-    if all.iter().any(|s| s.scenes.iter().any(modes)) {
-        let by_n = sets.iter().any(|set| {
-            set.scenes.iter().filter(modes).any(|p| {
-                set.scenes.iter().filter(modes).any(|q| {
-                    q.summary.particles != p.summary.particles && q.summary.alpha == p.summary.alpha
-                })
-            })
-        });
+    let sheared_modes = all.iter().any(|s| !s.hcs && s.scenes.iter().any(modes));
+    let any_modes = all.iter().any(|s| s.scenes.iter().any(modes));
+    let by_n = study.box_side && !study.density && sheared_modes;
+    if (study.along_alpha() && any_modes) || by_n {
         files.extend(render(
             &structure::Structure {
                 sets: &sets,
@@ -335,5 +346,5 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
             files.push(render_png(&fig, out)?);
         }
     }
-    Ok(files)
+    Ok(Plotted { study, files })
 }

@@ -1,6 +1,6 @@
 //! A picture of one snapshot of the flow (`crate::snapshot`): on the left the particles
 //! coloured by one component of their peculiar velocity (the one whose coarse-grained field
-//! varies most: V_x in a shear band, V_y in the HCS's shear wave along x), with the
+//! varies most: along x in a shear band, along y in the HCS's shear wave along x), with the
 //! coarse-grained velocity field as arrows; on the right the coarse-grained density. Spheres (d = 3) are shown as the slab
 //! around the box's middle plane z = L/2.
 
@@ -121,7 +121,7 @@ impl Figure for SnapshotFigure<'_> {
             .collect();
         let spread = |a: usize| means.iter().map(|(_, u)| u[a] * u[a]).sum::<f64>();
         let axis = if spread(1) > spread(0) { 1 } else { 0 };
-        let name = ["V_x", "V_y"][axis];
+        let name = ["x", "y"][axis];
         let fastest = means
             .iter()
             .map(|(_, u)| u[0].hypot(u[1]))
@@ -132,7 +132,7 @@ impl Figure for SnapshotFigure<'_> {
         let mut chart = panel(
             &left,
             format!(
-                "particles coloured by {name} / √T (blue −{COLOUR_RANGE}, red +{COLOUR_RANGE}); arrows: mean velocity in {ARROW_CELLS}² cells, the longest {:.2} √T",
+                "colour: peculiar {name} velocity / √T (blue −{COLOUR_RANGE}, red +{COLOUR_RANGE}); arrows: mean velocity in {ARROW_CELLS}² cells, the longest {:.2} √T",
                 fastest / thermal
             ),
             l,
@@ -169,6 +169,7 @@ impl Figure for SnapshotFigure<'_> {
                 ])
                 .drawn()?;
         }
+        axes(&mut chart)?;
 
         // Density.
         let g = ((n / PER_DENSITY_CELL).sqrt().floor() as usize).clamp(8, 32);
@@ -196,23 +197,31 @@ impl Figure for SnapshotFigure<'_> {
                 )
             }))
             .drawn()?;
-        Ok(())
+        axes(&mut chart)
     }
 }
 
-/// A square panel of the box [0, L)², axes in σ.
+type Panel<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// A square panel of the box [0, L)²; its axes are drawn by [`axes`] once it is filled.
 fn panel<'a, DB: DrawingBackend>(
     area: &'a DrawingArea<DB, Shift>,
     caption: String,
     l: f64,
-) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>> {
-    let mut chart = ChartBuilder::on(area)
+) -> Result<Panel<'a, DB>> {
+    let chart = ChartBuilder::on(area)
         .caption(caption, (FONT, 15))
         .margin(10)
         .x_label_area_size(35)
         .y_label_area_size(50)
         .build_cartesian_2d(0.0..l, 0.0..l)
         .drawn()?;
+    Ok(chart)
+}
+
+/// The axes in σ, drawn over what fills the panel: a disk or a cell at the box's edge
+/// drawn after them would cut the axis line, a gap that reads as a line across the box.
+fn axes<DB: DrawingBackend>(chart: &mut Panel<'_, DB>) -> Result<()> {
     chart
         .configure_mesh()
         .disable_mesh()
@@ -220,8 +229,7 @@ fn panel<'a, DB: DrawingBackend>(
         .y_desc("y / σ")
         .label_style((FONT, 13))
         .draw()
-        .drawn()?;
-    Ok(chart)
+        .drawn()
 }
 
 fn cell(x: f64, w: f64, g: usize) -> usize {

@@ -42,26 +42,89 @@ fn bias(e: Est, r: Est) -> (f64, f64) {
 
 impl<'a> SpeedAccuracy<'a> {
     pub fn new(series: &'a [Series<'a>]) -> SpeedAccuracy<'a> {
-        // The α values that the most series have (the models compared side by side), at
-        // most 4, spread over the range.
-        let mut count: Vec<(f64, usize)> = Vec::new();
+        // Per α: the models and the series that stand there.
+        let mut at: Vec<(f64, Vec<&str>, usize)> = Vec::new();
         for s in series {
             for p in s.scenes.iter().filter(|p| p.convergence.len() >= 2) {
-                match count.iter_mut().find(|(a, _)| *a == p.summary.alpha) {
-                    Some((_, n)) => *n += 1,
-                    None => count.push((p.summary.alpha, 1)),
+                let i = match at.iter().position(|(a, _, _)| *a == p.summary.alpha) {
+                    Some(i) => i,
+                    None => {
+                        at.push((p.summary.alpha, Vec::new(), 0));
+                        at.len() - 1
+                    }
+                };
+                let (_, models, n) = &mut at[i];
+                if !models.contains(&s.model.as_str()) {
+                    models.push(&s.model);
                 }
+                *n += 1;
             }
         }
-        let most = count.iter().map(|c| c.1).max().unwrap_or(0);
-        let mut alphas: Vec<f64> = count.iter().filter(|c| c.1 == most).map(|c| c.0).collect();
+        at.sort_by(|a, b| a.0.total_cmp(&b.0));
+        // First the α where the most models stand side by side (what the chart compares),
+        // then, up to four panels, those with the most series; each kind spread over the
+        // range.
+        let most_models = at.iter().map(|a| a.1.len()).max().unwrap_or(0);
+        let (compared, rest): (Vec<_>, Vec<_>) = at.iter().partition(|a| a.1.len() == most_models);
+        let mut alphas = spread(compared.iter().map(|a| a.0).collect(), 4);
+        let most_series = rest.iter().map(|a| a.2).max().unwrap_or(0);
+        let others = rest
+            .iter()
+            .filter(|a| a.2 == most_series)
+            .map(|a| a.0)
+            .collect();
+        alphas.extend(spread(others, 4 - alphas.len()));
         alphas.sort_by(f64::total_cmp);
-        if alphas.len() > 4 {
-            let picked: Vec<f64> = (0..4).map(|k| alphas[k * (alphas.len() - 1) / 3]).collect();
-            alphas = picked;
-        }
         SpeedAccuracy { series, alphas }
     }
+
+    /// What `s` draws in the panel of `alpha` for `q`, if anything.
+    fn row<'s>(&self, s: &'s Series<'a>, q: Quantity, alpha: f64) -> Option<PanelSeries<'s, 'a>> {
+        let p = s.scenes.iter().find(|p| p.summary.alpha == alpha)?;
+        let points: Vec<(f64, f64)> = p
+            .convergence
+            .iter()
+            .filter_map(|c| q.of_point(c).map(|e| (c.cpu_seconds, e.relative_error())))
+            .filter(|&(t, e)| t > 0.0 && e.is_finite() && e > 0.0)
+            .collect();
+        if points.is_empty() {
+            return None;
+        }
+        let reference = reference(self.series, p).filter(|(r, _)| !std::ptr::eq(*r, *p));
+        let bias = reference
+            .as_ref()
+            .and_then(|(r, _)| Some(bias(q.of_scene(p)?, q.of_scene(r)?)));
+        Some(PanelSeries {
+            series: s,
+            points,
+            bias,
+            reference: reference.map(|(_, name)| name),
+        })
+    }
+
+    /// Every row of every panel drawn.
+    fn drawn(&self) -> impl Iterator<Item = PanelSeries<'_, 'a>> {
+        [Quantity::NEps2, Quantity::Rate]
+            .into_iter()
+            .flat_map(move |q| {
+                self.alphas
+                    .iter()
+                    .flat_map(move |&a| self.series.iter().filter_map(move |s| self.row(s, q, a)))
+            })
+    }
+}
+
+/// At most `n` of `values` (sorted), spread evenly from the first to the last.
+fn spread(values: Vec<f64>, n: usize) -> Vec<f64> {
+    if values.len() <= n {
+        return values;
+    }
+    if n <= 1 {
+        return values.into_iter().take(n).collect();
+    }
+    (0..n)
+        .map(|k| values[k * (values.len() - 1) / (n - 1)])
+        .collect()
 }
 
 /// One quantity of the chart: what is read from a convergence point and a summary.
@@ -118,23 +181,22 @@ impl Figure for SpeedAccuracy<'_> {
             )
             .drawn()?;
         let (_, h) = root.dim_in_pixel();
-        // One legend for all panels, below them, where it hides no point.
+        // One legend for all panels, below them, where it hides no point, naming only what
+        // the panels draw.
         let grey = PALETTE[6];
+        let rows: Vec<PanelSeries> = self.drawn().collect();
         let mut entries: Vec<(String, Swatch)> = self
             .series
             .iter()
-            .filter(|s| s.scenes.iter().any(|p| !p.convergence.is_empty()))
+            .filter(|s| rows.iter().any(|r| std::ptr::eq(r.series, *s)))
             .map(|s| (s.label.clone(), Swatch::Marker(s.marker, s.color)))
             .collect();
         entries.push(("1/√t through the full run".into(), Swatch::Line(grey, 0)));
-        // Bias lines exist only against a reference other than the scene itself.
-        let biased = self.series.iter().any(|s| {
-            s.scenes
-                .iter()
-                .any(|p| reference(self.series, p).is_some_and(|(r, _)| !std::ptr::eq(r, *p)))
-        });
-        if biased {
+        let biases = || rows.iter().filter_map(|r| r.bias);
+        if biases().any(|(b, e)| b > 2.0 * e) {
             entries.push(("|bias| (> 2σ)".into(), Swatch::Line(grey, 7)));
+        }
+        if biases().any(|(b, e)| b <= 2.0 * e) {
             entries.push((
                 "2σ bound on an unresolved bias".into(),
                 Swatch::Line(grey, 3),
@@ -161,6 +223,8 @@ struct PanelSeries<'s, 'a> {
     points: Vec<(f64, f64)>,
     /// (|bias|, error) against the reference, when there is one other than itself.
     bias: Option<(f64, f64)>,
+    /// The reference's folder.
+    reference: Option<String>,
 }
 
 impl SpeedAccuracy<'_> {
@@ -170,34 +234,12 @@ impl SpeedAccuracy<'_> {
         q: Quantity,
         alpha: f64,
     ) -> Result<()> {
-        let mut rows: Vec<PanelSeries> = Vec::new();
-        let mut reference_name = None;
-        for s in self.series {
-            let Some(p) = s.scenes.iter().find(|p| p.summary.alpha == alpha) else {
-                continue;
-            };
-            let points: Vec<(f64, f64)> = p
-                .convergence
-                .iter()
-                .filter_map(|c| q.of_point(c).map(|e| (c.cpu_seconds, e.relative_error())))
-                .filter(|&(t, e)| t > 0.0 && e.is_finite() && e > 0.0)
-                .collect();
-            if points.is_empty() {
-                continue;
-            }
-            let bias = reference(self.series, p).and_then(|(r, name)| {
-                if std::ptr::eq(r, *p) {
-                    return None;
-                }
-                reference_name = Some(name);
-                Some(bias(q.of_scene(p)?, q.of_scene(r)?))
-            });
-            rows.push(PanelSeries {
-                series: s,
-                points,
-                bias,
-            });
-        }
+        let rows: Vec<PanelSeries> = self
+            .series
+            .iter()
+            .filter_map(|s| self.row(s, q, alpha))
+            .collect();
+        let reference_name = rows.iter().find_map(|r| r.reference.clone());
         let xs = rows.iter().flat_map(|r| r.points.iter().map(|p| p.0));
         let (t0, t1) = xs.fold((f64::INFINITY, 0.0f64), |(l, h), t| (l.min(t), h.max(t)));
         let floors = rows

@@ -128,7 +128,11 @@ impl Figure for Structure<'_> {
                     (y0..y1).log_scale().with_key_points(log_ticks(y0, y1)),
                 )
                 .drawn()?;
-            styled_mesh!(c, "particles N (box side L ∝ N^(1/d) at fixed n)", y_desc);
+            styled_mesh!(
+                c,
+                "particles N (at fixed n the box side grows as the d-th root of N)",
+                y_desc
+            );
             structure_lines(&mut c, (x0, x1), threshold)?;
             for (s, pts) in &data {
                 draw_points(&mut c, s, pts, y0, true)?;

@@ -90,7 +90,7 @@ impl Transverse<'_> {
             .drawn()?;
         styled_mesh!(
             chart,
-            "γ_th s  (γ_th = νk² − b, Navier–Stokes, dilute)",
+            "γₜₕ s  (γₜₕ = νk² − b, Navier–Stokes, dilute)",
             "C⊥(s), one line per box"
         );
         let theory: Vec<(f64, f64)> = (0..=80)
@@ -100,7 +100,7 @@ impl Transverse<'_> {
         chart
             .draw_series(LineSeries::new(theory, BLACK.stroke_width(3)))
             .drawn()?
-            .label("fluctuating hydrodynamics: e^{−γ_th s}")
+            .label("fluctuating hydrodynamics: exp(−γₜₕ s)")
             .legend(legend_line(BLACK.stroke_width(3)));
         for (k, (alpha, d, scenes)) in groups.iter().enumerate() {
             let color = PALETTE[k % PALETTE.len()];
@@ -168,7 +168,7 @@ impl Transverse<'_> {
             .y_label_area_size(70)
             .build_cartesian_2d(0.0..x1, y0..y1)
             .drawn()?;
-        styled_mesh!(chart, "(kλ)²", "decay rate γ⊥ (units of v0/λ)");
+        styled_mesh!(chart, "(kλ)²", "decay rate γ⊥ (units of v₀/λ)");
         chart
             .draw_series(LineSeries::new(
                 [(0.0, 0.0), (x1, 0.0)],

@@ -43,3 +43,19 @@ pub fn workers_of(pid: u32) -> Vec<u32> {
         })
         .collect()
 }
+
+/// Decodes a PNG: (width, height, RGB pixels).
+#[allow(dead_code)] // not every test binary that shares this module uses it
+pub fn decode_png(path: &std::path::Path) -> (u32, u32, Vec<[u8; 3]>) {
+    let decoder = png::Decoder::new(std::fs::File::open(path).unwrap());
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let channels = info.color_type.samples();
+    assert!(channels >= 3, "{}: not an RGB image", path.display());
+    let pixels = buf[..info.buffer_size()]
+        .chunks(channels)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect();
+    (info.width, info.height, pixels)
+}
