@@ -17,6 +17,9 @@ pub struct RunConfig {
     pub source: Option<std::path::PathBuf>,
     pub name: String,
     pub seed: u64,
+    /// Minutes of the run's wall time between periodic checkpoints (0: none); not part of
+    /// the physics, so not of the configuration's hash.
+    pub checkpoint_every: Option<f64>,
     #[serde(default)]
     pub defaults: SceneSpec,
     #[serde(default, rename = "scene")]
@@ -580,9 +583,10 @@ fn resolve_target(spec: &SceneSpec, trajectories: u64) -> Result<Option<crate::s
 
 /// Every key a config may use: the top level's, then a scene's (suggestions, and the test
 /// that docs/configuration.md documents each; a unit test holds it to the parser's).
-pub const KEYS: [&str; 23] = [
+pub const KEYS: [&str; 24] = [
     "name",
     "seed",
+    "checkpoint_every",
     "defaults",
     "scene",
     "model",

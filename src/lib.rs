@@ -13,8 +13,11 @@
 //! - [`plot`]: the figures of results folders (reads what [`results`] wrote).
 //! - [`cli`]: the `usf` command line: clap arguments, validated plans, output formatting.
 //!
+//! [`atomic`] writes every output file (a failure leaves the previous file or none).
+//!
 //! The binary `bin/usf.rs` only maps [`cli::run`] to an exit code.
 
+pub mod atomic;
 pub mod cli;
 pub mod config;
 pub mod dsmc;

@@ -68,11 +68,7 @@ impl Snapshot {
     pub fn write_atomic(&self, dir: &Path) -> Result<PathBuf> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let path = dir.join(self.file_name());
-        let tmp = dir.join(format!(".{}.tmp", self.file_name()));
-        std::fs::write(&tmp, self.to_xyz())
-            .with_context(|| format!("cannot write {}", tmp.display()))?;
-        std::fs::rename(&tmp, &path)
-            .with_context(|| format!("cannot rename {} into place", tmp.display()))?;
+        crate::atomic::write(&path, self.to_xyz().as_bytes())?;
         Ok(path)
     }
 

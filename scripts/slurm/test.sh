@@ -2,7 +2,9 @@
 # The Slurm workflow end to end on a one-node cluster of this machine (root; .ci/run runs it):
 # a 4-shard job array plus its merge must give the results of a single-machine run, byte for
 # byte; then a shard that fails must keep the merge from running, and rerunning that shard
-# (submit.sh --only) with a new merge must complete the results. Prints its timings.
+# (submit.sh --only) with a new merge must complete the results; then shards that run out of
+# time (--max-hours) stop with checkpoints and exit 75, and their resubmission resumes them
+# to the same results. Prints its timings.
 #
 #   scripts/slurm/test.sh            (USF=path/to/usf; default target/release/usf)
 set -euo pipefail
@@ -39,6 +41,14 @@ trajectories = 6
 measure = 500
 CONF
 "$usf" run "$work/c.toml" --out "$work/single" --quiet > /dev/null
+sed -e 's/^name = "slurmed"/name = "timed"/' -e 's/measure = 500/measure = 30000/' \
+  "$work/c.toml" > "$work/t.toml"
+"$usf" run "$work/t.toml" --out "$work/single" --quiet > /dev/null
+# The time limit's conversion: 4 h less a minute, a tenth off a 5-minute limit.
+[ "$(scripts/slurm/submit.sh --hours-of 04:00:00)" = 3.98333 ] &&
+  [ "$(scripts/slurm/submit.sh --hours-of 1-00:00)" = 23.9833 ] &&
+  [ "$(scripts/slurm/submit.sh --hours-of 5)" = 0.075 ] ||
+  { echo "slurm test: --time is not turned into --max-hours as documented"; exit 1; }
 
 # Waits for a job to leave the queue (every 0.2 s: `sbatch --wait` polls in growing sleeps),
 # then prints its final state.
@@ -50,7 +60,8 @@ finish() {
   scontrol -o show job "$1" 2> /dev/null | grep -o 'JobState=[A-Z_]*' | head -1 | cut -d= -f2
 }
 same() {
-  for f in "$work/single/slurmed/"*.csv "$work/single/slurmed/summary.json"; do
+  local name=${2:-slurmed}
+  for f in "$work/single/$name/"*.csv "$work/single/$name/summary.json"; do
     cmp -s "$f" "$1/$(basename "$f")" || { echo "slurm test: $(basename "$f") differs from the single run"; return 1; }
   done
 }
@@ -58,7 +69,7 @@ ids() { sed -n 's/^array \([0-9]*\) .*merge \([0-9]*\) .*/\1 \2/p'; }
 # Submits, shows what submit.sh said, and leaves "ARRAY MERGE" in $jobs.
 submit() {
   local said
-  said=$(scripts/slurm/submit.sh "$work/c.toml" --shards 4 --cpus 1 "$@")
+  said=$(scripts/slurm/submit.sh "${config:-$work/c.toml}" --shards 4 --cpus 1 "$@")
   echo "$said"
   jobs=$(echo "$said" | ids)
 }
@@ -96,4 +107,29 @@ state=$(finish "$m")
 echo "slurm test: shard 2 rerun and merged: $state in $(since "$t")"
 [ "$state" = COMPLETED ] || { cat "$work/re/slurmed/"slurm-*.out; exit 1; }
 same "$work/re/slurmed"
-echo "slurm test: passed (the rerun's results are byte-identical to the single run)"
+echo "slurm test: the rerun's results are byte-identical to the single run"
+
+# Shards that run out of time: each stops itself before --max-hours with a checkpoint and
+# exits 75 (the array fails, the merge is cancelled); resubmitted, they resume.
+config=$work/t.toml
+t=$(now)
+submit --out "$work/time" --usf "$usf" --max-hours 0.0001
+read -r a m <<< "$jobs"
+state=$(finish "$a")
+mstate=$(finish "$m")
+echo "slurm test: shards with --max-hours 0.0001: $state, merge $mstate, in $(since "$t")"
+grep -l "stopped before --max-hours" "$work/time/timed/"slurm-*.out > /dev/null ||
+  { echo "slurm test: no shard says it stopped for time"; cat "$work/time/timed/"slurm-*.out; exit 1; }
+ls "$work/time/timed/"checkpoint-shard-*-of-4.postcard > /dev/null ||
+  { echo "slurm test: no checkpoint left by the shards that ran out of time"; exit 1; }
+[ ! -e "$work/time/timed/summary.json" ] || { echo "slurm test: merged shards that ran out of time"; exit 1; }
+t=$(now)
+submit --out "$work/time" --usf "$usf" --only 1-4
+read -r a m <<< "$jobs"
+state=$(finish "$m")
+echo "slurm test: resubmitted, resumed and merged: $state in $(since "$t")"
+[ "$state" = COMPLETED ] || { cat "$work/time/timed/"slurm-*.out; exit 1; }
+grep -l "resuming timed" "$work/time/timed/"slurm-*.out > /dev/null ||
+  { echo "slurm test: the resubmitted shards did not resume"; exit 1; }
+same "$work/time/timed" timed
+echo "slurm test: passed (resumed shards byte-identical to the single run too)"

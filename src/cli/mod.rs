@@ -110,7 +110,11 @@ where
         Command::Run(args) if args.dry_run => {
             dry_run::run(&args.config, &args.out, args.workers, &mut out)?
         }
-        Command::Run(args) => run::run(&args)?,
+        Command::Run(args) => {
+            if run::run(&args)? == crate::runner::coordinator::Ended::OutOfTime {
+                return Ok(ExitCode::from(run::OUT_OF_TIME));
+            }
+        }
         Command::Sweep(args) => sweep::run(&args)?,
         Command::Plan(args) => plan::run(&args, &mut out)?,
         Command::Monitor(args) => monitor::run(&args, &mut out)?,

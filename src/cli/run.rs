@@ -30,9 +30,20 @@ pub struct RunArgs {
     /// OUT/NAME/shard-I-of-K.postcard, for `usf merge`.
     #[arg(long, value_name = "I/K", conflicts_with = "dry_run")]
     pub shard: Option<String>,
+    /// Minutes between periodic checkpoints of the finished trajectories (0: none)
+    /// [default: the config's checkpoint_every, else 15].
+    #[arg(long, value_name = "MINUTES", allow_negative_numbers = true)]
+    pub checkpoint_every: Option<f64>,
+    /// Stop before this many hours with a checkpoint (at 99% of them), print the command
+    /// that continues, and exit with status 75 (a batch job's time limit).
+    #[arg(long, value_name = "H", allow_negative_numbers = true)]
+    pub max_hours: Option<f64>,
 }
 
-pub fn run(args: &RunArgs) -> anyhow::Result<()> {
+/// The exit status of a run stopped by `--max-hours` (sysexits' EX_TEMPFAIL: try again).
+pub const OUT_OF_TIME: u8 = 75;
+
+pub fn run(args: &RunArgs) -> anyhow::Result<coordinator::Ended> {
     let shard = args
         .shard
         .as_deref()
@@ -45,6 +56,8 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         progress: !args.quiet,
         resume: args.resume,
         shard,
+        checkpoint_every: args.checkpoint_every,
+        max_hours: args.max_hours,
     })
 }
 

@@ -116,5 +116,8 @@ pub fn run(args: &SweepArgs) -> Result<()> {
         progress: !args.quiet,
         resume: false,
         shard: None,
+        checkpoint_every: None,
+        max_hours: None,
     })
+    .map(|_| ())
 }

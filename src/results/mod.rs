@@ -29,7 +29,9 @@ use anyhow::{Context, Result};
 use serde_json::json;
 use std::path::Path;
 
-/// Writes summary.json, the CSVs and the partial into `dir`.
+/// Writes the partial, then what is derived from it (the CSVs, summary.json), into `dir`,
+/// each file atomically: a failure (a full disk) leaves the raw record if anything, from
+/// which `usf merge DIR/partial.postcard -o DIR` derives the rest.
 pub fn write(dir: &Path, partial: &Partial) -> Result<Vec<SceneResult>> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let mut results: Vec<SceneResult> = partial
@@ -61,31 +63,33 @@ pub fn write(dir: &Path, partial: &Partial) -> Result<Vec<SceneResult>> {
         "format": PARTIAL_VERSION,
         "scenes": results.iter().map(|r| r.summary.clone()).collect::<Vec<_>>(),
     });
-    let text = serde_json::to_string_pretty(&summary)? + "\n";
+    partial.write_atomic(&dir.join("partial.postcard"))?;
+    let mut written = Vec::new();
+    for (s, r) in partial.scenes.iter().zip(&results) {
+        let csvs = [
+            ("correlation", &r.correlation_csv),
+            ("histogram", &r.histogram_csv),
+            ("transverse", &r.transverse_csv),
+            ("modes", &r.modes_csv),
+        ];
+        for (what, text) in csvs {
+            if let Some(text) = text {
+                let name = format!("scene-{:02}-{what}.csv", s.index);
+                crate::atomic::write(&dir.join(&name), text.as_bytes())?;
+                written.push(name);
+            }
+        }
+    }
     // The CSVs of an earlier run with more scenes (or one whose scene now failed) must not
     // stand beside the new ones.
     for entry in std::fs::read_dir(dir)?.flatten() {
         let name = entry.file_name().to_string_lossy().into_owned();
-        if name.starts_with("scene-") && name.ends_with(".csv") {
+        if name.starts_with("scene-") && name.ends_with(".csv") && !written.contains(&name) {
             std::fs::remove_file(entry.path())
                 .with_context(|| format!("cannot remove the stale {}", entry.path().display()))?;
         }
     }
-    std::fs::write(dir.join("summary.json"), text)?;
-    for (s, r) in partial.scenes.iter().zip(&results) {
-        if let Some(c) = &r.correlation_csv {
-            std::fs::write(dir.join(format!("scene-{:02}-correlation.csv", s.index)), c)?;
-        }
-        if let Some(h) = &r.histogram_csv {
-            std::fs::write(dir.join(format!("scene-{:02}-histogram.csv", s.index)), h)?;
-        }
-        if let Some(t) = &r.transverse_csv {
-            std::fs::write(dir.join(format!("scene-{:02}-transverse.csv", s.index)), t)?;
-        }
-        if let Some(m) = &r.modes_csv {
-            std::fs::write(dir.join(format!("scene-{:02}-modes.csv", s.index)), m)?;
-        }
-    }
-    partial.write(&dir.join("partial.postcard"))?;
+    let text = serde_json::to_string_pretty(&summary)? + "\n";
+    crate::atomic::write(&dir.join("summary.json"), text.as_bytes())?;
     Ok(results)
 }

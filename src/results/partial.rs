@@ -171,32 +171,10 @@ impl Partial {
         out
     }
 
-    pub fn write(&self, path: &Path) -> Result<()> {
-        std::fs::write(path, self.encode()?)
-            .with_context(|| format!("cannot write {}", path.display()))
-    }
-
-    /// Writes the partial to `path` through a temporary file, synced, then renamed: a crash
-    /// leaves the old file or the new one, never half of one.
+    /// Writes the partial to `path` atomically ([`crate::atomic::write`]): a crash or a
+    /// full disk leaves the old file or the new one, never half of one.
     pub fn write_atomic(&self, path: &Path) -> Result<()> {
-        use std::io::Write as _;
-        let dir = path.parent().unwrap_or(Path::new("."));
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-        let name = path
-            .file_name()
-            .map_or("partial".into(), |n| n.to_string_lossy());
-        let tmp = dir.join(format!(".{name}.{}", std::process::id()));
-        let mut f = std::fs::File::create(&tmp)
-            .with_context(|| format!("cannot write {}", tmp.display()))?;
-        f.write_all(&self.encode()?)?;
-        f.sync_all()?;
-        drop(f);
-        std::fs::rename(&tmp, path)
-            .with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))?;
-        if let Ok(d) = std::fs::File::open(dir) {
-            let _ = d.sync_all();
-        }
-        Ok(())
+        crate::atomic::write(path, &self.encode()?)
     }
 
     /// The trajectories a whole run of the configuration has and this partial lacks, one

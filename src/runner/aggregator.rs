@@ -404,6 +404,14 @@ impl Aggregator {
     }
 
     /// The mergeable record of everything finished.
+    /// The finished trajectories so far, as a partial (a periodic checkpoint), leaving the
+    /// aggregator as it is.
+    pub fn partial(&self, name: &str, seed: u64, config_hash: u64) -> Partial {
+        let scenes = self.scenes.iter().map(|s| s.scene.clone()).collect();
+        let records = self.scenes.iter().map(|s| s.record.clone()).collect();
+        Partial::new(name, seed, config_hash, scenes, records)
+    }
+
     pub fn into_partial(self, name: &str, seed: u64, config_hash: u64) -> Partial {
         let (scenes, records) = self.scenes.into_iter().map(|s| (s.scene, s.record)).unzip();
         Partial::new(name, seed, config_hash, scenes, records)

@@ -1,11 +1,17 @@
-//! The checkpoint of an interrupted run: every trajectory finished so far, as a partial,
-//! written atomically beside where the results would go. `usf run --resume` reads it back,
+//! The checkpoint of a run: every trajectory finished so far, as a partial, written beside
+//! where the results would go every `checkpoint_every` of the run (on the monotonic clock),
+//! and when a signal, `--max-hours` or a failure stops it. `usf run --resume` reads it back,
 //! refusing one made by a different configuration and naming what differs.
+//!
+//! Each write is atomic and durable ([`crate::atomic::write`]), and the checkpoint it
+//! replaces is kept as `….prev.postcard` until the new one is in place: a kill during a
+//! write, or a checkpoint damaged later, leaves the previous one, which a resume uses
+//! (saying so) when the newest does not read.
 
 use super::shard::Shard;
 use crate::results::Partial;
 use crate::scene::Scene;
-use anyhow::{Result, bail};
+use anyhow::{Context, Result, bail};
 use std::path::{Path, PathBuf};
 
 pub const FILE: &str = "checkpoint.postcard";
@@ -19,11 +25,52 @@ pub fn path(dir: &Path, shard: Option<Shard>) -> PathBuf {
     }
 }
 
-/// Writes `partial` as the checkpoint (atomically: see [`Partial::write_atomic`]).
+/// The checkpoint before the newest: DIR/checkpoint.prev.postcard.
+pub fn previous(dir: &Path, shard: Option<Shard>) -> PathBuf {
+    path(dir, shard).with_extension("prev.postcard")
+}
+
+/// Writes `partial` as the checkpoint, the one it replaces kept as [`previous`].
 pub fn save(dir: &Path, shard: Option<Shard>, partial: &Partial) -> Result<PathBuf> {
     let target = path(dir, shard);
-    partial.write_atomic(&target)?;
+    let bytes = partial.encode()?;
+    if target.exists() {
+        let prev = previous(dir, shard);
+        let _ = std::fs::remove_file(&prev);
+        // A link, not a copy: no second file's worth of disk, and the newest stays in
+        // place until the rename below replaces it.
+        std::fs::hard_link(&target, &prev)
+            .with_context(|| format!("cannot keep {} as {}", target.display(), prev.display()))?;
+    }
+    crate::atomic::write(&target, &bytes)?;
     Ok(target)
+}
+
+/// Removes the checkpoints once the results they served are written, and the temporary
+/// files of writes a kill interrupted.
+pub fn remove(dir: &Path, shard: Option<Shard>) {
+    let _ = std::fs::remove_file(path(dir, shard));
+    let _ = std::fs::remove_file(previous(dir, shard));
+    remove_torn(dir);
+}
+
+/// Temporary files of atomic writes that never finished (their process was killed): they
+/// hold space and nothing else.
+pub fn remove_torn(dir: &Path) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let pid = name
+            .strip_suffix(".tmp")
+            .and_then(|n| n.rsplit_once('.'))
+            .and_then(|(_, pid)| pid.parse::<u32>().ok());
+        let alive = |pid: u32| Path::new(&format!("/proc/{pid}")).exists();
+        if name.starts_with('.') && pid.is_some_and(|p| p != std::process::id() && !alive(p)) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
 }
 
 /// The checkpoint in `dir`, checked against the run about to resume.
@@ -34,14 +81,28 @@ pub fn load(
     scenes: &[Scene],
     hash: u64,
 ) -> Result<Partial> {
-    let file = path(dir, shard);
-    if !file.exists() {
+    let newest = path(dir, shard);
+    let prev = previous(dir, shard);
+    if !newest.exists() && !prev.exists() {
         bail!(
-            "nothing to resume: no {} (an interrupted run leaves one there)",
-            file.display()
+            "nothing to resume: no {} (a run writes one every checkpoint_every, and when it is stopped)",
+            newest.display()
         );
     }
-    let p = Partial::read(&file)?;
+    let (file, p) = match Partial::read(&newest) {
+        Ok(p) => (newest, p),
+        Err(err) if prev.exists() => {
+            let p = Partial::read(&prev).with_context(|| {
+                format!("{err:#}; and the previous checkpoint does not read either")
+            })?;
+            eprintln!(
+                "usf: {err:#}: refused; resuming from the previous checkpoint, {}",
+                prev.display()
+            );
+            (prev, p)
+        }
+        Err(err) => return Err(err),
+    };
     if p.config_hash == hash {
         return Ok(p);
     }

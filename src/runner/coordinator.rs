@@ -45,7 +45,62 @@ pub struct RunOptions {
     pub resume: bool,
     /// Run only this shard's trajectories and write its partial (for `usf merge`).
     pub shard: Option<super::shard::Shard>,
+    /// Minutes between periodic checkpoints (0: none), over the config's
+    /// `checkpoint_every`; [`CHECKPOINT_EVERY`] when neither says.
+    pub checkpoint_every: Option<f64>,
+    /// Stop, with a checkpoint, before the run has lasted this many hours.
+    pub max_hours: Option<f64>,
 }
+
+/// The periodic checkpoint's default interval, in minutes (GROMACS' mdrun: `-cpt 15`).
+pub const CHECKPOINT_EVERY: f64 = 15.0;
+/// The share of `--max-hours` after which the run stops itself (mdrun's `-maxh`: 0.99),
+/// leaving the rest for the checkpoint and the workers' exit.
+const MAX_HOURS_SHARE: f64 = 0.99;
+
+/// How a run that did not fail ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ended {
+    /// Every trajectory done and the results written.
+    Complete,
+    /// Stopped before `--max-hours` with a checkpoint: `--resume` continues it.
+    OutOfTime,
+}
+
+/// The checkpoint interval and the deadline of a run, refused before anything starts when
+/// they make no sense.
+fn clocks(opts: &RunOptions, cfg: &RunConfig) -> Result<(Option<Duration>, Option<Duration>)> {
+    let minutes = opts
+        .checkpoint_every
+        .or(cfg.checkpoint_every)
+        .unwrap_or(CHECKPOINT_EVERY);
+    if !minutes.is_finite() || minutes < 0.0 {
+        bail!(
+            "checkpoint_every must be a number of minutes ≥ 0 (0: no periodic checkpoints), got {minutes}"
+        );
+    }
+    let every = (minutes > 0.0).then(|| Duration::from_secs_f64(minutes * 60.0));
+    let deadline = match opts.max_hours {
+        None => None,
+        Some(h) if h.is_finite() && h > 0.0 && h < 1e6 => {
+            Some(Duration::from_secs_f64(h * 3600.0 * MAX_HOURS_SHARE))
+        }
+        Some(h) => bail!("--max-hours must be a number of hours > 0, got {h}"),
+    };
+    Ok((every, deadline))
+}
+
+/// The run stopped itself before `--max-hours`.
+#[derive(Debug)]
+struct OutOfTime(f64);
+
+impl std::fmt::Display for OutOfTime {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "stopped before --max-hours {}", self.0)
+    }
+}
+
+impl std::error::Error for OutOfTime {}
 
 /// What `usf monitor` receives every second.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -160,9 +215,11 @@ impl std::fmt::Display for Interrupted {
 
 impl std::error::Error for Interrupted {}
 
-pub fn run(opts: &RunOptions) -> Result<()> {
+pub fn run(opts: &RunOptions) -> Result<Ended> {
+    let began = Instant::now();
     let cfg = RunConfig::from_file(&opts.config)?;
     let scenes = cfg.scenes()?;
+    let (checkpoint_every, deadline) = clocks(opts, &cfg)?;
     let hash = config_hash(cfg.seed, &scenes);
     for s in &scenes {
         // A box past the cooling state's critical side runs (its instability is a study of
@@ -185,6 +242,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     let token = super::run_token()?;
     let mut agg = Aggregator::new(&scenes, token);
     if opts.resume {
+        super::checkpoint::remove_torn(&out_dir);
         let done = super::checkpoint::load(&out_dir, opts.shard, cfg.seed, &scenes, hash)?;
         let mut restored = 0usize;
         for (j, rec) in done.records.iter().enumerate() {
@@ -243,6 +301,7 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         results: out_dir.display().to_string(),
         started: None,
         ended: None,
+        ended_at: None,
     })?;
     let setup = super::encode_frame(&Setup {
         seed: cfg.seed,
@@ -262,6 +321,9 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     }
     let mut attempts = std::collections::HashMap::<Job, u32>::new();
     let mut last_snapshot = Instant::now() - SNAPSHOT_EVERY;
+    let mut periodic = Periodic::new(checkpoint_every);
+    // From the command's start (a resume's reading of its checkpoint included).
+    let mut first_sample: Option<f64> = None;
     let mut progress = Progress::new(opts.progress);
     let mut report = Troubles::default();
     let outcome = (|| -> Result<()> {
@@ -292,7 +354,10 @@ pub fn run(opts: &RunOptions) -> Result<()> {
                     Some(s) => Sender::Running(s.job.map(|j| (j.scene, j.trajectory))),
                 };
                 match agg.accept(b, sender) {
-                    Accepted::Samples | Accepted::Discarded => {}
+                    Accepted::Samples => {
+                        first_sample.get_or_insert_with(|| began.elapsed().as_secs_f64());
+                    }
+                    Accepted::Discarded => {}
                     Accepted::End { scene, .. } => {
                         let slot = slot.as_mut().expect("a running worker's record");
                         slot.job = None;
@@ -399,6 +464,14 @@ pub fn run(opts: &RunOptions) -> Result<()> {
                     schedule.outstanding()
                 );
             }
+            if let Some(limit) = deadline
+                && wall.elapsed() >= limit
+            {
+                bail!(OutOfTime(opts.max_hours.unwrap_or_default()));
+            }
+            periodic.tick(&out_dir, opts.shard, || {
+                agg.partial(&cfg.name, cfg.seed, hash)
+            });
             if last_snapshot.elapsed() >= SNAPSHOT_EVERY {
                 last_snapshot = Instant::now();
                 let snap = snapshot(&run_id, &cfg.name, wall, workers, &agg);
@@ -424,38 +497,53 @@ pub fn run(opts: &RunOptions) -> Result<()> {
     drop(receiver);
     drop(bus);
     let _ = ipc::remove_run(&run_id);
+    periodic.finish();
+    let how = format!(
+        "`usf run {} --out {}{} --resume`",
+        opts.config.display(),
+        opts.out.display(),
+        opts.shard.map_or(String::new(), |s| format!(
+            " --shard {}/{}",
+            s.index, s.count
+        ))
+    );
     if let Err(e) = outcome {
+        let out_of_time = e.downcast_ref::<OutOfTime>().is_some();
         registration.ending = registry::Ending::Failed(format!("{e:#}"));
         // What finished is kept, whatever stopped the run.
         let finished: usize = agg.finished();
         let partial = agg.into_partial(&cfg.name, cfg.seed, hash);
         let saved = super::checkpoint::save(&out_dir, opts.shard, &partial)
             .map(|p| format!("{finished} finished trajectories saved in {}", p.display()))
-            .unwrap_or_else(|err| format!("the checkpoint could not be written: {err:#}"));
-        let how = format!(
-            "`usf run {} --out {}{} --resume` completes the run",
-            opts.config.display(),
-            opts.out.display(),
-            opts.shard.map_or(String::new(), |s| format!(
-                " --shard {}/{}",
-                s.index, s.count
-            ))
-        );
+            .unwrap_or_else(|err| {
+                let kept = if super::checkpoint::path(&out_dir, opts.shard).exists() {
+                    "; the last periodic checkpoint is kept"
+                } else {
+                    ""
+                };
+                format!("the checkpoint could not be written: {err:#}{kept}")
+            });
+        if out_of_time {
+            eprintln!("usf: {e}: {saved} (trajectories in flight start again); {how} continues it");
+            return Ok(Ended::OutOfTime);
+        }
         return Err(match e.downcast_ref::<Interrupted>() {
             Some(i) => anyhow::anyhow!(
-                "interrupted by {}: {saved}; {how}",
+                "interrupted by {}: {saved}; {how} completes the run",
                 super::signals::name(i.0)
             ),
-            None => e.context(format!("the run stopped; {saved}; {how}")),
+            None => e.context(format!("the run stopped; {saved}; {how} completes the run")),
         });
     }
     let traffic = agg.traffic.clone();
     let partial = agg.into_partial(&cfg.name, cfg.seed, hash);
-    // Complete: a checkpoint of an earlier interruption has served.
-    let _ = std::fs::remove_file(super::checkpoint::path(&out_dir, opts.shard));
     if let Some(shard) = opts.shard {
         let file = out_dir.join(format!("{}.postcard", shard.tag()));
-        partial.write_atomic(&file)?;
+        if let Err(e) = partial.write_atomic(&file) {
+            return Err(unwritten(e, &out_dir, opts.shard, &partial, &how));
+        }
+        // Complete: the checkpoints have served.
+        super::checkpoint::remove(&out_dir, opts.shard);
         let done: usize = partial
             .records
             .iter()
@@ -469,9 +557,13 @@ pub fn run(opts: &RunOptions) -> Result<()> {
             shard.count
         );
         registration.ending = registry::Ending::Finished;
-        return Ok(());
+        return Ok(Ended::Complete);
     }
-    let scene_results = results::write(&out_dir, &partial)?;
+    let scene_results = match results::write(&out_dir, &partial) {
+        Ok(r) => r,
+        Err(e) => return Err(unwritten(e, &out_dir, None, &partial, &how)),
+    };
+    super::checkpoint::remove(&out_dir, None);
     let wall_s = wall.elapsed().as_secs_f64();
     let agg_cpu = clock.seconds();
     let worker_wall: f64 = partial
@@ -491,6 +583,9 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         "collisions_per_second": collisions as f64 / wall_s,
         "aggregator_cpu_seconds": agg_cpu,
         "aggregator_core_fraction": agg_cpu / wall_s,
+        // The periodic checkpoints (their writes run beside the aggregator, in a thread).
+        "checkpoints": periodic.timing(),
+        "first_sample_seconds": first_sample,
         "transport": {
             "blocks": traffic.blocks,
             "bytes": traffic.bytes,
@@ -516,9 +611,9 @@ pub fn run(opts: &RunOptions) -> Result<()> {
                    "collisions_per_cpu_second": coll as f64 / cpu.max(1e-12)})
         }).collect::<Vec<_>>(),
     });
-    std::fs::write(
-        out_dir.join("timing.json"),
-        serde_json::to_string_pretty(&timing)? + "\n",
+    crate::atomic::write(
+        &out_dir.join("timing.json"),
+        (serde_json::to_string_pretty(&timing)? + "\n").as_bytes(),
     )?;
     print_table(&out_dir, &scene_results);
     if traffic.refused + traffic.rejected > 0 {
@@ -549,7 +644,161 @@ pub fn run(opts: &RunOptions) -> Result<()> {
         );
     }
     registration.ending = registry::Ending::Finished;
-    Ok(())
+    Ok(Ended::Complete)
+}
+
+/// The error of a complete run whose results could not be written (a full disk): it names
+/// the file, says where the run's record is, and how to go on once space is freed.
+fn unwritten(
+    err: anyhow::Error,
+    out_dir: &Path,
+    shard: Option<super::shard::Shard>,
+    partial: &crate::results::Partial,
+    how: &str,
+) -> anyhow::Error {
+    let full = if crate::atomic::disk_full(&err) {
+        " (the disk is full)"
+    } else {
+        ""
+    };
+    let record = out_dir.join("partial.postcard");
+    let record_written =
+        shard.is_none() && crate::results::Partial::read(&record).is_ok_and(|p| p == *partial);
+    let next = if record_written {
+        format!(
+            "the run's record is complete in {}: once space is freed, `usf merge {} -o {}` writes the rest",
+            record.display(),
+            record.display(),
+            out_dir.display()
+        )
+    } else {
+        match super::checkpoint::save(out_dir, shard, partial) {
+            Ok(p) => format!(
+                "every trajectory is saved in {}: once space is freed, {how} writes the results",
+                p.display()
+            ),
+            Err(_) if super::checkpoint::path(out_dir, shard).exists() => format!(
+                "no new checkpoint fits; the last periodic one, {}, is kept: once space is freed, {how} reruns what it lacks",
+                super::checkpoint::path(out_dir, shard).display()
+            ),
+            Err(_) => "nothing could be saved: the trajectories are lost".into(),
+        }
+    };
+    anyhow::anyhow!("{err:#}{full}; {next}")
+}
+
+/// The periodic checkpoint: every `every` of the run on the monotonic clock, the finished
+/// trajectories written by a thread of its own, so that the coordinator goes on draining
+/// the workers' streams while the file is synced (a write still going when the next is
+/// due delays that one; one ending with an error is reported and the run goes on).
+struct Periodic {
+    every: Option<Duration>,
+    last: Instant,
+    writing: Option<std::thread::JoinHandle<Result<(u64, f64)>>>,
+    /// Failed writes since the last that succeeded: the first is reported, then the
+    /// recovery.
+    failing: u32,
+    /// Written checkpoints: how many, their seconds (encoding and write), the longest,
+    /// the last one's bytes (timing.json's `checkpoints`).
+    written: u32,
+    seconds: f64,
+    longest: f64,
+    bytes: u64,
+    /// Seconds the coordinator itself spent copying the records (what it stalls for).
+    stall: f64,
+}
+
+impl Periodic {
+    fn new(every: Option<Duration>) -> Periodic {
+        Periodic {
+            every,
+            last: Instant::now(),
+            writing: None,
+            failing: 0,
+            written: 0,
+            seconds: 0.0,
+            longest: 0.0,
+            bytes: 0,
+            stall: 0.0,
+        }
+    }
+
+    fn tick(
+        &mut self,
+        dir: &Path,
+        shard: Option<super::shard::Shard>,
+        partial: impl FnOnce() -> crate::results::Partial,
+    ) {
+        let Some(every) = self.every else {
+            return;
+        };
+        if self.last.elapsed() < every {
+            return;
+        }
+        if self.writing.as_ref().is_some_and(|w| !w.is_finished()) {
+            return;
+        }
+        self.report();
+        self.last = Instant::now();
+        let started = Instant::now();
+        let (dir, partial) = (dir.to_path_buf(), partial());
+        self.stall += started.elapsed().as_secs_f64();
+        self.writing = Some(std::thread::spawn(move || {
+            let path = super::checkpoint::save(&dir, shard, &partial)?;
+            let bytes = std::fs::metadata(&path).map_or(0, |m| m.len());
+            Ok((bytes, started.elapsed().as_secs_f64()))
+        }));
+    }
+
+    fn report(&mut self) {
+        if let Some(w) = self.writing.take() {
+            let error = match w.join() {
+                Ok(Ok((bytes, seconds))) => {
+                    self.written += 1;
+                    self.seconds += seconds;
+                    self.longest = self.longest.max(seconds);
+                    self.bytes = bytes;
+                    None
+                }
+                Ok(Err(e)) => Some(format!("{e:#}")),
+                Err(_) => Some("its writer panicked".into()),
+            };
+            match error {
+                None if self.failing > 0 => {
+                    eprintln!(
+                        "usf: a periodic checkpoint is written again (after {} that failed)",
+                        self.failing
+                    );
+                    self.failing = 0;
+                }
+                None => {}
+                Some(e) => {
+                    if self.failing == 0 {
+                        eprintln!(
+                            "usf: a periodic checkpoint failed: {e}; the run goes on (the previous checkpoint, if any, is kept)"
+                        );
+                    }
+                    self.failing += 1;
+                }
+            }
+        }
+    }
+
+    /// Waits for a write in progress: the checkpoint the run ends with must not race it.
+    fn finish(&mut self) {
+        self.report();
+    }
+
+    fn timing(&self) -> serde_json::Value {
+        json!({
+            "interval_seconds": self.every.map(|d| d.as_secs_f64()),
+            "written": self.written,
+            "write_seconds": self.seconds,
+            "longest_write_seconds": self.longest,
+            "last_bytes": self.bytes,
+            "coordinator_stall_seconds": self.stall,
+        })
+    }
 }
 
 fn acknowledge(bus: &Bus, slot: &mut Slot) -> Result<()> {

@@ -23,6 +23,21 @@ pub struct Entry {
     /// `None` while running; how it ended otherwise.
     #[serde(default)]
     pub ended: Option<Ending>,
+    /// When it ended, in seconds on the machine's boot clock (monotonic, shared by every
+    /// process): how long an ended entry is kept does not depend on the wall clock.
+    #[serde(default)]
+    pub ended_at: Option<f64>,
+}
+
+/// Seconds since boot (CLOCK_BOOTTIME: monotonic, counts suspend), the same in every process.
+pub fn boot_seconds() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec it is given; CLOCK_BOOTTIME exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_BOOTTIME, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -56,6 +71,7 @@ pub struct Registration {
 impl Drop for Registration {
     fn drop(&mut self) {
         self.entry.ended = Some(self.ending.clone());
+        self.entry.ended_at = Some(boot_seconds());
         let _ = write(&self.entry);
     }
 }
@@ -107,6 +123,18 @@ fn alive(e: &Entry) -> bool {
     }
 }
 
+/// How long ago an entry ended: on the boot clock, or for an entry written before it was
+/// recorded, from its file's modification time (the wall clock).
+fn ended_age(entry: &Entry, path: &Path) -> Duration {
+    match entry.ended_at {
+        Some(at) => Duration::from_secs_f64((boot_seconds() - at).max(0.0)),
+        None => age(path),
+    }
+}
+
+/// The age of a file or folder by its modification time: only a grace period for runs that
+/// are starting (their shared memory before their entry), where a wrong wall clock makes a
+/// cleanup early or late, never a result wrong.
 fn age(path: &Path) -> Duration {
     std::fs::metadata(path)
         .and_then(|m| m.modified())
@@ -141,7 +169,7 @@ pub fn scan() -> Vec<Entry> {
                 let _ = crate::ipc::remove_run(&entry.run);
                 entry.ended = Some(Ending::Killed);
             }
-            Some(_) if age(&path) > KEEP_ENDED => {
+            Some(_) if ended_age(&entry, &path) > KEEP_ENDED => {
                 let _ = std::fs::remove_file(&path);
                 continue;
             }

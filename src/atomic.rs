@@ -1,0 +1,79 @@
+//! Files written so that a failure — a full disk, a kill, a crash — leaves the previous file
+//! or none, never a truncated one: the bytes go to a temporary file in the same folder,
+//! which is synced, then renamed over the target, and the folder is synced so that the
+//! rename itself survives a power cut. A failed write removes its temporary file (on a full
+//! disk it holds the space the next attempt needs).
+
+use anyhow::{Context, Result};
+use std::io::Write as _;
+use std::path::Path;
+
+/// Writes `bytes` to `path` atomically and durably; the error names `path`.
+pub fn write(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let name = path
+        .file_name()
+        .map_or("file".into(), |n| n.to_string_lossy());
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let written = (|| -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        drop(f);
+        std::fs::rename(&tmp, path)
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e).with_context(|| format!("cannot write {}", path.display()));
+    }
+    if let Ok(d) = std::fs::File::open(dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+/// Whether `err` comes from a full disk (or a full quota).
+pub fn disk_full(err: &anyhow::Error) -> bool {
+    err.chain().any(|e| {
+        e.downcast_ref::<std::io::Error>().is_some_and(|io| {
+            matches!(
+                io.kind(),
+                std::io::ErrorKind::StorageFull | std::io::ErrorKind::QuotaExceeded
+            ) || io.raw_os_error() == Some(28)
+        })
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_write_replaces_the_file_whole_and_leaves_no_temporary() {
+        let dir = std::env::temp_dir().join(format!("usf-atomic-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let path = dir.join("a.txt");
+        write(&path, b"first").unwrap();
+        write(&path, b"second, longer").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"second, longer");
+        let names: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["a.txt"]);
+        // A target that cannot be written (a folder stands there): the error names it and
+        // the temporary file is gone.
+        std::fs::create_dir_all(dir.join("b")).unwrap();
+        let err = write(&dir.join("b"), b"x").unwrap_err();
+        assert!(format!("{err:#}").contains("cannot write"), "{err:#}");
+        assert!(!disk_full(&err));
+        let left = std::fs::read_dir(&dir).unwrap().flatten().count();
+        assert_eq!(left, 2, "a.txt and b only");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
