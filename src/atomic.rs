@@ -10,6 +10,15 @@ use std::path::Path;
 
 /// Writes `bytes` to `path` atomically and durably; the error names `path`.
 pub fn write(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_keeping(path, None, bytes)
+}
+
+/// [`write`], the file it replaces renamed to `previous` once the new one is synced (and
+/// before it takes the name): a kill leaves the new file, or the old one under one of the
+/// two names. A rename, not a link: the previous file is a file of its own, which nothing
+/// done to the new one can touch. The older `previous` goes first, so that a full disk
+/// needs room for two files, not three.
+pub fn write_keeping(path: &Path, previous: Option<&Path>, bytes: &[u8]) -> Result<()> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -19,11 +28,21 @@ pub fn write(path: &Path, bytes: &[u8]) -> Result<()> {
         .file_name()
         .map_or("file".into(), |n| n.to_string_lossy());
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    if let Some(prev) = previous
+        && path.exists()
+    {
+        let _ = std::fs::remove_file(prev);
+    }
     let written = (|| -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
         f.write_all(bytes)?;
         f.sync_all()?;
         drop(f);
+        if let Some(prev) = previous
+            && path.exists()
+        {
+            std::fs::rename(path, prev)?;
+        }
         std::fs::rename(&tmp, path)
     })();
     if let Err(e) = written {
@@ -74,6 +93,15 @@ mod tests {
         assert!(!disk_full(&err));
         let left = std::fs::read_dir(&dir).unwrap().flatten().count();
         assert_eq!(left, 2, "a.txt and b only");
+        // The one replaced is kept, a file of its own: damage done to the new one in place
+        // leaves it whole.
+        let prev = dir.join("a.prev");
+        write_keeping(&path, Some(&prev), b"third").unwrap();
+        assert_eq!(std::fs::read(&prev).unwrap(), b"second, longer");
+        std::fs::write(&path, b"th").unwrap();
+        assert_eq!(std::fs::read(&prev).unwrap(), b"second, longer");
+        write_keeping(&path, Some(&prev), b"fourth").unwrap();
+        assert_eq!(std::fs::read(&prev).unwrap(), b"th");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

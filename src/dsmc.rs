@@ -513,6 +513,10 @@ fn shear_direction<const D: usize>(rng: &mut impl Rng) -> [f64; D] {
 }
 
 impl<const D: usize> Model for DsmcState<D> {
+    fn save(&self) -> Vec<u8> {
+        crate::state::save(self)
+    }
+
     fn time(&self) -> f64 {
         self.t
     }
@@ -592,6 +596,10 @@ macro_rules! dispatch {
 }
 
 impl Model for Dsmc {
+    fn save(&self) -> Vec<u8> {
+        crate::state::save(self)
+    }
+
     fn time(&self) -> f64 {
         dispatch!(self, s => s.time())
     }
@@ -606,6 +614,37 @@ impl Model for Dsmc {
     }
 }
 
+crate::state_struct!(DsmcParams {
+    particles,
+    density,
+    restitution,
+    shear_rate,
+    anti_drag,
+    temperature,
+    enskog
+});
+crate::state_struct!(DsmcState<D> {
+    p, rng, v, t, t_ref, window_end, window_shear, sums, w, wsum, vmax, growth, pair_rate,
+    rate_per_weight, next_candidate, collisions, candidates, violations, offset, offset_rate,
+    transfer,
+});
+
+impl crate::state::State for Dsmc {
+    fn put(&self, out: &mut Vec<u8>) {
+        match self {
+            Dsmc::Two(s) => (2u8, s).put(out),
+            Dsmc::Three(s) => (3u8, s).put(out),
+        }
+    }
+    fn take(input: &mut &[u8]) -> anyhow::Result<Self> {
+        use crate::state::State;
+        Ok(match u8::take(input)? {
+            2 => Dsmc::Two(State::take(input)?),
+            3 => Dsmc::Three(State::take(input)?),
+            k => anyhow::bail!("a saved DSMC state holds dimension {k}"),
+        })
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::*;

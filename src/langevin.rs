@@ -175,6 +175,10 @@ fn normal(rng: &mut impl Rng) -> f64 {
 }
 
 impl Model for Langevin {
+    fn save(&self) -> Vec<u8> {
+        crate::state::save(self)
+    }
+
     fn time(&self) -> f64 {
         self.s
     }
@@ -211,6 +215,29 @@ impl Model for Langevin {
     }
 }
 
+crate::state_struct!(LangevinParams {
+    dim,
+    gamma,
+    kappa,
+    colour_variance,
+    white_intensity
+});
+crate::state_struct!(Transition {
+    h,
+    decay_eps,
+    coupling,
+    decay_r,
+    chol
+});
+crate::state_struct!(Langevin {
+    params,
+    rng,
+    s,
+    eps,
+    noise,
+    steps,
+    last
+});
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -32,6 +32,7 @@ pub mod rng;
 pub mod runner;
 pub mod scene;
 pub mod snapshot;
+pub mod state;
 pub mod stats;
 pub mod theory;
 pub mod trajectory;

@@ -23,7 +23,7 @@ pub struct Diagnostics {
 }
 
 /// Why a trajectory had to stop. Such a trajectory is reported, never averaged in.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error, Serialize, Deserialize)]
 pub enum ModelError {
     #[error("invalid scene: {0}")]
     InvalidScene(String),
@@ -75,6 +75,9 @@ pub trait Model {
     fn configuration(&self) -> Option<Configuration> {
         None
     }
+    /// The model's whole state now, as bytes ([`crate::state`]): restored by
+    /// [`crate::scene::Scene::restore`], it continues bit for bit as this one does.
+    fn save(&self) -> Vec<u8>;
 }
 
 /// The particles of a model with positions, at one time: positions in the box [0, L)^d and

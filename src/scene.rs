@@ -18,6 +18,7 @@ use crate::model::{Model, ModelError};
 use crate::rng::StreamId;
 use crate::stats::ExpectedRates;
 use crate::theory::{Dim, Prediction};
+use anyhow::Context as _;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -287,6 +288,21 @@ impl Scene {
                 },
                 rng,
             )?),
+        })
+    }
+
+    /// The model of this scene from a state [`Model::save`] made: it continues as the saved
+    /// one would have. A state of another model kind is refused.
+    pub fn restore(&self, bytes: &[u8]) -> anyhow::Result<Box<dyn Model>> {
+        let what = || format!("a saved {} state", self.label());
+        Ok(match self.model {
+            ModelKind::Langevin => {
+                Box::new(crate::state::restore::<Langevin>(bytes).with_context(what)?)
+            }
+            ModelKind::Dsmc | ModelKind::Enskog => {
+                Box::new(crate::state::restore::<Dsmc>(bytes).with_context(what)?)
+            }
+            ModelKind::Md => Box::new(crate::state::restore::<Md>(bytes).with_context(what)?),
         })
     }
 

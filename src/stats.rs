@@ -793,6 +793,23 @@ fn gauss_newton(s: &[f64], y: &[f64], sigma: &[f64], start: (f64, f64)) -> Optio
     None
 }
 
+// A trajectory's statistics in flight, saved exactly (`crate::state`): the ring of recent
+// values that serde skips (a finished trajectory needs it no more) is part of it.
+crate::state_struct!(SeriesStats {
+    reference,
+    count,
+    power_sums,
+    lag_products,
+    head,
+    tail,
+    ring
+});
+crate::state_struct!(BlockedSeries {
+    block_len,
+    blocks_wanted,
+    done,
+    current
+});
 #[cfg(test)]
 mod tests {
     use super::*;

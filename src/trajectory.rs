@@ -13,6 +13,16 @@ use serde::{Deserialize, Serialize};
 pub trait SampleSink {
     /// The next sample; `collisions` is the model's running count, for progress.
     fn push(&mut self, energy_per_particle: f64, collisions: u64) -> anyhow::Result<()>;
+    /// Whether the trajectory should hand its state to [`SampleSink::save`] before its next
+    /// sample (a checkpoint was asked for). Asked between samples.
+    fn wants_state(&mut self) -> bool {
+        false
+    }
+    /// The trajectory's state before the sample [`InFlight::next`]: what
+    /// [`resume`] continues from.
+    fn save(&mut self, _state: InFlight) -> anyhow::Result<()> {
+        Ok(())
+    }
 }
 
 impl SampleSink for Vec<f64> {
@@ -117,6 +127,7 @@ impl TransverseCorrelation {
 }
 
 /// The running lag products of [`TransverseCorrelation`].
+#[derive(Clone, Debug, PartialEq)]
 struct TransverseSums {
     stride: u64,
     series: usize,
@@ -192,6 +203,64 @@ pub const HISTORY_EARLY: usize = 16;
 /// bands) change over many collision times.
 const MODES_EVERY: f64 = 10.0;
 
+/// A trajectory between two samples, whole: the model's saved state and everything the
+/// remaining samples and the end record depend on. [`resume`] continues it exactly.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InFlight {
+    /// The sample it takes next (0-based); the samples before it were pushed.
+    pub next: u64,
+    /// [`Model::save`] of the model, at the time of sample `next − 1`.
+    pub model: Vec<u8>,
+    pressure: Sym3,
+    first: Option<First>,
+    modes: ModeSums,
+    transverse: Option<TransverseSums>,
+    /// Snapshots taken so far.
+    taken: usize,
+    /// CPU and wall seconds spent on it so far (in the runs before).
+    cpu_seconds: f64,
+    wall_seconds: f64,
+}
+
+impl InFlight {
+    /// CPU seconds the trajectory has taken up to this state, over every run of it.
+    pub fn cpu_seconds(&self) -> f64 {
+        self.cpu_seconds
+    }
+}
+
+crate::state_struct!(InFlight {
+    next,
+    model,
+    pressure,
+    first,
+    modes,
+    transverse,
+    taken,
+    cpu_seconds,
+    wall_seconds
+});
+crate::state_struct!(First {
+    collisions,
+    transfer,
+    time
+});
+crate::state_struct!(ModeSums {
+    last,
+    samples,
+    sum,
+    history,
+    per_bin
+});
+crate::state_struct!(TransverseSums {
+    stride,
+    series,
+    recent,
+    sums,
+    looks
+});
+crate::state_by_serde!(Modes);
+
 /// The longest failure message an end record carries, in characters.
 pub const ERROR_CHARS: usize = 300;
 
@@ -215,6 +284,20 @@ pub fn run_with_snapshots(
     sink: &mut dyn SampleSink,
     shots: &mut dyn SnapshotSink,
 ) -> anyhow::Result<TrajectoryEnd> {
+    resume(scene, master_seed, trajectory, None, sink, shots)
+}
+
+/// Runs trajectory `trajectory` of `scene` from `from` (a state [`SampleSink::save`] was
+/// given), or from its start: the samples it pushes and the end record it returns are those
+/// of the trajectory never stopped.
+pub fn resume(
+    scene: &Scene,
+    master_seed: u64,
+    trajectory: u64,
+    from: Option<InFlight>,
+    sink: &mut dyn SampleSink,
+    shots: &mut dyn SnapshotSink,
+) -> anyhow::Result<TrajectoryEnd> {
     let clock = CpuClock::start();
     let wall = std::time::Instant::now();
     let mut end = TrajectoryEnd {
@@ -222,9 +305,26 @@ pub fn run_with_snapshots(
         trajectory,
         ..TrajectoryEnd::default()
     };
-    let result = sample(scene, master_seed, trajectory, sink, shots, &mut end);
-    end.cpu_seconds = clock.seconds();
-    end.wall_seconds = wall.elapsed().as_secs_f64();
+    let before = from
+        .as_ref()
+        .map_or((0.0, 0.0), |f| (f.cpu_seconds, f.wall_seconds));
+    let mut times = Times {
+        clock,
+        wall,
+        before,
+    };
+    let result = sample(
+        scene,
+        master_seed,
+        trajectory,
+        from,
+        sink,
+        shots,
+        &mut end,
+        &mut times,
+    );
+    end.cpu_seconds = times.before.0 + times.clock.seconds();
+    end.wall_seconds = times.before.1 + times.wall.elapsed().as_secs_f64();
     match result {
         Ok(Ok(())) => Ok(end),
         Ok(Err(model_error)) => {
@@ -275,28 +375,67 @@ fn snapshots_until(
     Ok(Ok(()))
 }
 
+/// A trajectory's clocks: this run's, and the seconds of the runs before a resume.
+struct Times {
+    clock: CpuClock,
+    wall: std::time::Instant,
+    before: (f64, f64),
+}
+
+#[allow(clippy::too_many_arguments)]
 fn sample(
     scene: &Scene,
     master_seed: u64,
     trajectory: u64,
+    from: Option<InFlight>,
     sink: &mut dyn SampleSink,
     shots: &mut dyn SnapshotSink,
     end: &mut TrajectoryEnd,
+    times: &mut Times,
 ) -> anyhow::Result<Result<(), ModelError>> {
-    let mut model = match scene.build(master_seed, trajectory) {
-        Ok(m) => m,
-        Err(e) => return Ok(Err(e)),
-    };
     let plan = scene.plan();
-    let mut pressure = [0.0; 6];
-    let mut first: Option<First> = None;
-    let mut modes = ModeSums::default();
     let modes_every = (MODES_EVERY * scene.particles as f64) as u64;
-    let mut transverse = scene
-        .transverse_plan()
-        .map(|plan| TransverseSums::new(plan, scene.dim.get()));
-    let mut taken = 0;
-    for k in 0..plan.samples {
+    let (mut model, start, mut pressure, mut first, mut modes, mut transverse, mut taken) =
+        match from {
+            None => match scene.build(master_seed, trajectory) {
+                Ok(m) => (
+                    m,
+                    0,
+                    [0.0; 6],
+                    None,
+                    ModeSums::default(),
+                    scene
+                        .transverse_plan()
+                        .map(|plan| TransverseSums::new(plan, scene.dim.get())),
+                    0,
+                ),
+                Err(e) => return Ok(Err(e)),
+            },
+            Some(f) => (
+                scene.restore(&f.model)?,
+                f.next,
+                f.pressure,
+                f.first,
+                f.modes,
+                f.transverse,
+                f.taken,
+            ),
+        };
+    end.samples = start;
+    for k in start..plan.samples {
+        if k > start && sink.wants_state() {
+            sink.save(InFlight {
+                next: k,
+                model: model.save(),
+                pressure,
+                first: first.clone(),
+                modes: modes.clone(),
+                transverse: transverse.clone(),
+                taken,
+                cpu_seconds: times.before.0 + times.clock.seconds(),
+                wall_seconds: times.before.1 + times.wall.elapsed().as_secs_f64(),
+            })?;
+        }
         // Times from the index, never accumulated: no drift of the sampling grid.
         let t = plan.start + k as f64 * plan.interval;
         let shot = snapshots_until(scene, trajectory, model.as_mut(), shots, &mut taken, t)?;
@@ -351,7 +490,7 @@ fn sample(
 }
 
 /// Running sums of the Fourier modes, and the collision count at the last look.
-#[derive(Default)]
+#[derive(Clone, Debug, Default, PartialEq)]
 struct ModeSums {
     last: Option<u64>,
     samples: u64,
@@ -439,6 +578,7 @@ impl ModeSums {
 }
 
 /// The model at the first sampling time.
+#[derive(Clone, Debug, PartialEq)]
 struct First {
     collisions: u64,
     transfer: Sym3,

@@ -17,7 +17,15 @@ use usf::results::Partial;
 const CONFIG: &str = "name = \"ck\"\nseed = 3\ncheckpoint_every = 0.005\n\
     [[scene]]\nmodel = \"dsmc\"\nparticles = 200\nalpha = 0.9\ntrajectories = 30\nmeasure = 30000\n";
 const KILLS: usize = 20;
+/// The same gas with 80 trajectories: twenty kills that each keep what ran up to their last
+/// checkpoint leave it unfinished.
+const KILL_CONFIG: &str = "name = \"ck\"\nseed = 3\ncheckpoint_every = 0.005\n\
+    [[scene]]\nmodel = \"dsmc\"\nparticles = 200\nalpha = 0.9\ntrajectories = 80\nmeasure = 30000\n";
 const INTERVAL: f64 = 0.3;
+/// From the command's start to its workers' first samples, with room for a loaded machine
+/// (BENCHMARKS.md: 0.33 s to the first MD sample); and the checkpoint's own wait for the
+/// states it asks for.
+const STARTUP: f64 = 0.6;
 
 fn usf_run(config: &Path, out: &Path, workers: u32, extra: &[&str]) -> Command {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_usf"));
@@ -61,16 +69,35 @@ fn reference(_: &Path, config: &Path) -> Vec<u8> {
     .clone()
 }
 
-/// (trajectories, their CPU seconds) in a checkpoint, if it reads.
-fn saved(file: &Path) -> (usize, f64) {
-    Partial::read(file).map_or((0, 0.0), |p| {
-        let cpu = p
-            .records
-            .iter()
-            .flat_map(|r| r.done.values().map(|t| t.end.cpu_seconds))
-            .sum();
-        (p.records.iter().map(|r| r.done.len()).sum(), cpu)
-    })
+/// (finished trajectories, in flight, the CPU seconds of both) in a checkpoint, if it reads:
+/// the work a resume keeps.
+fn saved(file: &Path) -> (usize, usize, f64) {
+    let Ok(p) = Partial::read(file) else {
+        return (0, 0, 0.0);
+    };
+    let mut cpu: f64 = p
+        .records
+        .iter()
+        .flat_map(|r| r.done.values().map(|t| t.end.cpu_seconds))
+        .sum();
+    let dir = file.parent().unwrap();
+    let inflight = usf::runner::inflight::load(dir, None, p.config_hash);
+    let mut continuing = 0;
+    for s in &inflight {
+        let done = p.records[s.scene as usize].done.contains_key(&s.trajectory);
+        if let (false, Ok(state)) = (
+            done,
+            usf::state::restore::<usf::trajectory::InFlight>(&s.state),
+        ) {
+            cpu += state.cpu_seconds();
+            continuing += 1;
+        }
+    }
+    (
+        p.records.iter().map(|r| r.done.len()).sum(),
+        continuing,
+        cpu,
+    )
 }
 
 /// A small deterministic generator for the kill moments (the test's seed, not the run's).
@@ -88,13 +115,16 @@ impl Moments {
 
 #[test]
 fn sigkill_of_the_process_group_at_twenty_moments_loses_at_most_an_interval_each() {
-    let (dir, config) = setup("ck-kill", CONFIG);
-    let want = reference(&dir, &config);
+    let (dir, config) = setup("ck-kill", KILL_CONFIG);
+    let whole = dir.join("whole");
+    let (code, err) = finish(usf_run(&config, &whole, 2, &[]).spawn().unwrap());
+    assert_eq!(code, 0, "{err}");
+    let want = std::fs::read(whole.join("ck/summary.json")).unwrap();
     let cut = dir.join("cut");
     let checkpoint = cut.join("ck/checkpoint.postcard");
     let mut moments = Moments(20261222);
     println!(
-        "kill | workers | alive s | saved before → after | CPU s saved | CPU s lost | checkpoint age s"
+        "kill | workers | alive s | finished (+ in flight) before → after | CPU s saved | CPU s lost | bound"
     );
     let mut kills = 0;
     for attempt in 0..KILLS {
@@ -119,34 +149,22 @@ fn sigkill_of_the_process_group_at_twenty_moments_loses_at_most_an_interval_each
             "attempt {attempt} finished before its kill at {alive:.2} s"
         );
         let alive = started.elapsed().as_secs_f64();
-        let killed_at = std::time::SystemTime::now();
         kills += 1;
         let after = saved(&checkpoint);
-        let gained = after.1 - before.1;
-        // Every worker's time since start that is not in the checkpoint: the interval since
-        // the last checkpoint, the trajectories in flight (they start again) and start-up.
+        let gained = after.2 - before.2;
+        // Every worker's time since start that no checkpoint kept: the work since the last
+        // checkpoint, and the start-up before the first sample.
         let lost = (workers as f64 * alive - gained).max(0.0);
-        // How old the checkpoint was at the kill: what finished before that is in it.
-        let age = std::fs::metadata(&checkpoint)
-            .and_then(|m| m.modified())
-            .ok()
-            .and_then(|t| killed_at.duration_since(t).ok())
-            .map_or(f64::INFINITY, |d| d.as_secs_f64());
-        let started_age = age.min(alive);
+        let bound = workers as f64 * (INTERVAL + STARTUP);
         println!(
-            "{kills:>4} | {workers} | {alive:.2} | {} → {} | {gained:.2} | {lost:.2} | {started_age:.2}",
-            before.0, after.0
+            "{kills:>4} | {workers} | {alive:.2} | {} (+{}) → {} (+{}) | {gained:.2} | {lost:.2} | {bound:.2}",
+            before.0, before.1, after.0, after.1
         );
         assert!(after.0 >= before.0, "a kill lost saved trajectories: {err}");
-        // Once the run has had an interval (and its start-up), its newest checkpoint is at
-        // most an interval old: no finished work older than that is lost. 0.3 s of slack
-        // for the write and the coordinator's loop (100 ms slices) on a loaded machine.
-        if alive > INTERVAL + 0.8 {
-            assert!(
-                age <= INTERVAL + 0.3,
-                "kill {kills}: the checkpoint was {age:.2} s old after {alive:.2} s"
-            );
-        }
+        assert!(
+            lost <= bound,
+            "kill {kills}: {lost:.2} CPU s lost, more than an interval and the start-up ({bound:.2})"
+        );
         // Nothing of the run survives its kill.
         let left: Vec<u32> = common::workers_of(pid as u32);
         assert!(left.is_empty(), "workers outlived the kill: {left:?}");
@@ -242,7 +260,14 @@ fn max_hours_stops_with_a_checkpoint_and_a_status_of_its_own() {
         out.display()
     );
     assert!(err.contains(&continues), "{err}");
-    assert!(saved(&out.join("ck/checkpoint.postcard")).0 > 0);
+    let kept = saved(&out.join("ck/checkpoint.postcard"));
+    println!(
+        "kept at --max-hours: {} finished, {} in flight",
+        kept.0, kept.1
+    );
+    assert!(kept.0 > 0);
+    // Stopped for time, every trajectory in flight was asked for its state first.
+    assert!(kept.1 > 0, "no trajectory in flight kept at --max-hours");
     let (code, err) = finish(usf_run(&config, &out, 2, &["--resume"]).spawn().unwrap());
     assert_eq!(code, 0, "{err}");
     assert!(std::fs::read(out.join("ck/summary.json")).unwrap() == want);
@@ -291,8 +316,19 @@ fn all_whole(dir: &Path) -> Vec<String> {
     for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
         let path = e.path();
         let name = e.file_name().to_string_lossy().into_owned();
+        if path.is_dir() {
+            // The workers' state files of a checkpoint: whole too, or none.
+            assert_eq!(name, ".inflight");
+            for f in std::fs::read_dir(&path).unwrap().flatten() {
+                let b = std::fs::read(f.path()).unwrap();
+                assert!(usf::state::restore::<usf::trajectory::InFlight>(&b).is_ok());
+            }
+            continue;
+        }
         let bytes = std::fs::read(&path).unwrap();
-        if name.ends_with(".postcard") {
+        if name.contains(".inflight.") {
+            assert!(usf::runner::inflight::read(&path).is_ok(), "{name} is torn");
+        } else if name.ends_with(".postcard") {
             assert!(Partial::read(&path).is_ok(), "{name} is torn");
         } else if name.ends_with(".csv") {
             assert!(bytes.ends_with(b"\n"), "{name} is cut");

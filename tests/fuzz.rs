@@ -111,7 +111,7 @@ fn damaged_partials_are_refused_and_repaired_checksums_never_panic() {
 
 #[test]
 fn damaged_frames_and_configs_never_panic() {
-    use usf::runner::{Job, Setup, encode_frame, read_frame};
+    use usf::runner::{Order, Setup, encode_frame, read_frame};
     let config_texts: Vec<String> =
         std::fs::read_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/configs"))
             .unwrap()
@@ -130,6 +130,7 @@ fn damaged_frames_and_configs_never_panic() {
         snapshots: vec![Default::default(); scenes.len()],
         scenes,
         snapshot_dir: "/tmp/snapshots".into(),
+        state_dir: "/tmp/states".into(),
     })
     .unwrap();
     std::panic::set_hook(Box::new(|_| {}));
@@ -140,7 +141,7 @@ fn damaged_frames_and_configs_never_panic() {
         match quietly(|| {
             let mut input = f.as_slice();
             let setup = read_frame::<Setup>(&mut input);
-            let job = read_frame::<Job>(&mut input);
+            let job = read_frame::<Order>(&mut input);
             (setup.is_ok(), job.is_ok())
         }) {
             Some((true, _)) => frames_ok += 1,
@@ -161,6 +162,48 @@ fn damaged_frames_and_configs_never_panic() {
     let _ = std::panic::take_hook();
     println!(
         "{ROUNDS} damaged frames ({frames_ok} still decoded) and {ROUNDS} damaged configs ({configs_ok} still valid): {} panics",
+        panics.len()
+    );
+    assert!(panics.is_empty(), "{panics:#?}");
+}
+
+/// Damaged saved states of every model (a checkpoint's trajectories in flight) are refused
+/// or restored, never a panic: the restore reads lengths against the bytes it has.
+#[test]
+fn damaged_saved_states_never_panic() {
+    let text = "name = \"fz\"\nseed = 1\n[defaults]\nparticles = 200\n\
+        [[scene]]\nmodel = \"langevin\"\n[[scene]]\nmodel = \"dsmc\"\n\
+        [[scene]]\nmodel = \"md\"\n[[scene]]\nmodel = \"md\"\ndim = 3\nshear_rate = 0.0\n";
+    let scenes = usf::config::RunConfig::from_toml(text)
+        .unwrap()
+        .scenes()
+        .unwrap();
+    let states: Vec<Vec<u8>> = scenes
+        .iter()
+        .map(|s| {
+            let mut m = s.build(1, 0).unwrap();
+            m.advance_to(s.time_of_cpp(3.0)).unwrap();
+            m.save()
+        })
+        .collect();
+    std::panic::set_hook(Box::new(|_| {}));
+    let mut rng = Pcg64Mcg::seed_from_u64(16);
+    let (mut restored, mut panics) = (0, Vec::new());
+    for round in 0..ROUNDS {
+        let k = rng.random_range(0..scenes.len());
+        let bytes = mutate(&mut rng, &states[k]);
+        match quietly(|| scenes[k].restore(&bytes).is_ok()) {
+            Some(true) => restored += 1,
+            Some(false) => {}
+            None => panics.push(format!(
+                "round {round}: restoring {} panicked",
+                scenes[k].label()
+            )),
+        }
+    }
+    let _ = std::panic::take_hook();
+    println!(
+        "{ROUNDS} damaged states ({restored} still restored: a flipped float is a state too): {} panics",
         panics.len()
     );
     assert!(panics.is_empty(), "{panics:#?}");

@@ -17,7 +17,7 @@ use std::time::Instant;
 
 #[derive(Debug, Args)]
 #[command(
-    after_help = "Examples:\n  usf bench md\n  usf bench md --scene dense-3d --runs 3 --seconds 3\n  usf bench md --scene paper-2d --collisions 200000\n  usf bench dsmc"
+    after_help = "Examples:\n  usf bench md\n  usf bench md --scene dense-3d --runs 3 --seconds 3\n  usf bench md --scene paper-2d --collisions 200000\n  usf bench md --scene paper-2d --particles 200000 --seconds 10\n  usf bench dsmc"
 )]
 pub struct BenchArgs {
     /// Which model to benchmark.
@@ -36,6 +36,18 @@ pub struct BenchArgs {
     /// amount of work, for instruction counts (callgrind) that compare exactly.
     #[arg(long)]
     pub collisions: Option<u64>,
+    /// md: this many particles in each scene instead of its own (the box grows at the
+    /// scene's density): the cost per collision and the memory per particle against N.
+    #[arg(long, value_name = "N")]
+    pub particles: Option<usize>,
+}
+
+/// The resident memory of this process, bytes (/proc/self/status), if it can be read.
+fn resident_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
 impl BenchArgs {
@@ -292,13 +304,25 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         ),
     ];
     check_scene(only, scenes.iter().map(|s| s.0))?;
-    for (name, dim, p) in scenes {
+    if args.particles.is_some_and(|n| n < 2) {
+        anyhow::bail!("--particles must be at least 2");
+    }
+    for (name, dim, mut p) in scenes {
         if only.is_some_and(|o| o != name) {
             continue;
         }
+        if let Some(n) = args.particles {
+            p.particles = n;
+        }
         let mut engine = "";
+        // Set-up (placement and the two collisions per particle below) and the model's
+        // resident memory, of the median run's build.
+        let mut setup = Vec::new();
         let (run, rates) = median_run(args.runs, || {
+            let built = Instant::now();
+            let rss0 = resident_bytes();
             let mut m = Md::new(dim, p, seeded(3))?;
+            let model_bytes = rss0.zip(resident_bytes()).map(|(a, b)| b.saturating_sub(a));
             engine = m.engine();
             // Out of the timing: two collisions per particle, to leave the initial state.
             let per_particle =
@@ -309,6 +333,7 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
                 t += free_time;
                 m.advance_to(t)?;
             }
+            setup.push((built.elapsed().as_secs_f64(), model_bytes));
             let d0 = m.diagnostics();
             let start = Instant::now();
             while args.more(start, m.diagnostics().collisions - d0.collisions) {
@@ -329,7 +354,14 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
             "shear_rate": p.shear_rate, "collisions": run.work, "events": run.events,
             "seconds": run.seconds, "collisions_per_second": run.rate(),
             "events_per_collision": run.events as f64 / run.work as f64,
+            "ns_per_collision": 1e9 / run.rate(),
             "runs_collisions_per_second": rates,
+            "setup_seconds": setup.iter().map(|s| s.0).collect::<Vec<_>>(),
+            "model_bytes_per_particle": setup
+                .iter()
+                .filter_map(|s| s.1)
+                .map(|b| b as f64 / p.particles as f64)
+                .collect::<Vec<_>>(),
         });
         writeln!(out, "{line}")?;
         out.flush()?;

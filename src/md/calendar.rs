@@ -250,6 +250,21 @@ impl Calendar {
     }
 }
 
+crate::state_struct!(Item {
+    time,
+    next,
+    prev,
+    bucket
+});
+crate::state_struct!(Calendar {
+    items,
+    heads,
+    overflow,
+    current,
+    origin,
+    inv_width,
+    in_buckets
+});
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1163,6 +1163,10 @@ fn parabola_exit(a: f64, b: f64, u: f64, w: f64) -> (f64, bool) {
 }
 
 impl<const D: usize> Model for CellMd<D> {
+    fn save(&self) -> Vec<u8> {
+        crate::state::save(self)
+    }
+
     fn time(&self) -> f64 {
         self.base + self.t
     }
@@ -1223,6 +1227,48 @@ impl<const D: usize> Model for CellMd<D> {
     }
 }
 
+// The exact state of a trajectory (`crate::state`): every field, the calendar and the
+// cached predictions included.
+crate::state_struct!(Candidate { time, j, sj });
+crate::state_struct!(Body<D> { r, v, clock, next });
+crate::state_struct!(Joint { shared, extra });
+crate::state_struct!(CellMd<D> {
+    p, l, t, base, m, t0, body, stamp, cell, prev, head, nc, width, axis_cells, near_offsets,
+    layer_offsets, joint, queue, kind, candidate, exit, sums, collisions, events, crossings,
+    rebins, overlaps, dissipated, tc, transfer, kick_frame, streaming_work, work_time, watch,
+    failure,
+});
+
+impl crate::state::State for Kind {
+    fn put(&self, out: &mut Vec<u8>) {
+        match *self {
+            Kind::Pair { j, sj } => {
+                0u8.put(out);
+                j.put(out);
+                sj.put(out);
+            }
+            Kind::Cross { axis, up } => {
+                1u8.put(out);
+                axis.put(out);
+                up.put(out);
+            }
+        }
+    }
+    fn take(input: &mut &[u8]) -> anyhow::Result<Self> {
+        use crate::state::State;
+        Ok(match u8::take(input)? {
+            0 => Kind::Pair {
+                j: State::take(input)?,
+                sj: State::take(input)?,
+            },
+            1 => Kind::Cross {
+                axis: State::take(input)?,
+                up: State::take(input)?,
+            },
+            k => anyhow::bail!("a saved MD state holds event kind {k}"),
+        })
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::parabola_exit;

@@ -89,3 +89,10 @@ impl TcModel {
         self.elastic
     }
 }
+
+crate::state_struct!(TcModel {
+    alpha,
+    tc,
+    last,
+    elastic
+});

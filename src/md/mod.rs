@@ -168,6 +168,10 @@ impl Md {
 }
 
 impl Model for Md {
+    fn save(&self) -> Vec<u8> {
+        crate::state::save(self)
+    }
+
     fn time(&self) -> f64 {
         match &self.clock {
             Some(c) => c.time(),
@@ -227,5 +231,28 @@ impl Model for Md {
 
     fn configuration(&self) -> Option<Configuration> {
         Some(Md::configuration(self))
+    }
+}
+
+crate::state_struct!(Md { engine, clock });
+
+impl crate::state::State for Engine {
+    fn put(&self, out: &mut Vec<u8>) {
+        match self {
+            Engine::Cells2(e) => (0u8, e).put(out),
+            Engine::Cells3(e) => (1u8, e).put(out),
+            Engine::Reference2(e) => (2u8, e).put(out),
+            Engine::Reference3(e) => (3u8, e).put(out),
+        }
+    }
+    fn take(input: &mut &[u8]) -> anyhow::Result<Self> {
+        use crate::state::State;
+        Ok(match u8::take(input)? {
+            0 => Engine::Cells2(State::take(input)?),
+            1 => Engine::Cells3(State::take(input)?),
+            2 => Engine::Reference2(State::take(input)?),
+            3 => Engine::Reference3(State::take(input)?),
+            k => anyhow::bail!("a saved MD state holds engine {k}"),
+        })
     }
 }

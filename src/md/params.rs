@@ -21,3 +21,13 @@ pub struct MdParams {
     /// law). Needs `shear_rate = 0`.
     pub anti_drag: f64,
 }
+
+crate::state_struct!(MdParams {
+    particles,
+    density,
+    restitution,
+    shear_rate,
+    temperature,
+    tc,
+    anti_drag
+});

@@ -421,6 +421,10 @@ fn peculiar_speed<const D: usize>(v: &[f64; D], r: &[f64; D], a: f64) -> f64 {
 }
 
 impl<const D: usize> Model for ReferenceMd<D> {
+    fn save(&self) -> Vec<u8> {
+        crate::state::save(self)
+    }
+
     fn time(&self) -> f64 {
         self.t
     }
@@ -469,5 +473,43 @@ impl<const D: usize> Model for ReferenceMd<D> {
             self.l,
             at - at.round(),
         ))
+    }
+}
+
+crate::state_struct!(Event {
+    time,
+    id,
+    i,
+    si,
+    kind
+});
+crate::state_struct!(ReferenceMd<D> {
+    p, l, t, pos, vel, clock, stamp, scheduled, heap, next_id, sums, vmax_bound, horizon_end,
+    collisions, events, dissipated, tc,
+});
+
+impl crate::state::State for Kind {
+    fn put(&self, out: &mut Vec<u8>) {
+        match *self {
+            Kind::Pair { j, sj, image } => {
+                0u8.put(out);
+                j.put(out);
+                sj.put(out);
+                image.put(out);
+            }
+            Kind::Rescan => 1u8.put(out),
+        }
+    }
+    fn take(input: &mut &[u8]) -> anyhow::Result<Self> {
+        use crate::state::State;
+        Ok(match u8::take(input)? {
+            0 => Kind::Pair {
+                j: State::take(input)?,
+                sj: State::take(input)?,
+                image: State::take(input)?,
+            },
+            1 => Kind::Rescan,
+            k => anyhow::bail!("a saved MD state holds event kind {k}"),
+        })
     }
 }

@@ -92,6 +92,13 @@ impl ScaledClock {
     }
 }
 
+crate::state_struct!(ScaledClock {
+    b,
+    t_r,
+    u_r,
+    now,
+    rebases
+});
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -84,3 +84,12 @@ pub fn run_in_process(
     }
     Ok(rec)
 }
+
+crate::state_struct!(TrajectoryAccumulator {
+    stats,
+    histogram,
+    reference,
+    half,
+    seen,
+    half_sums
+});

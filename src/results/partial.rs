@@ -544,3 +544,11 @@ mod v5 {
         super::old::upgrade(p)
     }
 }
+
+crate::state_struct!(Histogram {
+    reference,
+    particles,
+    counts,
+    below,
+    above
+});

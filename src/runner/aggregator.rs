@@ -2,11 +2,12 @@
 //! they arrive, checked for gaps, duplicates, non-finite values and unknown senders. It
 //! sees records, not processes: the coordinator feeds it and asks for snapshots.
 
-use super::protocol::{BLOCK_SAMPLES, Block, FORMAT_VERSION, KIND_END, KIND_SAMPLES};
+use super::protocol::{BLOCK_SAMPLES, Block, FORMAT_VERSION, KIND_END, KIND_SAMPLES, KIND_STATE};
 use crate::results::{Partial, SceneRecord, TrajectoryAccumulator, TrajectoryRecord};
 use crate::scene::Scene;
 use crate::stats::{Ensemble, Estimate, SeriesStats};
 use crate::trajectory::TrajectoryEnd;
+use anyhow::Result;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -67,6 +68,16 @@ pub enum Accepted {
     /// Still queued from a worker the coordinator has stopped or seen die: its trajectory
     /// is being rerun, so this is dropped (counted, not an error).
     Discarded,
+    /// The worker saved its trajectory's state before sample `next`, the file's bytes
+    /// hashing to `hash`; `accumulator` is the aggregator's statistics of the samples
+    /// before it (`crate::state` bytes): the two together continue it.
+    State {
+        scene: u32,
+        trajectory: u64,
+        next: u64,
+        hash: u64,
+        accumulator: Vec<u8>,
+    },
 }
 
 /// What the coordinator knows of a record's sender.
@@ -303,6 +314,22 @@ impl Aggregator {
                     failed,
                 }
             }
+            KIND_STATE => {
+                if b.first_sample != open.next_sample {
+                    let reason = format!(
+                        "a state before sample {} after {} samples",
+                        b.first_sample, open.next_sample
+                    );
+                    return s.reject(b.worker, b.trajectory, reason);
+                }
+                Accepted::State {
+                    scene: b.scene,
+                    trajectory: b.trajectory,
+                    next: b.first_sample,
+                    hash: u64::from_le_bytes(b.data[..8].try_into().expect("8 bytes")),
+                    accumulator: crate::state::save(&open.acc),
+                }
+            }
             other => s.reject(
                 b.worker,
                 b.trajectory,
@@ -340,6 +367,34 @@ impl Aggregator {
                 s.record.failed.insert(trajectory, t.clone());
             }
         }
+    }
+
+    /// Opens trajectory `trajectory` of `scene` where a checkpoint left it: `next` samples
+    /// received, their statistics `accumulator`; its worker's records continue from there,
+    /// numbered from 0.
+    pub fn resume(
+        &mut self,
+        scene: u32,
+        trajectory: u64,
+        worker: u32,
+        next: u64,
+        accumulator: &[u8],
+    ) -> Result<()> {
+        let Some(s) = self.scenes.get_mut(scene as usize) else {
+            anyhow::bail!("a saved trajectory of unknown scene {scene}");
+        };
+        let acc: TrajectoryAccumulator = crate::state::restore(accumulator)?;
+        s.open.insert(
+            trajectory,
+            Open {
+                worker,
+                acc,
+                next_sequence: 0,
+                next_sample: next,
+                collisions: 0,
+            },
+        );
+        Ok(())
     }
 
     /// Wall seconds of the longest finished trajectory of `scene`, if any finished.

@@ -3,10 +3,10 @@
 //! and when a signal, `--max-hours` or a failure stops it. `usf run --resume` reads it back,
 //! refusing one made by a different configuration and naming what differs.
 //!
-//! Each write is atomic and durable ([`crate::atomic::write`]), and the checkpoint it
-//! replaces is kept as `….prev.postcard` until the new one is in place: a kill during a
+//! Each write is atomic and durable ([`crate::atomic::write_keeping`]), and the checkpoint it
+//! replaces is renamed `….prev.postcard` once the new one is synced: a kill during a
 //! write, or a checkpoint damaged later, leaves the previous one, which a resume uses
-//! (saying so) when the newest does not read.
+//! (saying so) when the newest is missing or does not read.
 
 use super::shard::Shard;
 use crate::results::Partial;
@@ -33,16 +33,8 @@ pub fn previous(dir: &Path, shard: Option<Shard>) -> PathBuf {
 /// Writes `partial` as the checkpoint, the one it replaces kept as [`previous`].
 pub fn save(dir: &Path, shard: Option<Shard>, partial: &Partial) -> Result<PathBuf> {
     let target = path(dir, shard);
-    let bytes = partial.encode()?;
-    if target.exists() {
-        let prev = previous(dir, shard);
-        let _ = std::fs::remove_file(&prev);
-        // A link, not a copy: no second file's worth of disk, and the newest stays in
-        // place until the rename below replaces it.
-        std::fs::hard_link(&target, &prev)
-            .with_context(|| format!("cannot keep {} as {}", target.display(), prev.display()))?;
-    }
-    crate::atomic::write(&target, &bytes)?;
+    let prev = previous(dir, shard);
+    crate::atomic::write_keeping(&target, Some(&prev), &partial.encode()?)?;
     Ok(target)
 }
 

@@ -7,7 +7,7 @@ use super::aggregator::{Accepted, Aggregator, SceneProgress, Sender};
 use super::protocol::Block;
 use super::registry::{self, Entry};
 use super::schedule::Schedule;
-use super::{Job, SAMPLES, SNAPSHOTS, Setup, ack_service};
+use super::{Job, Order, SAMPLES, SNAPSHOTS, Setup, ack_service};
 use crate::config::{RunConfig, config_hash};
 use crate::ipc::{self, Bus, SignalNotifier};
 use crate::results;
@@ -185,14 +185,35 @@ fn spawn(exe: &Path, run: &str, index: u32, setup: &[u8]) -> Result<Slot> {
 }
 
 /// Gives the slot its next job; when none is left and none can come, closes its stdin (it
-/// exits); otherwise it waits idle for the next round.
-fn assign(slot: &mut Slot, schedule: &mut Schedule) {
+/// exits); otherwise it waits idle for the next round. A job a checkpoint saved mid-way
+/// continues from there (the aggregator's view of it restored first).
+fn assign(slot: &mut Slot, schedule: &mut Schedule, saves: &mut Saves, agg: &mut Aggregator) {
     match schedule.next_job() {
         Some(job) => {
+            let order = match saves.get(&job) {
+                Some(saved) => match agg.resume(
+                    job.scene,
+                    job.trajectory,
+                    slot.index,
+                    saved.next,
+                    &saved.accumulator,
+                ) {
+                    Ok(()) => Order::Resume(job, saved.state.clone()),
+                    Err(e) => {
+                        eprintln!(
+                            "usf: scene {} trajectory {}: its saved state does not read ({e:#}); it starts again from its seed",
+                            job.scene, job.trajectory
+                        );
+                        saves.remove(&job);
+                        Order::Run(job)
+                    }
+                },
+                None => Order::Run(job),
+            };
             // A broken pipe means the worker is dead: its exit is noticed and the job
             // requeued from `slot.job`.
             if let Some(s) = slot.stdin.as_mut() {
-                let _ = super::write_frame(s, &job);
+                let _ = super::write_frame(s, &order);
             }
             slot.job = Some(job);
             slot.started = Instant::now();
@@ -202,6 +223,10 @@ fn assign(slot: &mut Slot, schedule: &mut Schedule) {
         None => {}
     }
 }
+
+/// The latest saved state of each trajectory in flight (or of one whose worker died since:
+/// its rerun continues from it).
+type Saves = std::collections::HashMap<Job, super::inflight::Saved>;
 
 /// The run was asked to stop by a signal.
 #[derive(Debug)]
@@ -241,6 +266,7 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
     let out_dir = opts.out.join(&cfg.name);
     let token = super::run_token()?;
     let mut agg = Aggregator::new(&scenes, token);
+    let mut saves = Saves::new();
     if opts.resume {
         super::checkpoint::remove_torn(&out_dir);
         let done = super::checkpoint::load(&out_dir, opts.shard, cfg.seed, &scenes, hash)?;
@@ -264,9 +290,24 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
                 restored += 1;
             }
         }
+        // Trajectories in flight at the checkpoint continue where they were; one that
+        // finished since is done.
+        for saved in super::inflight::load(&out_dir, opts.shard, hash) {
+            let job = Job {
+                scene: saved.scene,
+                trajectory: saved.trajectory,
+            };
+            let ended = done.records.get(job.scene as usize).is_none_or(|r| {
+                r.done.contains_key(&job.trajectory) || r.failed.contains_key(&job.trajectory)
+            });
+            if !ended {
+                saves.insert(job, saved);
+            }
+        }
         eprintln!(
-            "usf: resuming {}: {restored} trajectories finished before, {} to run",
+            "usf: resuming {}: {restored} trajectories finished before, {} of the {} to run continue mid-way",
             cfg.name,
+            saves.len(),
             schedule.outstanding()
         );
     }
@@ -303,12 +344,14 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
         ended: None,
         ended_at: None,
     })?;
+    let state_dir = out_dir.join(".inflight");
     let setup = super::encode_frame(&Setup {
         seed: cfg.seed,
         token,
         scenes: scenes.clone(),
         snapshots: cfg.snapshots()?,
         snapshot_dir: out_dir.join("snapshots"),
+        state_dir: state_dir.clone(),
     })?;
     let exe = std::env::current_exe().context("cannot find the usf executable")?;
     let mut slots = Vec::new();
@@ -316,7 +359,7 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
     for _ in 0..workers {
         let mut slot = spawn(&exe, &run_id, next_index, &setup)?;
         next_index += 1;
-        assign(&mut slot, &mut schedule);
+        assign(&mut slot, &mut schedule, &mut saves, &mut agg);
         slots.push(slot);
     }
     let mut attempts = std::collections::HashMap::<Job, u32>::new();
@@ -358,9 +401,44 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
                         first_sample.get_or_insert_with(|| began.elapsed().as_secs_f64());
                     }
                     Accepted::Discarded => {}
-                    Accepted::End { scene, .. } => {
+                    Accepted::State {
+                        scene,
+                        trajectory,
+                        next,
+                        hash: made,
+                        accumulator,
+                    } => {
+                        let job = Job { scene, trajectory };
+                        let file = super::inflight::worker_file(&state_dir, scene, trajectory);
+                        match std::fs::read(&file) {
+                            Ok(state) if crate::config::fnv1a(&state) == made => {
+                                saves.insert(
+                                    job,
+                                    super::inflight::Saved {
+                                        scene,
+                                        trajectory,
+                                        next,
+                                        accumulator,
+                                        state,
+                                    },
+                                );
+                            }
+                            _ => report.record(&format!(
+                                "the state of scene {scene} trajectory {trajectory} did not arrive whole in {}",
+                                file.display()
+                            )),
+                        }
+                        let _ = std::fs::remove_file(&file);
+                        periodic.answered(job);
+                    }
+                    Accepted::End {
+                        scene, trajectory, ..
+                    } => {
                         let slot = slot.as_mut().expect("a running worker's record");
                         slot.job = None;
+                        let job = Job { scene, trajectory };
+                        saves.remove(&job);
+                        periodic.answered(job);
                         if let Err(e) = acknowledge(&bus, slot) {
                             // Its trajectory is complete and counted; only the worker is
                             // in doubt, so it goes and a new one takes its place.
@@ -372,7 +450,7 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
                         let sc = &scenes[scene as usize];
                         schedule.ended(scene, || agg.target_reached(sc));
                         if slot.trouble.is_none() {
-                            assign(slot, &mut schedule);
+                            assign(slot, &mut schedule, &mut saves, &mut agg);
                         }
                     }
                     Accepted::Rejected { reason } => {
@@ -415,6 +493,7 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
                 // queued is skipped, as coming from a dead worker), or give up on that
                 // trajectory alone.
                 agg.discard(job.scene, job.trajectory);
+                periodic.answered(job);
                 let label = scenes[job.scene as usize].label();
                 let why = slot
                     .trouble
@@ -447,12 +526,12 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
                 .iter_mut()
                 .filter(|s| s.alive && s.job.is_none() && s.stdin.is_some() && s.trouble.is_none())
             {
-                assign(slot, &mut schedule);
+                assign(slot, &mut schedule, &mut saves, &mut agg);
             }
             while schedule.has_queued() && slots.iter().filter(|s| s.alive).count() < workers {
                 let mut slot = spawn(&exe, &run_id, next_index, &setup)?;
                 next_index += 1;
-                assign(&mut slot, &mut schedule);
+                assign(&mut slot, &mut schedule, &mut saves, &mut agg);
                 slots.push(slot);
             }
             if schedule.is_complete() {
@@ -464,14 +543,35 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
                     schedule.outstanding()
                 );
             }
-            if let Some(limit) = deadline
-                && wall.elapsed() >= limit
-            {
-                bail!(OutOfTime(opts.max_hours.unwrap_or_default()));
+            // Before --max-hours, every trajectory in flight is asked for its state, and the
+            // run stops once they are in (or after ASK_TIMEOUT): it loses nothing.
+            let out_of_time = deadline.is_some_and(|limit| wall.elapsed() >= limit);
+            if (periodic.due() || (out_of_time && !periodic.asking())) && !periodic.asking() {
+                let busy: Vec<Job> = slots
+                    .iter_mut()
+                    .filter(|s| s.alive && s.trouble.is_none())
+                    .filter_map(|s| {
+                        let job = s.job?;
+                        let sent = s
+                            .stdin
+                            .as_mut()
+                            .is_some_and(|w| super::write_frame(w, &Order::Checkpoint).is_ok());
+                        sent.then_some(job)
+                    })
+                    .collect();
+                periodic.ask(busy);
             }
-            periodic.tick(&out_dir, opts.shard, || {
-                agg.partial(&cfg.name, cfg.seed, hash)
-            });
+            if periodic.answered_all() {
+                let copying = Instant::now();
+                let inflight: Vec<super::inflight::Saved> = saves.values().cloned().collect();
+                let finished = agg.partial(&cfg.name, cfg.seed, hash);
+                periodic.stall += copying.elapsed().as_secs_f64();
+                if out_of_time {
+                    periodic.finish();
+                    bail!(OutOfTime(opts.max_hours.unwrap_or_default()));
+                }
+                periodic.write(&out_dir, opts.shard, hash, finished, inflight);
+            }
             if last_snapshot.elapsed() >= SNAPSHOT_EVERY {
                 last_snapshot = Instant::now();
                 let snap = snapshot(&run_id, &cfg.name, wall, workers, &agg);
@@ -513,8 +613,20 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
         // What finished is kept, whatever stopped the run.
         let finished: usize = agg.finished();
         let partial = agg.into_partial(&cfg.name, cfg.seed, hash);
+        let inflight: Vec<super::inflight::Saved> = saves.values().cloned().collect();
+        let continuing = inflight.len();
         let saved = super::checkpoint::save(&out_dir, opts.shard, &partial)
-            .map(|p| format!("{finished} finished trajectories saved in {}", p.display()))
+            .and_then(|p| {
+                super::inflight::save(&out_dir, opts.shard, hash, &inflight)?;
+                Ok(p)
+            })
+            .map(|p| {
+                format!(
+                    "{finished} finished trajectories saved in {}, {continuing} in flight in {}",
+                    p.display(),
+                    super::inflight::path(&out_dir, opts.shard).display()
+                )
+            })
             .unwrap_or_else(|err| {
                 let kept = if super::checkpoint::path(&out_dir, opts.shard).exists() {
                     "; the last periodic checkpoint is kept"
@@ -524,7 +636,7 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
                 format!("the checkpoint could not be written: {err:#}{kept}")
             });
         if out_of_time {
-            eprintln!("usf: {e}: {saved} (trajectories in flight start again); {how} continues it");
+            eprintln!("usf: {e}: {saved}; {how} continues it");
             return Ok(Ended::OutOfTime);
         }
         return Err(match e.downcast_ref::<Interrupted>() {
@@ -544,6 +656,8 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
         }
         // Complete: the checkpoints have served.
         super::checkpoint::remove(&out_dir, opts.shard);
+        super::inflight::remove(&out_dir, opts.shard);
+        let _ = std::fs::remove_dir(&state_dir);
         let done: usize = partial
             .records
             .iter()
@@ -564,6 +678,8 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
         Err(e) => return Err(unwritten(e, &out_dir, None, &partial, &how)),
     };
     super::checkpoint::remove(&out_dir, None);
+    super::inflight::remove(&out_dir, None);
+    let _ = std::fs::remove_dir(&state_dir);
     let wall_s = wall.elapsed().as_secs_f64();
     let agg_cpu = clock.seconds();
     let worker_wall: f64 = partial
@@ -687,14 +803,22 @@ fn unwritten(
     anyhow::anyhow!("{err:#}{full}; {next}")
 }
 
-/// The periodic checkpoint: every `every` of the run on the monotonic clock, the finished
-/// trajectories written by a thread of its own, so that the coordinator goes on draining
-/// the workers' streams while the file is synced (a write still going when the next is
-/// due delays that one; one ending with an error is reported and the run goes on).
+/// How long a checkpoint waits for the states of the trajectories in flight before it is
+/// written without those still missing (a worker deep in a long step between samples).
+const ASK_TIMEOUT: Duration = Duration::from_secs(2);
+
+/// The periodic checkpoint: every `every` of the run on the monotonic clock, each worker is
+/// asked for its trajectory's state (it saves it before its next sample), and once they
+/// are in, the finished trajectories and those states are written by a thread of its own,
+/// so that the coordinator goes on draining the workers' streams while the files are
+/// synced (a write still going when the next is due delays that one; one ending with an
+/// error is reported and the run goes on).
 struct Periodic {
     every: Option<Duration>,
     last: Instant,
     writing: Option<std::thread::JoinHandle<Result<(u64, f64)>>>,
+    /// The jobs asked for their states, still to answer, and since when.
+    asked: Option<(Instant, std::collections::HashSet<Job>)>,
     /// Failed writes since the last that succeeded: the first is reported, then the
     /// recovery.
     failing: u32,
@@ -714,6 +838,7 @@ impl Periodic {
             every,
             last: Instant::now(),
             writing: None,
+            asked: None,
             failing: 0,
             written: 0,
             seconds: 0.0,
@@ -723,29 +848,57 @@ impl Periodic {
         }
     }
 
-    fn tick(
+    /// A checkpoint is due: its interval is over and the one before is written.
+    fn due(&self) -> bool {
+        self.every.is_some_and(|every| self.last.elapsed() >= every)
+            && self.writing.as_ref().is_none_or(|w| w.is_finished())
+            && self.asked.is_none()
+    }
+
+    fn asking(&self) -> bool {
+        self.asked.is_some()
+    }
+
+    /// The coordinator asked these jobs for their states.
+    fn ask(&mut self, jobs: Vec<Job>) {
+        self.asked = Some((Instant::now(), jobs.into_iter().collect()));
+    }
+
+    /// A job answered, or ended, or lost its worker: nothing more to wait for from it.
+    fn answered(&mut self, job: Job) {
+        if let Some((_, waiting)) = self.asked.as_mut() {
+            waiting.remove(&job);
+        }
+    }
+
+    /// Every job asked has answered (or the wait is over): time to write.
+    fn answered_all(&self) -> bool {
+        self.asked
+            .as_ref()
+            .is_some_and(|(at, waiting)| waiting.is_empty() || at.elapsed() > ASK_TIMEOUT)
+    }
+
+    fn write(
         &mut self,
         dir: &Path,
         shard: Option<super::shard::Shard>,
-        partial: impl FnOnce() -> crate::results::Partial,
+        hash: u64,
+        finished: crate::results::Partial,
+        inflight: Vec<super::inflight::Saved>,
     ) {
-        let Some(every) = self.every else {
-            return;
-        };
-        if self.last.elapsed() < every {
-            return;
-        }
+        self.asked = None;
         if self.writing.as_ref().is_some_and(|w| !w.is_finished()) {
             return;
         }
         self.report();
         self.last = Instant::now();
         let started = Instant::now();
-        let (dir, partial) = (dir.to_path_buf(), partial());
-        self.stall += started.elapsed().as_secs_f64();
+        let dir = dir.to_path_buf();
         self.writing = Some(std::thread::spawn(move || {
-            let path = super::checkpoint::save(&dir, shard, &partial)?;
-            let bytes = std::fs::metadata(&path).map_or(0, |m| m.len());
+            let path = super::checkpoint::save(&dir, shard, &finished)?;
+            super::inflight::save(&dir, shard, hash, &inflight)?;
+            let bytes = std::fs::metadata(&path).map_or(0, |m| m.len())
+                + std::fs::metadata(super::inflight::path(&dir, shard)).map_or(0, |m| m.len());
             Ok((bytes, started.elapsed().as_secs_f64()))
         }));
     }

@@ -17,6 +17,7 @@
 pub mod aggregator;
 pub mod checkpoint;
 pub mod coordinator;
+pub mod inflight;
 pub mod protocol;
 pub mod registry;
 pub mod schedule;
@@ -50,6 +51,19 @@ pub struct Setup {
     /// Each scene's snapshots, and the folder they go to (OUT/NAME/snapshots).
     pub snapshots: Vec<crate::config::SnapshotRequest>,
     pub snapshot_dir: std::path::PathBuf,
+    /// Where a worker leaves a trajectory's state when a checkpoint asks for it.
+    pub state_dir: std::path::PathBuf,
+}
+
+/// Every frame after the [`Setup`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Order {
+    /// Run this trajectory from its seed.
+    Run(Job),
+    /// Continue this trajectory from a saved `trajectory::InFlight` (`crate::state` bytes).
+    Resume(Job, Vec<u8>),
+    /// Save the running trajectory's state before its next sample (a checkpoint).
+    Checkpoint,
 }
 
 /// A fresh secret for a run's records, from the OS's entropy.
@@ -136,18 +150,28 @@ mod tests {
             snapshots: vec![Default::default(); scenes.len()],
             scenes,
             snapshot_dir: "/tmp/snapshots".into(),
+            state_dir: "/tmp/states".into(),
         };
         let job = Job {
             scene: 3,
             trajectory: u64::MAX - 1,
         };
+        let orders = [
+            Order::Run(job),
+            Order::Checkpoint,
+            Order::Resume(job, vec![0, 255, 7]),
+        ];
         let mut pipe = Vec::new();
         write_frame(&mut pipe, &setup).unwrap();
-        write_frame(&mut pipe, &job).unwrap();
+        for o in &orders {
+            write_frame(&mut pipe, o).unwrap();
+        }
         let mut input = pipe.as_slice();
         let back: Setup = read_frame(&mut input).unwrap().unwrap();
-        assert_eq!(read_frame::<Job>(&mut input).unwrap(), Some(job));
-        assert_eq!(read_frame::<Job>(&mut input).unwrap(), None);
+        for o in &orders {
+            assert_eq!(read_frame::<Order>(&mut input).unwrap().as_ref(), Some(o));
+        }
+        assert_eq!(read_frame::<Order>(&mut input).unwrap(), None);
         let mut checked = 0;
         for (a, b) in setup.scenes.iter().zip(&back.scenes) {
             for (x, y) in [

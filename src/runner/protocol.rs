@@ -6,8 +6,9 @@ use anyhow::{Result, bail};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Bumped whenever the layout or meaning of [`Block`] changes (2: the run's token; 3: the
-/// Fourier modes in the end record; 4: their history; 5: the transverse mode's correlation).
-pub const FORMAT_VERSION: u32 = 5;
+/// Fourier modes in the end record; 4: their history; 5: the transverse mode's correlation;
+/// 6: the state records of a checkpoint).
+pub const FORMAT_VERSION: u32 = 6;
 /// Samples per block: 2 KiB of payload, well inside what the transport moves fastest.
 pub const BLOCK_SAMPLES: usize = 256;
 /// Room for the largest end record (a full mode history, the transverse mode's lags and a
@@ -16,6 +17,9 @@ const DATA_BYTES: usize = 2 * BLOCK_SAMPLES * 8;
 
 pub const KIND_SAMPLES: u32 = 1;
 pub const KIND_END: u32 = 2;
+/// The worker saved the trajectory's state before sample `first_sample` (a checkpoint asked
+/// for it) in its state file; `data` starts with the FNV-1a hash of that file's bytes.
+pub const KIND_STATE: u32 = 3;
 
 /// A block of samples or an end record, laid out for shared memory.
 #[derive(Debug, Clone, Copy, ZeroCopySend)]

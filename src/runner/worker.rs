@@ -3,14 +3,16 @@
 //! trajectory with an end record and waits for the aggregator's acknowledgement before it
 //! takes the next job (or exits), so that nothing it sent can be lost at shutdown.
 
-use super::protocol::{Block, KIND_SAMPLES};
-use super::{Job, Setup};
+use super::protocol::{Block, KIND_SAMPLES, KIND_STATE};
+use super::{Job, Order, Setup};
 use crate::ipc::{Bus, SignalListener, StreamSender};
 use crate::scene::Scene;
 use crate::trajectory::{self, SampleSink};
 use anyhow::{Context, Result, bail};
 use iceoryx2::prelude::ipc;
 use iceoryx2::sample_mut::SampleMut;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// A block is sent when full or when it has waited this long (live progress).
@@ -30,6 +32,9 @@ struct BlockSink<'a> {
     block: Option<SampleMut<ipc::Service, Block, ()>>,
     opened: Instant,
     publish: Duration,
+    /// Set by a checkpoint order (the reader thread), taken before the next sample.
+    checkpoint: &'a AtomicBool,
+    state_dir: &'a std::path::Path,
 }
 
 impl BlockSink<'_> {
@@ -76,6 +81,34 @@ impl SampleSink for BlockSink<'_> {
         }
         Ok(())
     }
+
+    fn wants_state(&mut self) -> bool {
+        self.checkpoint.swap(false, Ordering::Relaxed)
+    }
+
+    /// The samples before the state first, then the state file, then the record that
+    /// says so: the aggregator pairs it with its statistics of exactly those samples.
+    fn save(&mut self, state: trajectory::InFlight) -> Result<()> {
+        self.flush()?;
+        let bytes = crate::state::save(&state);
+        let file = super::inflight::worker_file(self.state_dir, self.scene, self.trajectory);
+        if let Err(e) = crate::atomic::write(&file, &bytes) {
+            // The checkpoint goes without this state (its trajectory would start again
+            // from its seed); the trajectory itself goes on.
+            eprintln!("usf worker {}: {e:#}", self.worker);
+            return Ok(());
+        }
+        let t = Instant::now();
+        let mut head = self.header();
+        head.kind = KIND_STATE;
+        head.first_sample = state.next;
+        head.data[..8].copy_from_slice(&crate::config::fnv1a(&bytes).to_le_bytes());
+        let record = self.stream.loan(head)?;
+        self.stream.send(record)?;
+        self.sequence += 1;
+        self.publish += t.elapsed();
+        Ok(())
+    }
 }
 
 /// A trajectory's snapshots, each written atomically into the run's snapshot folder.
@@ -93,6 +126,7 @@ impl trajectory::SnapshotSink for SnapshotFiles<'_> {
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run_job(
     stream: &StreamSender<Block>,
     acks: &SignalListener,
@@ -100,8 +134,13 @@ fn run_job(
     setup: &Setup,
     scene: &Scene,
     trajectory: u64,
+    from: Option<trajectory::InFlight>,
+    checkpoint: &AtomicBool,
 ) -> Result<()> {
     let seed = setup.seed;
+    // A resumed trajectory's records continue its samples; their numbering starts anew,
+    // as the aggregator's restored view of it expects.
+    let first = from.as_ref().map_or(0, |f| f.next);
     let mut sink = BlockSink {
         stream,
         token: setup.token,
@@ -110,10 +149,12 @@ fn run_job(
         trajectory,
         interval: scene.plan().interval,
         sequence: 0,
-        next_sample: 0,
+        next_sample: first,
         block: None,
         opened: Instant::now(),
         publish: Duration::ZERO,
+        checkpoint,
+        state_dir: &setup.state_dir,
     };
     let resends = stream.resends();
     let request = setup
@@ -126,9 +167,16 @@ fn run_job(
                 times: r.cpp.clone(),
                 dir: &setup.snapshot_dir,
             };
-            trajectory::run_with_snapshots(scene, seed, trajectory, &mut sink, &mut files)?
+            trajectory::resume(scene, seed, trajectory, from, &mut sink, &mut files)?
         }
-        None => trajectory::run(scene, seed, trajectory, &mut sink)?,
+        None => trajectory::resume(
+            scene,
+            seed,
+            trajectory,
+            from,
+            &mut sink,
+            &mut trajectory::NoSnapshots,
+        )?,
     };
     sink.flush()?;
     let t = Instant::now();
@@ -180,12 +228,64 @@ pub fn main(run: &str, worker: u32) -> Result<()> {
     let Some(setup) = super::read_frame::<Setup>(&mut input).context("bad setup frame")? else {
         return Ok(());
     };
-    while let Some(job) = super::read_frame::<Job>(&mut input).context("bad job frame")? {
+    drop(input);
+    // Orders are read by a thread of their own, so that a checkpoint order reaches a
+    // trajectory while it runs; jobs queue for the loop below.
+    let checkpoint = Arc::new(AtomicBool::new(false));
+    let (jobs, queued) = std::sync::mpsc::channel::<Result<(Job, Option<Vec<u8>>)>>();
+    let flag = checkpoint.clone();
+    std::thread::spawn(move || {
+        let mut input = std::io::stdin().lock();
+        loop {
+            let order = match super::read_frame::<Order>(&mut input).context("bad order frame") {
+                Ok(Some(o)) => o,
+                Ok(None) => return,
+                Err(e) => {
+                    let _ = jobs.send(Err(e));
+                    return;
+                }
+            };
+            let job = match order {
+                Order::Checkpoint => {
+                    flag.store(true, Ordering::Relaxed);
+                    continue;
+                }
+                Order::Run(job) => (job, None),
+                Order::Resume(job, state) => (job, Some(state)),
+            };
+            if jobs.send(Ok(job)).is_err() {
+                return;
+            }
+        }
+    });
+    while let Ok(next) = queued.recv() {
+        let (job, state) = next?;
         let scene = setup
             .scenes
             .get(job.scene as usize)
             .with_context(|| format!("job names unknown scene {}", job.scene))?;
-        run_job(&stream, &acks, worker, &setup, scene, job.trajectory)?;
+        let from = state
+            .map(|b| crate::state::restore::<trajectory::InFlight>(&b))
+            .transpose()
+            .with_context(|| {
+                format!(
+                    "a bad saved state of {} trajectory {}",
+                    scene.label(),
+                    job.trajectory
+                )
+            })?;
+        // An order that came while no trajectory ran is for none.
+        checkpoint.store(false, Ordering::Relaxed);
+        run_job(
+            &stream,
+            &acks,
+            worker,
+            &setup,
+            scene,
+            job.trajectory,
+            from,
+            &checkpoint,
+        )?;
     }
     Ok(())
 }
