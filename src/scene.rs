@@ -135,6 +135,43 @@ pub struct TransversePlan {
     pub theory_rate: f64,
 }
 
+/// Refuses, before anything starts, a run whose largest scene would take more memory in
+/// `workers` workers than the machine has available (/proc/meminfo's MemAvailable).
+pub fn check_memory(scenes: &[Scene], workers: usize) -> anyhow::Result<()> {
+    let Some(largest) = scenes.iter().max_by_key(|s| s.bytes_per_worker()) else {
+        return Ok(());
+    };
+    let Some(available) = available_memory() else {
+        return Ok(());
+    };
+    let per_worker = largest.bytes_per_worker();
+    let need = per_worker.saturating_mul(workers as u64);
+    if need > available {
+        let gb = |b: u64| b as f64 / 1e9;
+        anyhow::bail!(
+            "{} needs about {:.1} GB in each of {workers} workers ({} bytes per particle × {} particles, a checkpoint's copies included), {:.1} GB in all, more than the {:.1} GB this machine has available: run fewer workers (--workers) or a smaller box",
+            largest.label(),
+            gb(per_worker),
+            per_worker.saturating_sub(PROCESS_BYTES) / largest.particles.max(1),
+            largest.particles,
+            gb(need),
+            gb(available)
+        );
+    }
+    Ok(())
+}
+
+/// MemAvailable of /proc/meminfo, bytes, where it can be read.
+fn available_memory() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// A worker process before its model.
+const PROCESS_BYTES: u64 = 16 << 20;
+
 /// Collisions per particle per unit s in the dilute gas: ν λ / v0 = 2^{d−1} (π/2)^{1/2}.
 pub fn collisions_per_unit_s(dim: Dim) -> f64 {
     2f64.powi(dim.get() as i32 - 1) * (PI / 2.0).sqrt()
@@ -289,6 +326,20 @@ impl Scene {
                 rng,
             )?),
         })
+    }
+
+    /// Resident bytes a worker needs to run a trajectory of this scene, about: MD's
+    /// engine, measured by `usf bench md --particles` (195 bytes per disk, 242 per sphere
+    /// at N = 2 × 10⁵, BENCHMARKS.md; taken as 200 and 250) and twice that for a saved state
+    /// at a checkpoint, DSMC's velocities and weights, and the process itself.
+    pub fn bytes_per_worker(&self) -> u64 {
+        let per_particle = match (self.model, self.dim) {
+            (ModelKind::Md, Dim::Two) => 3 * 200,
+            (ModelKind::Md, Dim::Three) => 3 * 250,
+            (ModelKind::Dsmc | ModelKind::Enskog, d) => 3 * 8 * (d.get() as u64 + 1),
+            (ModelKind::Langevin, _) => 0,
+        };
+        PROCESS_BYTES.saturating_add(per_particle.saturating_mul(self.particles))
     }
 
     /// The model of this scene from a state [`Model::save`] made: it continues as the saved

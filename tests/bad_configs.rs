@@ -82,6 +82,11 @@ const CASES: &[(&str, &str, &str)] = &[
         "lags: raise sample_every or lower max_lag",
     ),
     (
+        "a box too large for the machine's memory",
+        "particles = 1000000000\nmeasure = 300.0",
+        "bytes per particle × 1000000000 particles",
+    ),
+    (
         "zero trajectories",
         "trajectories = 0",
         "trajectories must be at least 2",

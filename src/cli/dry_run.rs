@@ -7,7 +7,7 @@ use crate::config::RunConfig;
 use crate::scene::{Scene, collisions_per_unit_s};
 use crate::stats::SeriesStats;
 use crate::trajectory::CpuClock;
-use anyhow::Result;
+use anyhow::{Context, Result};
 use std::io::Write;
 use std::path::Path;
 
@@ -46,6 +46,8 @@ pub fn run(
     let scenes = cfg.scenes()?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let workers = workers.unwrap_or(cores).max(1);
+    crate::scene::check_memory(&scenes, workers)
+        .with_context(|| format!("in config {}", config.display()))?;
     writeln!(
         out,
         "{}: {} scenes, master seed {}, results would go to {} (nothing started)",

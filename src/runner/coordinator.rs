@@ -320,6 +320,8 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
         None => cores,
     }
     .min(first_round);
+    crate::scene::check_memory(&scenes, workers)
+        .with_context(|| format!("in config {}", opts.config.display()))?;
     let clock = CpuClock::start();
     let wall = Instant::now();
     // Short: it ends up in socket paths, which the OS limits to ~100 bytes.
