@@ -141,13 +141,38 @@ fn sigkill_of_the_process_group_at_twenty_moments_loses_at_most_an_interval_each
         let alive = moments.next(0.25, 1.2);
         let started = Instant::now();
         std::thread::sleep(Duration::from_secs_f64(alive));
-        // SAFETY: a negative pid names the process group this test made.
-        unsafe { libc::kill(-pid, libc::SIGKILL) };
+        // Every fourth kill is of the coordinator alone (the OOM killer's choice): its
+        // workers must follow it by themselves. The others are of the whole group.
+        let alone = attempt % 4 == 3;
+        let workers_then = common::workers_of(pid as u32);
+        // SAFETY: a pid this test started, or (negative) the process group it made.
+        unsafe { libc::kill(if alone { pid } else { -pid }, libc::SIGKILL) };
         let (code, err) = finish(child);
         assert_ne!(
             code, 0,
             "attempt {attempt} finished before its kill at {alive:.2} s"
         );
+        if alone {
+            let gone = Instant::now();
+            // A zombie is gone too: whoever inherited it may not reap it at once.
+            let running = |w: &&u32| {
+                std::fs::read_to_string(format!("/proc/{w}/stat")).is_ok_and(|s| {
+                    s.rsplit_once(") ")
+                        .is_some_and(|(_, rest)| !rest.starts_with('Z'))
+                })
+            };
+            while workers_then.iter().any(|w| running(&w)) && gone.elapsed() < Duration::from_secs(3)
+            {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let left: Vec<&u32> = workers_then.iter().filter(running).collect();
+            println!(
+                "     (the coordinator alone: its {} workers gone {:.2} s after it)",
+                workers_then.len(),
+                gone.elapsed().as_secs_f64()
+            );
+            assert!(left.is_empty(), "workers outlived their coordinator: {left:?}");
+        }
         let alive = started.elapsed().as_secs_f64();
         kills += 1;
         let after = saved(&checkpoint);
