@@ -69,6 +69,20 @@ fn reference(_: &Path, config: &Path) -> Vec<u8> {
     .clone()
 }
 
+/// The CPU seconds (user and system) the processes have used so far, from /proc/PID/stat.
+fn cpu_seconds_of(pids: &[u32]) -> f64 {
+    // SAFETY: sysconf only reads a constant of the system.
+    let tick = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    pids.iter()
+        .filter_map(|&p| usf::runner::registry::stat_fields(p))
+        .map(|f| {
+            // utime and stime, fields 14 and 15 of stat (11 and 12 after the name).
+            let ticks = |k: usize| f.get(k).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+            (ticks(11) + ticks(12)) / tick
+        })
+        .sum()
+}
+
 /// (finished trajectories, in flight, the CPU seconds of both) in a checkpoint, if it reads:
 /// the work a resume keeps.
 fn saved(file: &Path) -> (usize, usize, f64) {
@@ -124,7 +138,7 @@ fn sigkill_of_the_process_group_at_twenty_moments_loses_at_most_an_interval_each
     let checkpoint = cut.join("ck/checkpoint.postcard");
     let mut moments = Moments(20261222);
     println!(
-        "kill | workers | alive s | finished (+ in flight) before → after | CPU s saved | CPU s lost | bound"
+        "kill | workers | alive s | finished (+ in flight) before → after | CPU s spent | CPU s saved | CPU s lost | bound"
     );
     let mut kills = 0;
     for attempt in 0..KILLS {
@@ -145,6 +159,7 @@ fn sigkill_of_the_process_group_at_twenty_moments_loses_at_most_an_interval_each
         // workers must follow it by themselves. The others are of the whole group.
         let alone = attempt % 4 == 3;
         let workers_then = common::workers_of(pid as u32);
+        let spent = cpu_seconds_of(&workers_then);
         // SAFETY: a pid this test started, or (negative) the process group it made.
         unsafe { libc::kill(if alone { pid } else { -pid }, libc::SIGKILL) };
         let (code, err) = finish(child);
@@ -177,12 +192,13 @@ fn sigkill_of_the_process_group_at_twenty_moments_loses_at_most_an_interval_each
         kills += 1;
         let after = saved(&checkpoint);
         let gained = after.2 - before.2;
-        // Every worker's time since start that no checkpoint kept: the work since the last
-        // checkpoint, and the start-up before the first sample.
-        let lost = (workers as f64 * alive - gained).max(0.0);
+        // The workers' CPU time that no checkpoint kept: the work since the last checkpoint,
+        // and the start-up before the first sample. (CPU, not wall: on a loaded machine the
+        // workers get less than the wall time, and it is their work that counts.)
+        let lost = (spent - gained).max(0.0);
         let bound = workers as f64 * (INTERVAL + STARTUP);
         println!(
-            "{kills:>4} | {workers} | {alive:.2} | {} (+{}) → {} (+{}) | {gained:.2} | {lost:.2} | {bound:.2}",
+            "{kills:>4} | {workers} | {alive:.2} | {} (+{}) → {} (+{}) | {spent:.2} | {gained:.2} | {lost:.2} | {bound:.2}",
             before.0, before.1, after.0, after.1
         );
         assert!(after.0 >= before.0, "a kill lost saved trajectories: {err}");
