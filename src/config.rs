@@ -460,7 +460,10 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32, model: ModelKind) -> Result
     if measure_s < 2.0 * max_lag {
         bail!(
             "measure = {measure} collisions per particle ({measure_s:.3} s) is shorter than twice \
-             max_lag = {max_lag} s: the correlation at long lags would rest on almost nothing"
+             max_lag ({max_lag:.4} s{}): the correlation at long lags would rest on almost nothing; \
+             measure at least {:.0} collisions per particle",
+            if spec.max_lag.is_none() { ", the default" } else { "" },
+            (2.0 * max_lag * nu).ceil()
         );
     }
     let tc_guard = spec.tc_guard.unwrap_or(0.0);

@@ -76,14 +76,19 @@ pub fn initial_state<const D: usize>(
             "box side {l:.2}σ is too small: use more particles"
         )));
     }
-    // Grid of cells of side ≥ 1: an overlap can only be with the 3^d neighbouring cells.
-    let g = ((l.floor() as usize).max(1)).min(1 << (60 / D));
+    // Grid of cells of side ≥ 1 (an overlap can only be with the 3^d neighbouring cells)
+    // and about one particle each, as linked lists: 8 bytes a particle whatever the
+    // density (a list per cell of side σ took 1.2 kB a particle in the paper's dilute gas).
+    let side = (1.0 / p.density).powf(1.0 / D as f64).max(1.0);
+    let g = (((l / side).floor() as usize).max(1)).min(1 << (60 / D));
     let side = l / g as f64;
     let cell_of = |r: &[f64; D]| -> [usize; D] {
         std::array::from_fn(|k| ((r[k] / side) as usize).min(g - 1))
     };
     let index = |c: &[usize; D]| c.iter().fold(0usize, |acc, &ck| acc * g + ck);
-    let mut grid: Vec<Vec<u32>> = vec![Vec::new(); g.pow(D as u32)];
+    const END: u32 = u32::MAX;
+    let mut head: Vec<u32> = vec![END; g.pow(D as u32)];
+    let mut next: Vec<u32> = Vec::with_capacity(n);
     let mut pos: Vec<[f64; D]> = Vec::with_capacity(n);
     let mut attempts = 0u64;
     while pos.len() < n {
@@ -111,15 +116,19 @@ pub fn initial_state<const D: usize>(
                 rem /= span;
                 *slot = ((c[d] as isize + off).rem_euclid(g as isize)) as usize;
             }
-            for &j in &grid[index(&nb)] {
+            let mut j = head[index(&nb)];
+            while j != END {
                 if min_image_distance2(&r, &pos[j as usize], l) < 1.0 {
                     free = false;
                     break 'search;
                 }
+                j = next[j as usize];
             }
         }
         if free {
-            grid[index(&c)].push(pos.len() as u32);
+            let h = &mut head[index(&c)];
+            next.push(*h);
+            *h = pos.len() as u32;
             pos.push(r);
         }
     }
