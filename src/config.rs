@@ -462,7 +462,11 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32, model: ModelKind) -> Result
             "measure = {measure} collisions per particle ({measure_s:.3} s) is shorter than twice \
              max_lag ({max_lag:.4} s{}): the correlation at long lags would rest on almost nothing; \
              measure at least {:.0} collisions per particle",
-            if spec.max_lag.is_none() { ", the default" } else { "" },
+            if spec.max_lag.is_none() {
+                ", the default"
+            } else {
+                ""
+            },
             (2.0 * max_lag * nu).ceil()
         );
     }

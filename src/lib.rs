@@ -10,7 +10,8 @@
 //! - [`results`]: partials, summary.json and CSVs.
 //! - [`ipc`]: the iceoryx2 transport (knows nothing of physics); [`runner`]: coordinator,
 //!   workers and aggregator on top of it (knows nothing of any one model).
-//! - [`plot`]: the figures of results folders (reads what [`results`] wrote).
+//! - [`plot`]: the figures of results folders (reads what [`results`] wrote), with [`fields`]:
+//!   the structure factor and the profiles along the gradient of [`snapshot`]s.
 //! - [`cli`]: the `usf` command line: clap arguments, validated plans, output formatting.
 //!
 //! [`atomic`] writes every output file (a failure leaves the previous file or none).
@@ -21,6 +22,7 @@ pub mod atomic;
 pub mod cli;
 pub mod config;
 pub mod dsmc;
+pub mod fields;
 pub mod ipc;
 pub mod langevin;
 pub mod md;

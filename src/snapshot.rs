@@ -11,6 +11,7 @@
 
 use crate::model::Configuration;
 use anyhow::{Context, Result, anyhow, bail};
+use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -141,24 +142,116 @@ pub fn file_name(scene: u32, trajectory: u64, cpp: f64) -> String {
     format!("scene-{scene:02}-traj-{trajectory:03}-cpp-{:07.0}.xyz", cpp)
 }
 
-/// The snapshots of a results folder (OUT/NAME/snapshots/*.xyz), sorted by name.
+/// The snapshots of a results folder (OUT/NAME/snapshots/*.xyz), sorted by name: those
+/// whose XYZ is there and those of which only the digest is left (named by their XYZ).
 pub fn list(results: &Path) -> Vec<PathBuf> {
     let dir = results.join("snapshots");
     let mut out: Vec<PathBuf> = std::fs::read_dir(&dir)
         .map(|it| {
             it.flatten()
-                .map(|e| e.path())
-                .filter(|p| {
-                    p.extension().is_some_and(|e| e == "xyz")
-                        && p.file_name()
-                            .and_then(|n| n.to_str())
-                            .is_some_and(|n| n.starts_with("scene-"))
+                .filter_map(|e| {
+                    let name = e.file_name().to_str()?.to_string();
+                    if !name.starts_with("scene-") {
+                        return None;
+                    }
+                    let stem = name
+                        .strip_suffix(".xyz")
+                        .or_else(|| name.strip_suffix(DIGEST))?;
+                    Some(dir.join(format!("{stem}.xyz")))
                 })
                 .collect()
         })
         .unwrap_or_default();
     out.sort();
+    out.dedup();
     out
+}
+
+/// The snapshots of a results folder by (scene, trajectory), each in time order (the file
+/// names sort so); a file whose name is not one `file_name` makes is left out.
+pub fn by_trajectory(results: &Path) -> Vec<((u32, u64), Vec<PathBuf>)> {
+    let mut out: Vec<((u32, u64), Vec<PathBuf>)> = Vec::new();
+    for path in list(results) {
+        let Some(key) = path.file_name().and_then(|n| n.to_str()).and_then(|n| {
+            let mut parts = n.strip_prefix("scene-")?.split('-');
+            let scene = parts.next()?.parse().ok()?;
+            let trajectory = parts.nth(1)?.parse().ok()?;
+            Some((scene, trajectory))
+        }) else {
+            continue;
+        };
+        match out.last_mut() {
+            Some((k, paths)) if *k == key => paths.push(path),
+            _ => out.push((key, vec![path])),
+        }
+    }
+    out
+}
+
+/// What a snapshot's digest file adds to its XYZ name.
+const DIGEST: &str = ".fields.json";
+
+/// What a snapshot says at scales between the particle and the box (`crate::fields`), kept
+/// beside it as SNAPSHOT.fields.json (a few kB where the XYZ of 2 × 10⁵ disks is 16 MB, and
+/// may be deleted): the structure factor of an unsheared box, the profile sample of a
+/// sheared one.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Digest {
+    pub scene: u32,
+    pub trajectory: u64,
+    pub cpp: f64,
+    pub time: f64,
+    pub shear_rate: f64,
+    pub dim: usize,
+    pub side: f64,
+    pub particles: usize,
+    pub shells: Option<crate::fields::Shells>,
+    pub profile: Option<crate::fields::ProfileSample>,
+}
+
+impl Digest {
+    pub fn of(shot: &Snapshot) -> Digest {
+        let c = &shot.config;
+        let sheared = shot.shear_rate != 0.0;
+        Digest {
+            scene: shot.scene,
+            trajectory: shot.trajectory,
+            cpp: shot.cpp,
+            time: shot.time,
+            shear_rate: shot.shear_rate,
+            dim: c.dim,
+            side: c.side,
+            particles: c.particles.len(),
+            shells: (!sheared)
+                .then(|| crate::fields::structure_factor(c, crate::fields::shells(c.dim))),
+            profile: sheared.then(|| crate::fields::sample(c, crate::fields::BINS)),
+        }
+    }
+
+    /// Where the digest of the snapshot `xyz` is kept.
+    pub fn path(xyz: &Path) -> PathBuf {
+        let name = xyz.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        let stem = name.strip_suffix(".xyz").unwrap_or(name);
+        xyz.with_file_name(format!("{stem}{DIGEST}"))
+    }
+
+    /// The digest of the snapshot `xyz`: read if kept, else made from the XYZ and kept
+    /// (atomically) for the next time.
+    pub fn of_file(xyz: &Path) -> Result<Digest> {
+        let path = Digest::path(xyz);
+        if path.exists() {
+            let text = std::fs::read_to_string(&path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            return serde_json::from_str(&text)
+                .with_context(|| format!("{}: not a snapshot digest", path.display()));
+        }
+        let digest = Digest::of(&Snapshot::read(xyz)?);
+        let text = serde_json::to_string(&digest)?;
+        // Kept to spare the next reading, and for when the XYZ is deleted; a folder that
+        // cannot be written (read-only, full) loses nothing, as the XYZ is still there.
+        let _ = crate::atomic::write(&path, text.as_bytes());
+        Ok(digest)
+    }
 }
 
 fn value<'a>(header: &'a str, key: &str) -> Result<&'a str> {

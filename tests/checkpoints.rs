@@ -176,7 +176,8 @@ fn sigkill_of_the_process_group_at_twenty_moments_loses_at_most_an_interval_each
                         .is_some_and(|(_, rest)| !rest.starts_with('Z'))
                 })
             };
-            while workers_then.iter().any(|w| running(&w)) && gone.elapsed() < Duration::from_secs(3)
+            while workers_then.iter().any(|w| running(&w))
+                && gone.elapsed() < Duration::from_secs(3)
             {
                 std::thread::sleep(Duration::from_millis(20));
             }
@@ -186,7 +187,10 @@ fn sigkill_of_the_process_group_at_twenty_moments_loses_at_most_an_interval_each
                 workers_then.len(),
                 gone.elapsed().as_secs_f64()
             );
-            assert!(left.is_empty(), "workers outlived their coordinator: {left:?}");
+            assert!(
+                left.is_empty(),
+                "workers outlived their coordinator: {left:?}"
+            );
         }
         let alive = started.elapsed().as_secs_f64();
         kills += 1;

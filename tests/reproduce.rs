@@ -33,7 +33,7 @@ fn folders() -> Vec<String> {
 
 /// (figures folder, the folders `usf plot` draws them from), as results/README.md and
 /// scripts/stability.sh make them.
-const FIGURES: [(&str, &[&str]); 15] = [
+const FIGURES: [(&str, &[&str]); 16] = [
     ("paper-fig1/figures", &["paper-fig1"]),
     ("models/figures", &["models", "paper-fig1"]),
     ("hcs/figures", &["hcs"]),
@@ -46,6 +46,7 @@ const FIGURES: [(&str, &[&str]); 15] = [
     ("density/figures", &["density"]),
     ("density-3d/figures", &["density-3d"]),
     ("flow-pictures/figures", &["flow-pictures"]),
+    ("shear-band/figures", &["shear-band"]),
     ("auto-sweep/figures", &["auto-sweep", "paper-fig1"]),
     ("d3/figures", &["d3"]),
     ("theory-comparison/figures", &["paper-fig1", "models", "d3"]),
@@ -170,7 +171,19 @@ fn committed_figures_and_tables_are_redrawn_byte_for_byte() {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let (code, _, err) = usf(&args);
         assert_eq!(code, 0, "usf {}: {err}", args.join(" "));
-        let d = same_files(Path::new(&results(figs)), &out, |_| true);
+        // A picture of a snapshot whose XYZ is not committed (too large: only its digest
+        // is) cannot be redrawn: it is left out of the comparison.
+        let xyz: Vec<String> = from
+            .iter()
+            .flat_map(|f| usf::snapshot::list(Path::new(&results(f))))
+            .filter_map(|p| {
+                let stem = p.file_stem()?.to_string_lossy().into_owned();
+                Some(format!("snapshot-{stem}.png")).filter(|_| !p.exists())
+            })
+            .collect();
+        let d = same_files(Path::new(&results(figs)), &out, |n| {
+            !xyz.iter().any(|x| x == n)
+        });
         diffs.extend(typed_scripts(&out));
         println!(
             "{figs}: {}",

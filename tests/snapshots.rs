@@ -144,6 +144,115 @@ fn usf_run_writes_lists_and_pictures_the_snapshots() {
             .join(format!("snapshot-{}.png", n.trim_end_matches(".xyz")));
         assert!(png.exists(), "{}", png.display());
     }
+    // Three snapshots of a cooling state: its structure factor over time, from digests
+    // that `usf plot` keeps beside the XYZ files and that stand in for them once deleted.
+    let fig12 = results.join("figures/fig12-clusters.svg");
+    assert!(fig12.exists());
+    for n in &names {
+        let xyz = results.join("snapshots").join(n);
+        let digest = usf::snapshot::Digest::path(&xyz);
+        let d: usf::snapshot::Digest =
+            serde_json::from_str(&std::fs::read_to_string(&digest).unwrap()).unwrap();
+        let shells = d.shells.expect("an unsheared snapshot keeps S(k)");
+        assert_eq!(shells.s.len(), 32);
+        assert!(d.profile.is_none());
+        std::fs::remove_file(&xyz).unwrap();
+    }
+    let again = dir.join("again");
+    let (code, _, err) = usf(&[
+        "plot",
+        results.to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(
+        std::fs::read(&fig12).unwrap(),
+        std::fs::read(again.join("fig12-clusters.svg")).unwrap(),
+        "fig12 from the digests alone differs"
+    );
+    assert!(
+        !again
+            .join("snapshot-scene-00-traj-000-cpp-0000050.png")
+            .exists(),
+        "a picture without its XYZ"
+    );
+    // The summary re-derived from the partial still lists the snapshots whose digests are
+    // left.
+    let merged = dir.join("merged");
+    std::fs::create_dir_all(merged.join("snapshots")).unwrap();
+    for e in std::fs::read_dir(results.join("snapshots"))
+        .unwrap()
+        .flatten()
+    {
+        std::fs::copy(e.path(), merged.join("snapshots").join(e.file_name())).unwrap();
+    }
+    let partial = results.join("partial.postcard");
+    let (code, _, err) = usf(&[
+        "merge",
+        partial.to_str().unwrap(),
+        "-o",
+        merged.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(
+        std::fs::read(merged.join("summary.json")).unwrap(),
+        std::fs::read(results.join("summary.json")).unwrap()
+    );
+}
+
+/// A series of snapshots of the sheared gas: fig13, its profiles along the gradient, whose
+/// density and temperature average to their means by construction.
+#[test]
+fn a_sheared_series_gives_the_profiles_along_the_gradient() {
+    let dir = scratch("snapshots-profiles");
+    let config = dir.join("band.toml");
+    let times: Vec<String> = (0..12).map(|k| format!("{}.0", 60 + 10 * k)).collect();
+    std::fs::write(
+        &config,
+        format!(
+            "name = \"band\"\nseed = 9\n[[scene]]\nmodel = \"md\"\nparticles = 2000\nalpha = 0.7\n\
+             trajectories = 2\nmeasure = 200.0\nsnapshots = [{}]\n",
+            times.join(", ")
+        ),
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let (code, _, err) = usf(&[
+        "run",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let results = out.join("band");
+    let (code, _, err) = usf(&["plot", results.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(results.join("figures/fig13-profiles.png").exists());
+    assert!(!results.join("figures/fig12-clusters.png").exists());
+    let samples: Vec<usf::fields::ProfileSample> = usf::snapshot::list(&results)
+        .iter()
+        .map(|p| usf::snapshot::Digest::of_file(p).unwrap().profile.unwrap())
+        .collect();
+    assert_eq!(samples.len(), 12);
+    let p = usf::fields::average(&samples).unwrap();
+    let bins = p.y.len() as f64;
+    let mean_density: f64 = p.fields[0].iter().map(|v| v.0).sum::<f64>() / bins;
+    let mean_temperature: f64 = p.fields[0]
+        .iter()
+        .zip(&p.fields[1])
+        .map(|(n, t)| n.0 * t.0)
+        .sum::<f64>()
+        / bins;
+    println!(
+        "mean density {mean_density}, mean temperature {mean_temperature}, modes {:?}",
+        p.modes
+    );
+    assert!((mean_density - 1.0).abs() < 1e-12);
+    // Each snapshot's temperature profile is weighted by its own slab counts: the mean of
+    // products of means differs by the covariance of density and temperature, small here.
+    assert!((mean_temperature - 1.0).abs() < 0.02, "{mean_temperature}");
 }
 
 /// The committed pictures of the paper's flow keep their axes whole: a disk at the box's edge

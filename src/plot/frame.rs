@@ -18,6 +18,10 @@ pub(super) const LABEL: i32 = 17;
 /// Ticks at 1, 2 and 5 per decade within [lo, hi] (plotters' own log ticks label only the
 /// decades when a panel spans a few of them, and nothing when it spans less than one).
 pub(super) fn log_ticks(lo: f64, hi: f64) -> Vec<f64> {
+    // No decade holds 0 or less (and one would never be left): no ticks.
+    if !(lo > 0.0 && hi.is_finite()) {
+        return Vec::new();
+    }
     // Over many decades 1-2-5 labels run into each other: fewer per decade.
     let decades = (hi / lo).log10();
     let per_decade: &[f64] = if decades > 3.5 {
@@ -47,8 +51,19 @@ pub(super) fn tick(v: &f64) -> String {
     if v.abs() < 1e-12 || !v.is_finite() {
         return "0".into();
     }
-    let decimals = (2 - v.abs().log10().floor() as i32).max(0) as usize;
-    let s = format!("{v:.decimals$}");
+    // Three significant digits, more where three would round the tick onto a neighbour's
+    // label (1.005 on an axis in steps of 0.005).
+    let lead = v.abs().log10().floor() as i32;
+    let s = (2..6)
+        .map(|digits| {
+            let decimals = (digits - lead).max(0) as usize;
+            format!("{v:.decimals$}")
+        })
+        .find(|s| {
+            s.parse::<f64>()
+                .is_ok_and(|x| (x - v).abs() <= 1e-9 * v.abs())
+        })
+        .unwrap_or_else(|| format!("{v:.3e}"));
     if s.contains('.') {
         s.trim_end_matches('0').trim_end_matches('.').to_string()
     } else {

@@ -11,11 +11,14 @@
 //!   [`instability`] (the cooling state's modes against the box and over time),
 //!   [`transverse`] (the transverse velocity mode's correlation and decay rate), [`density`]
 //!   (the sheared gas against the packing fraction, by model), [`snapshot`]
-//!   (a picture of the flow, one per snapshot file).
+//!   (a picture of the flow, one per snapshot file), [`clusters`] (the cooling state's
+//!   structure factor over time) and [`profiles`] (the sheared gas' profiles along the
+//!   gradient), the last two from a series of snapshots.
 //!
 //! Text is set in DejaVu Sans compiled into the binary (the `dejavu` crate), registered with
 //! plotters' ab_glyph renderer: a machine without system fonts draws the same figures.
 
+pub mod clusters;
 pub mod correlation;
 pub mod data;
 pub mod decay_rate;
@@ -24,6 +27,7 @@ pub mod distribution;
 mod frame;
 pub mod instability;
 pub mod n_eps2;
+pub mod profiles;
 pub mod snapshot;
 pub mod speed_accuracy;
 pub mod structure;
@@ -317,34 +321,121 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Plotted> {
         files.extend(render(&transverse::Transverse { series: &all }, out)?);
     }
     for set in &sets {
-        for path in crate::snapshot::list(&set.dir) {
-            let shot = crate::snapshot::Snapshot::read(&path)?;
-            let label = set
-                .scenes
-                .iter()
-                .find(|p| p.summary.index == shot.scene)
-                .map_or_else(
-                    || format!("scene {}", shot.scene),
-                    |p| {
-                        let s = &p.summary;
-                        let flow = if p.is_hcs() {
-                            "cooling state".to_string()
-                        } else {
-                            format!("a = {:.3e}", s.shear_rate)
-                        };
-                        format!(
-                            "{} d={} N={} n={} α={}, {flow}",
-                            s.model, s.dim, s.particles, s.density, s.alpha
-                        )
-                    },
-                );
+        files.extend(snapshot_figures(set, out)?);
+    }
+    Ok(Plotted { study, files })
+}
+
+/// Pictures drawn of one trajectory's snapshots at most: the first, the last and evenly
+/// between (a series of 60 for the profiles needs no 60 pictures).
+const PICTURES: usize = 6;
+
+/// A scene's label for the snapshot figures.
+fn scene_label(set: &ResultsSet, scene: u32) -> String {
+    set.scenes
+        .iter()
+        .find(|p| p.summary.index == scene)
+        .map_or_else(
+            || format!("scene {scene}"),
+            |p| {
+                let s = &p.summary;
+                let flow = if p.is_hcs() {
+                    "cooling state".to_string()
+                } else {
+                    format!("a = {:.3e}", s.shear_rate)
+                };
+                format!(
+                    "{} d={} N={} n={} α={}, {flow}",
+                    s.model, s.dim, s.particles, s.density, s.alpha
+                )
+            },
+        )
+}
+
+/// The figures of a folder's snapshots, one trajectory at a time (one snapshot in memory
+/// at once): pictures ([`PICTURES`] a trajectory at most, of the XYZ files present), and
+/// from their digests ([`crate::snapshot::Digest`], made and kept where missing) the
+/// cooling state's structure factor over time (fig12, from 3 snapshots of a trajectory on)
+/// and the sheared gas' profiles (fig13, from 2 × `fields::BATCHES`).
+fn snapshot_figures(set: &ResultsSet, out: &Path) -> Result<Vec<PathBuf>> {
+    use crate::snapshot::{Digest, Snapshot};
+    let mut files = Vec::new();
+    let mut clusterings = Vec::new();
+    let mut profiles = Vec::new();
+    for ((scene, trajectory), paths) in crate::snapshot::by_trajectory(&set.dir) {
+        let label = scene_label(set, scene);
+        let present: Vec<&PathBuf> = paths.iter().filter(|p| p.exists()).collect();
+        let last = present.len().saturating_sub(1);
+        let shown = present.len().min(PICTURES);
+        for i in 0..shown {
+            let k = if shown > 1 { i * last / (shown - 1) } else { 0 };
+            let shot = Snapshot::read(present[k])?;
             let fig = snapshot::SnapshotFigure {
                 shot: &shot,
-                label,
+                label: label.clone(),
                 run: set.name.clone(),
             };
             files.push(render_png(&fig, out)?);
         }
+        let digests: Vec<Digest> = paths
+            .iter()
+            .map(|p| Digest::of_file(p))
+            .collect::<Result<_>>()?;
+        let times: Vec<(f64, crate::fields::Shells)> = digests
+            .iter()
+            .filter_map(|d| Some((d.cpp, d.shells.clone()?)))
+            .collect();
+        if times.len() >= 3 {
+            clusterings.push(clusters::Clustering {
+                scene,
+                trajectory,
+                times,
+            });
+        }
+        let samples: Vec<crate::fields::ProfileSample> =
+            digests.iter().filter_map(|d| d.profile.clone()).collect();
+        if let Some(p) = crate::fields::average(&samples) {
+            profiles.push(profiles::SceneProfiles {
+                scene,
+                trajectory,
+                profiles: p,
+            });
+        }
     }
-    Ok(Plotted { study, files })
+    if !clusterings.is_empty() {
+        let scenes = clusterings
+            .iter()
+            .map(|c| {
+                let critical = set
+                    .scenes
+                    .iter()
+                    .find(|p| p.summary.index == c.scene)
+                    .and_then(|p| {
+                        let ratio = p.critical_ratio()?;
+                        let side = c.times.first()?.1.side;
+                        Some(side / ratio)
+                    });
+                (scene_label(set, c.scene), critical, c)
+            })
+            .collect();
+        files.extend(render(&clusters::Clusters { scenes }, out)?);
+    }
+    if !profiles.is_empty() {
+        let scenes = profiles
+            .iter()
+            .map(|p| {
+                let short = set
+                    .scenes
+                    .iter()
+                    .find(|q| q.summary.index == p.scene)
+                    .map_or_else(
+                        || format!("scene {}", p.scene),
+                        |q| format!("α = {}, N = {}", q.summary.alpha, q.summary.particles),
+                    );
+                (short, p)
+            })
+            .collect();
+        files.extend(render(&profiles::ProfilesFigure { scenes }, out)?);
+    }
+    Ok(files)
 }
