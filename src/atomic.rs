@@ -19,6 +19,27 @@ pub fn write(path: &Path, bytes: &[u8]) -> Result<()> {
 /// done to the new one can touch. The older `previous` goes first, so that a full disk
 /// needs room for two files, not three.
 pub fn write_keeping(path: &Path, previous: Option<&Path>, bytes: &[u8]) -> Result<()> {
+    replace(path, previous, |f| f.write_all(bytes))
+}
+
+/// [`write`] of what `fill` writes, through a buffer: a file of 10⁶ particles need not be
+/// held in memory whole first.
+pub fn write_streaming(
+    path: &Path,
+    fill: impl FnOnce(&mut dyn std::io::Write) -> std::io::Result<()>,
+) -> Result<()> {
+    replace(path, None, |f| {
+        let mut w = std::io::BufWriter::new(f);
+        fill(&mut w)?;
+        w.flush()
+    })
+}
+
+fn replace(
+    path: &Path,
+    previous: Option<&Path>,
+    fill: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
+) -> Result<()> {
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -35,7 +56,7 @@ pub fn write_keeping(path: &Path, previous: Option<&Path>, bytes: &[u8]) -> Resu
     }
     let written = (|| -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
+        fill(&mut f)?;
         f.sync_all()?;
         drop(f);
         if let Some(prev) = previous

@@ -12,7 +12,6 @@
 use crate::model::Configuration;
 use anyhow::{Context, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// One configuration and where it was taken.
@@ -35,13 +34,20 @@ impl Snapshot {
     }
 
     pub fn to_xyz(&self) -> String {
+        let mut out = Vec::with_capacity(64 * self.config.particles.len() + 400);
+        self.write_xyz(&mut out)
+            .expect("writing to memory does not fail");
+        String::from_utf8(out).expect("the XYZ text is ASCII")
+    }
+
+    /// The extended XYZ text, line by line to `out`.
+    pub fn write_xyz(&self, out: &mut dyn std::io::Write) -> std::io::Result<()> {
         let c = &self.config;
         let (l, d) = (c.side, c.dim);
         let lz = if d == 3 { l } else { 1.0 };
         let pbc = if d == 3 { "T T T" } else { "T T F" };
-        let mut out = String::with_capacity(64 * c.particles.len() + 400);
-        let _ = writeln!(out, "{}", c.particles.len());
-        let _ = writeln!(
+        writeln!(out, "{}", c.particles.len())?;
+        writeln!(
             out,
             "Lattice=\"{l:.17e} 0 0 {:.17e} {l:.17e} 0 0 0 {lz:.17e}\" \
              Properties=species:S:1:pos:R:3:velo:R:3 pbc=\"{pbc}\" dim={d} \
@@ -53,23 +59,24 @@ impl Snapshot {
             self.time,
             c.offset / l,
             self.shear_rate
-        );
+        )?;
         for (r, v) in &c.particles {
-            let _ = writeln!(
+            writeln!(
                 out,
                 "Ar {:.8e} {:.8e} {:.8e} {:.6e} {:.6e} {:.6e}",
                 r[0], r[1], r[2], v[0], v[1], v[2]
-            );
+            )?;
         }
-        out
+        Ok(())
     }
 
-    /// Written atomically (a temporary file in the same folder, then renamed): a reader
-    /// never sees half a snapshot.
+    /// Written atomically (a temporary file in the same folder, then renamed) and
+    /// streaming (16 MB for 2 × 10⁵ disks, never whole in memory): a reader never sees
+    /// half a snapshot.
     pub fn write_atomic(&self, dir: &Path) -> Result<PathBuf> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let path = dir.join(self.file_name());
-        crate::atomic::write(&path, self.to_xyz().as_bytes())?;
+        crate::atomic::write_streaming(&path, |w| self.write_xyz(w))?;
         Ok(path)
     }
 
