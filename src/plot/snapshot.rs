@@ -13,7 +13,8 @@ use plotters::prelude::*;
 
 /// Coarse-graining cells per side: arrows, and the density map.
 const ARROW_CELLS: usize = 12;
-/// Density cells hold this many particles on average (between 8² and 32² cells).
+/// Density cells hold this many particles on average (between 8² and 128² cells: a box of
+/// 2 × 10⁵ disks shows its clusters in cells of 25σ, the paper's 2000 disks in 16²).
 const PER_DENSITY_CELL: f64 = 8.0;
 /// Peculiar velocities beyond this many thermal speeds take the end colours.
 const COLOUR_RANGE: f64 = 2.0;
@@ -172,7 +173,7 @@ impl Figure for SnapshotFigure<'_> {
         axes(&mut chart)?;
 
         // Density.
-        let g = ((n / PER_DENSITY_CELL).sqrt().floor() as usize).clamp(8, 32);
+        let g = ((n / PER_DENSITY_CELL).sqrt().floor() as usize).clamp(8, 128);
         let w = l / g as f64;
         let mut count = vec![0usize; g * g];
         for (r, _) in &shown {
