@@ -76,6 +76,14 @@ impl Snapshot {
     pub fn write_atomic(&self, dir: &Path) -> Result<PathBuf> {
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
         let path = dir.join(self.file_name());
+        // A digest of an earlier run's snapshot of the same name would outlive its XYZ.
+        match std::fs::remove_file(Digest::path(&path)) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                return Err(e)
+                    .with_context(|| format!("cannot remove {}", Digest::path(&path).display()));
+            }
+            _ => {}
+        }
         crate::atomic::write_streaming(&path, |w| self.write_xyz(w))?;
         Ok(path)
     }

@@ -148,6 +148,25 @@ fn usf_run_writes_lists_and_pictures_the_snapshots() {
     // that `usf plot` keeps beside the XYZ files and that stand in for them once deleted.
     let fig12 = results.join("figures/fig12-clusters.svg");
     assert!(fig12.exists());
+    // A new run over the folder removes the digests of the snapshots it writes anew.
+    let stale = usf::snapshot::Digest::path(&results.join("snapshots").join(&names[0]));
+    assert!(stale.exists());
+    let (code, _, err) = usf(&[
+        "run",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--workers",
+        "2",
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        !stale.exists(),
+        "a digest outlived the run that rewrote its snapshot"
+    );
+    let (code, _, err) = usf(&["plot", results.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
     for n in &names {
         let xyz = results.join("snapshots").join(n);
         let digest = usf::snapshot::Digest::path(&xyz);
