@@ -13,11 +13,14 @@ use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-/// Scenes with a transverse-mode entry, grouped by (d, α), each group by increasing box.
+/// Scenes with a transverse-mode entry below the critical side, grouped by (d, α), each
+/// group by increasing box.
 fn groups<'a>(series: &'a [Series<'a>]) -> Vec<(f64, u32, Vec<&'a ScenePlot>)> {
     let mut out: Vec<(f64, u32, Vec<&ScenePlot>)> = Vec::new();
     for p in series.iter().flat_map(|s| &s.scenes) {
-        if p.summary.transverse.is_none() || p.transverse.is_empty() {
+        // Past the critical side the mode grows: no decay to set against the theory.
+        let past_critical = p.critical_ratio().is_some_and(|x| x > 1.0);
+        if p.summary.transverse.is_none() || p.transverse.is_empty() || past_critical {
             continue;
         }
         let (a, d) = (p.summary.alpha, p.summary.dim);
