@@ -168,16 +168,11 @@ pub fn lowest_y_modes(c: &Configuration) -> [(f64, f64); 2] {
 }
 
 /// One configuration's profiles along y in `bins` slabs, the slab at y' = (y − y_c + L/2)
-/// mod L where y_c is the crest of the chosen mode: density over the mean, temperature
-/// over the configuration's mean temperature, (u_x − a y) over its square root (velocities
-/// are peculiar: u_x − a y is their slab mean).
-pub fn profile(c: &Configuration, bins: usize, crest: Crest) -> [Vec<f64>; 3] {
+/// mod L where y_c is the crest of the mode of that `phase` (from [`lowest_y_modes`]):
+/// density over the mean, temperature over the configuration's mean temperature,
+/// (u_x − a y) over its square root (velocities are peculiar: u_x − a y is their slab mean).
+fn profile(c: &Configuration, bins: usize, phase: f64) -> [Vec<f64>; 3] {
     let d = c.dim as f64;
-    let modes = lowest_y_modes(c);
-    let phase = match crest {
-        Crest::Density => modes[0].1,
-        Crest::Velocity => modes[1].1,
-    };
     let yc = c.side * phase.rem_euclid(TAU) / TAU;
     let mut count = vec![0.0f64; bins];
     let mut mom = vec![[0.0f64; 3]; bins];
@@ -231,10 +226,7 @@ pub fn sample(c: &Configuration, bins: usize) -> ProfileSample {
     let modes = lowest_y_modes(c);
     ProfileSample {
         modes: [modes[0].0, modes[1].0],
-        by_crest: [
-            profile(c, bins, Crest::Density),
-            profile(c, bins, Crest::Velocity),
-        ],
+        by_crest: [profile(c, bins, modes[0].1), profile(c, bins, modes[1].1)],
     }
 }
 
