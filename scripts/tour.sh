@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Runs every command of the README's tour as printed — except `usf monitor`, which needs a
-# live run — with `usf` on the PATH the way the README says (`cargo install --path .`, here
+# Runs every command of the README's tour as printed — except `usf monitor` of a live run,
+# which needs one — with `usf` on the PATH the way the README says (`cargo install --path .`, here
 # into a temporary root, reusing the release build). CI runs it. About 4 minutes on 2 cores.
 #
 #   scripts/tour.sh
@@ -18,6 +18,7 @@ passed=0
 failed=0
 while IFS= read -r cmd; do
   case "$cmd" in
+    "usf monitor --shards"*) ;; # reads files: it runs
     "usf monitor"*) echo "skip: $cmd (needs a live run)"; continue ;;
   esac
   start=$(date +%s)

@@ -38,6 +38,7 @@ pub mod state;
 pub mod stats;
 pub mod theory;
 pub mod trajectory;
+pub mod view;
 
 /// The code that built this binary: "0.1.0 (commit 0123456789ab)", with "-dirty" after the
 /// commit when the tree had uncommitted changes. Results carry it in timing.json and in

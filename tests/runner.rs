@@ -220,11 +220,11 @@ fn monitor_attaches_and_sees_progress() {
     let mut first = None;
     for _ in 0..50 {
         std::thread::sleep(Duration::from_millis(200));
-        if let Some(s) = once() {
-            if s["progress"].as_f64().unwrap() > 0.0 {
-                first = Some(s);
-                break;
-            }
+        if let Some(s) = once()
+            && s["progress"].as_f64().unwrap() > 0.0
+        {
+            first = Some(s);
+            break;
         }
     }
     let first = first.expect("a snapshot with progress");

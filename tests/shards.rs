@@ -187,3 +187,138 @@ fn bad_shards_and_foreign_partials_are_refused() {
         "{err}"
     );
 }
+
+/// `usf monitor --shards DIR` merges the newest file of each shard exactly: with one shard
+/// finished and the other stopped with only its checkpoint, the board's N⟨ε²⟩ per scene is
+/// that of the two files merged here; with both finished, that of `usf merge`'s summary.
+#[test]
+fn the_shards_of_a_run_are_watched_as_one() {
+    let dir = scratch("shards-watch");
+    let config = dir.join("c.toml");
+    // Ten times the trajectories' length: shard 2 is still running at its first checkpoint.
+    let slow = CONFIG
+        .replace("seed = 4\n", "seed = 4\ncheckpoint_every = 0.002\n")
+        .replace("measure = 20000", "measure = 200000");
+    std::fs::write(&config, slow).unwrap();
+    let c = config.to_str().unwrap();
+    let out = dir.join("out");
+    let folder = out.join("sh");
+    let (code, _, err) = usf(&[
+        "run",
+        c,
+        "--out",
+        out.to_str().unwrap(),
+        "--shard",
+        "1/2",
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (code, json, err) = usf(&[
+        "monitor",
+        "--shards",
+        folder.to_str().unwrap(),
+        "--once",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    // Shard 2 has not started: one file of two.
+    let v: serde_json::Value = serde_json::from_str(json.lines().next().unwrap()).unwrap();
+    assert!(
+        v["source"]
+            .as_str()
+            .unwrap()
+            .starts_with("shards: 1 of 2 read (1 finished)")
+    );
+    let n = |json: &str, k: usize| -> Option<f64> {
+        let v: serde_json::Value = serde_json::from_str(json.lines().next().unwrap()).unwrap();
+        v["scenes"][k]["estimates"]["n_eps2"]["value"].as_f64()
+    };
+    // Shard 2, stopped by SIGKILL once its first checkpoint is written.
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_usf"))
+        .args([
+            "run",
+            c,
+            "--out",
+            out.to_str().unwrap(),
+            "--shard",
+            "2/2",
+            "--quiet",
+        ])
+        .spawn()
+        .unwrap();
+    let checkpoint = folder.join("checkpoint-shard-2-of-2.postcard");
+    let start = std::time::Instant::now();
+    while !checkpoint.exists() && child.try_wait().unwrap().is_none() {
+        assert!(start.elapsed().as_secs() < 60, "no checkpoint of shard 2");
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "shard 2 ended before its first checkpoint: lengthen its trajectories"
+    );
+    let _ = child.kill();
+    let _ = child.wait();
+    {
+        let (code, json, err) = usf(&[
+            "monitor",
+            "--shards",
+            folder.to_str().unwrap(),
+            "--once",
+            "--json",
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let merged = usf::results::Partial::read(&folder.join("shard-1-of-2.postcard"))
+            .unwrap()
+            .merge(usf::results::Partial::read(&checkpoint).unwrap())
+            .unwrap();
+        for (k, (scene, rec)) in merged.scenes.iter().zip(&merged.records).enumerate() {
+            let want = usf::results::SceneEstimates::of(scene, rec)
+                .n_eps2
+                .map(|e| e.value);
+            assert_eq!(n(&json, k), want, "scene {k}");
+        }
+        let v: serde_json::Value = serde_json::from_str(json.lines().next().unwrap()).unwrap();
+        assert!(
+            v["source"]
+                .as_str()
+                .unwrap()
+                .starts_with("shards: 2 of 2 read (1 finished)")
+        );
+    }
+    // Shard 2 resumed to its end: the board is `usf merge`'s summary.
+    let (code, _, err) = usf(&[
+        "run",
+        c,
+        "--out",
+        out.to_str().unwrap(),
+        "--shard",
+        "2/2",
+        "--resume",
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let (code, json, err) = usf(&["monitor", "--shards", folder.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let merged = dir.join("merged");
+    let (code, _, err) = usf(&[
+        "merge",
+        folder.join("shard-1-of-2.postcard").to_str().unwrap(),
+        folder.join("shard-2-of-2.postcard").to_str().unwrap(),
+        "-o",
+        merged.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(merged.join("summary.json")).unwrap())
+            .unwrap();
+    for k in 0..3 {
+        assert_eq!(
+            n(&json, k),
+            summary["scenes"][k]["N_eps2"]["value"].as_f64(),
+            "scene {k}"
+        );
+    }
+    let (code, _, err) = usf(&["monitor", "--shards", dir.to_str().unwrap(), "--once"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("holds no shard files"), "{err}");
+}

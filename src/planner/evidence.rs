@@ -343,18 +343,18 @@ pub fn lookup(
             .iter()
             .map(|p| p.side)
             .fold(f64::INFINITY, f64::min);
-        if side <= smallest * (1.0 + SAME_DENSITY) {
-            if let Some((bias, error, how, used)) = low.at(alpha, side) {
-                return Lookup::Known {
-                    bias,
-                    error,
-                    source: format!(
-                        "{} ({how}, φ = {:.3}; a bound: this gas is more dilute, in a box no larger in mean free paths)",
-                        folders(&used),
-                        low.phi
-                    ),
-                };
-            }
+        if side <= smallest * (1.0 + SAME_DENSITY)
+            && let Some((bias, error, how, used)) = low.at(alpha, side)
+        {
+            return Lookup::Known {
+                bias,
+                error,
+                source: format!(
+                    "{} ({how}, φ = {:.3}; a bound: this gas is more dilute, in a box no larger in mean free paths)",
+                    folders(&used),
+                    low.phi
+                ),
+            };
         }
     }
     let Some(hi) = above.filter(|&h| h > 0) else {

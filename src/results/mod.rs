@@ -16,12 +16,17 @@
 
 mod accumulator;
 mod detectors;
+pub mod live;
 mod partial;
 mod summary;
 mod transverse;
 
 pub use accumulator::{TrajectoryAccumulator, run_in_process};
 pub use detectors::live_detectors;
+pub use live::{
+    Detector, Fit, History, HistoryPoint, LiveEstimates, SceneEstimates, TargetProgress,
+    TheoryLines,
+};
 pub use partial::{Histogram, PARTIAL_VERSION, Partial, SceneRecord, TrajectoryRecord};
 pub use summary::{SceneResult, ensemble, scene_result, target_reached};
 

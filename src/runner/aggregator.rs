@@ -3,9 +3,12 @@
 //! sees records, not processes: the coordinator feeds it and asks for snapshots.
 
 use super::protocol::{BLOCK_SAMPLES, Block, FORMAT_VERSION, KIND_END, KIND_SAMPLES, KIND_STATE};
-use crate::results::{Partial, SceneRecord, TrajectoryAccumulator, TrajectoryRecord};
+use crate::results::{
+    History, LiveEstimates, Partial, SceneEstimates, SceneRecord, TrajectoryAccumulator,
+    TrajectoryRecord,
+};
 use crate::scene::Scene;
-use crate::stats::{Ensemble, Estimate, SeriesStats};
+use crate::stats::Estimate;
 use crate::trajectory::TrajectoryEnd;
 use anyhow::Result;
 use serde::Serialize;
@@ -26,10 +29,9 @@ struct SceneState {
     interval: f64,
     open: BTreeMap<u64, Open>,
     record: SceneRecord,
-    /// Samples each trajectory delivers.
-    samples_expected: u64,
     /// Wall seconds of the longest finished trajectory (the scale a hung one is judged by).
     longest_wall: Option<f64>,
+    live: LiveEstimates,
 }
 
 impl SceneState {
@@ -130,8 +132,8 @@ impl Aggregator {
                     interval: s.plan().interval,
                     open: BTreeMap::new(),
                     record: SceneRecord::default(),
-                    samples_expected: s.plan().samples,
                     longest_wall: None,
+                    live: LiveEstimates::default(),
                 })
                 .collect(),
             traffic: Traffic::default(),
@@ -415,45 +417,30 @@ impl Aggregator {
         crate::results::target_reached(scene, &self.scenes[scene.index as usize].record)
     }
 
-    /// Per scene: progress and current estimates.
-    pub fn snapshot(&self) -> Vec<SceneProgress> {
+    /// Collisions so far of a trajectory in flight.
+    pub fn open_collisions(&self, scene: u32, trajectory: u64) -> Option<u64> {
+        Some(
+            self.scenes
+                .get(scene as usize)?
+                .open
+                .get(&trajectory)?
+                .collisions,
+        )
+    }
+
+    /// Per scene: progress and current estimates, `elapsed` wall seconds into the run (the
+    /// time a new point of the history is marked with).
+    pub fn snapshot(&mut self, elapsed: f64) -> Vec<SceneProgress> {
         self.scenes
-            .iter()
+            .iter_mut()
             .map(|s| {
-                let units: Vec<SeriesStats> = s.record.units().cloned().collect();
-                let n_eps2 = Ensemble::new(&units, s.scene.particles, 1.0)
-                    .ok()
-                    .map(|e| e.n_eps2);
-                let open_samples: u64 = s.open.values().map(|o| o.next_sample).sum();
-                let done_samples: u64 = s.record.units().map(|u| u.count).sum();
-                let collisions = s
-                    .record
-                    .done
-                    .values()
-                    .map(|t| t.end.collisions)
-                    .sum::<u64>()
-                    + s.record.failed.values().map(|t| t.collisions).sum::<u64>()
-                    + s.open.values().map(|o| o.collisions).sum::<u64>();
-                // A scene with a target plans whole rounds as far as it has got.
-                let started = (s.record.done.len() + s.record.failed.len() + s.open.len()) as u64;
-                let round = s.scene.trajectories;
-                let planned = match s.scene.target {
-                    Some(_) => started.div_ceil(round).max(1) * round,
-                    None => round,
+                s.live.update(&s.scene, &s.record, elapsed);
+                let open = InFlight {
+                    trajectories: s.open.len() as u64,
+                    samples: s.open.values().map(|o| o.next_sample).sum(),
+                    collisions: s.open.values().map(|o| o.collisions).sum(),
                 };
-                SceneProgress {
-                    index: s.scene.index,
-                    label: s.scene.label(),
-                    trajectories: planned,
-                    done: s.record.done.len() as u64,
-                    failed: s.record.failed.len() as u64,
-                    running: s.open.len() as u64,
-                    samples: done_samples + open_samples,
-                    samples_total: s.samples_expected * planned,
-                    collisions,
-                    n_eps2,
-                    detectors: crate::results::live_detectors(&s.scene, &s.record),
-                }
+                scene_progress(&s.scene, &s.record, &s.live, open)
             })
             .collect()
     }
@@ -485,6 +472,50 @@ impl SceneState {
     }
 }
 
+/// What a scene has in flight: trajectories, the samples they delivered, their collisions.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct InFlight {
+    pub trajectories: u64,
+    pub samples: u64,
+    pub collisions: u64,
+}
+
+/// A scene's line of the board from its finished record, its live estimates and what it has
+/// in flight.
+pub fn scene_progress(
+    scene: &Scene,
+    record: &SceneRecord,
+    live: &LiveEstimates,
+    open: InFlight,
+) -> SceneProgress {
+    let done_samples: u64 = record.units().map(|u| u.count).sum();
+    let collisions = record.done.values().map(|t| t.end.collisions).sum::<u64>()
+        + record.failed.values().map(|t| t.collisions).sum::<u64>()
+        + open.collisions;
+    // A scene with a target plans whole rounds as far as it has got.
+    let started = (record.done.len() + record.failed.len()) as u64 + open.trajectories;
+    let round = scene.trajectories;
+    let planned = match scene.target {
+        Some(_) => started.div_ceil(round).max(1) * round,
+        None => round,
+    };
+    SceneProgress {
+        index: scene.index,
+        label: scene.label(),
+        trajectories: planned,
+        done: record.done.len() as u64,
+        failed: record.failed.len() as u64,
+        running: open.trajectories,
+        samples: done_samples + open.samples,
+        samples_total: scene.plan().samples * planned,
+        collisions,
+        n_eps2: live.estimates.n_eps2,
+        detectors: live.detectors.clone(),
+        estimates: live.estimates.clone(),
+        history: live.history.clone(),
+    }
+}
+
 /// One scene's line in a snapshot.
 #[derive(Clone, Debug, Serialize, serde::Deserialize)]
 pub struct SceneProgress {
@@ -502,6 +533,12 @@ pub struct SceneProgress {
     /// `results::live_detectors` of the finished trajectories.
     #[serde(default)]
     pub detectors: Vec<String>,
+    /// What the summary would say now (finished trajectories only).
+    #[serde(default)]
+    pub estimates: SceneEstimates,
+    /// N⟨ε²⟩ as the run went, bounded (`results::History`).
+    #[serde(default)]
+    pub history: History,
 }
 
 #[cfg(test)]

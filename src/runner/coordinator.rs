@@ -4,6 +4,8 @@
 //! progress, publishes snapshots for `usf monitor`, and writes the results.
 
 use super::aggregator::{Accepted, Aggregator, SceneProgress, Sender};
+use super::board::{self, BOARD_FORMAT, Snapshot, WorkerState};
+use super::progress::Progress;
 use super::protocol::Block;
 use super::registry::{self, Entry};
 use super::schedule::Schedule;
@@ -13,9 +15,9 @@ use crate::ipc::{self, Bus, SignalNotifier};
 use crate::results;
 use crate::trajectory::CpuClock;
 use anyhow::{Context, Result, bail};
-use serde::{Deserialize, Serialize};
+
 use serde_json::json;
-use std::io::{IsTerminal, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -101,19 +103,6 @@ impl std::fmt::Display for OutOfTime {
 }
 
 impl std::error::Error for OutOfTime {}
-
-/// What `usf monitor` receives every second.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Snapshot {
-    pub run: String,
-    pub name: String,
-    pub elapsed_seconds: f64,
-    pub workers: usize,
-    /// Fraction of all samples delivered.
-    pub progress: f64,
-    pub eta_seconds: Option<f64>,
-    pub scenes: Vec<SceneProgress>,
-}
 
 struct Slot {
     index: u32,
@@ -334,7 +323,7 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
     );
     let bus = Bus::join(&run_id)?;
     let receiver = bus.stream_receiver::<Block>(SAMPLES, 4 * workers + 4, BUFFER)?;
-    let board = bus.snapshot_writer(SNAPSHOTS, 1 << 20)?;
+    let board = bus.snapshot_writer(SNAPSHOTS, board::capacity(scenes.len(), workers))?;
     // Entries (and shared memory) of runs whose coordinator died go before this one starts.
     let _ = registry::scan();
     let mut registration = registry::register(&Entry {
@@ -576,8 +565,15 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
             }
             if last_snapshot.elapsed() >= SNAPSHOT_EVERY {
                 last_snapshot = Instant::now();
-                let snap = snapshot(&run_id, &cfg.name, wall, workers, &agg);
-                board.write(serde_json::to_string(&snap)?.as_bytes())?;
+                let states = worker_states(&slots, &attempts, &agg);
+                let restarts = u64::from(next_index).saturating_sub(workers as u64);
+                let snap = snapshot(
+                    &run_id, &cfg.name, wall, workers, &mut agg, states, restarts,
+                );
+                // Monitoring never stops a run: a board it cannot write is reported.
+                if let Err(e) = board.write(serde_json::to_string(&snap)?.as_bytes()) {
+                    report.record(&format!("the snapshot board: {e:#}"));
+                }
                 progress.show(&snap);
             }
             if drained {
@@ -592,9 +588,22 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
         }
         let _ = slot.child.wait();
     }
-    let final_snapshot = snapshot(&run_id, &cfg.name, wall, workers, &agg);
+    let restarts = u64::from(next_index).saturating_sub(workers as u64);
+    let final_snapshot = snapshot(
+        &run_id,
+        &cfg.name,
+        wall,
+        workers,
+        &mut agg,
+        Vec::new(),
+        restarts,
+    );
     progress.show(&final_snapshot);
     progress.finish();
+    // The last board is the run's end, for a monitor that keeps showing the ended run.
+    let _ = serde_json::to_string(&final_snapshot)
+        .map_err(anyhow::Error::from)
+        .and_then(|b| board.write(b.as_bytes()));
     drop(board);
     drop(receiver);
     drop(bus);
@@ -975,8 +984,53 @@ fn acknowledge(bus: &Bus, slot: &mut Slot) -> Result<()> {
     )
 }
 
-fn snapshot(run: &str, name: &str, wall: Instant, workers: usize, agg: &Aggregator) -> Snapshot {
-    let scenes = agg.snapshot();
+/// Each worker's state for the board.
+fn worker_states(
+    slots: &[Slot],
+    attempts: &std::collections::HashMap<Job, u32>,
+    agg: &Aggregator,
+) -> Vec<WorkerState> {
+    slots
+        .iter()
+        .filter(|s| s.alive)
+        .map(|s| {
+            let job_seconds = s.started.elapsed().as_secs_f64();
+            let state = if s.trouble.is_some() {
+                "stopping"
+            } else if s.stopped_since.is_some() {
+                "stopped"
+            } else if s.job.is_some() {
+                "running"
+            } else {
+                "idle"
+            };
+            WorkerState {
+                index: s.index,
+                pid: s.child.id(),
+                state: state.into(),
+                job: s.job.map(|j| (j.scene, j.trajectory)),
+                attempt: s.job.map_or(0, |j| attempts.get(&j).copied().unwrap_or(1)),
+                job_seconds,
+                collisions_per_second: s
+                    .job
+                    .and_then(|j| agg.open_collisions(j.scene, j.trajectory))
+                    .filter(|_| job_seconds > 0.0)
+                    .map(|c| c as f64 / job_seconds),
+            }
+        })
+        .collect()
+}
+
+fn snapshot(
+    run: &str,
+    name: &str,
+    wall: Instant,
+    workers: usize,
+    agg: &mut Aggregator,
+    worker_states: Vec<WorkerState>,
+    restarts: u64,
+) -> Snapshot {
+    let scenes = agg.snapshot(wall.elapsed().as_secs_f64());
     let (done, total) = scenes.iter().fold((0u64, 0u64), |(d, t), s| {
         (d + s.samples, t + s.samples_total)
     });
@@ -987,6 +1041,8 @@ fn snapshot(run: &str, name: &str, wall: Instant, workers: usize, agg: &Aggregat
         1.0
     };
     Snapshot {
+        format: BOARD_FORMAT,
+        usf: env!("CARGO_PKG_VERSION").into(),
         run: run.to_string(),
         name: name.to_string(),
         elapsed_seconds: elapsed,
@@ -994,6 +1050,9 @@ fn snapshot(run: &str, name: &str, wall: Instant, workers: usize, agg: &Aggregat
         progress,
         eta_seconds: (progress > 0.0).then(|| elapsed * (1.0 - progress) / progress),
         scenes,
+        worker_states,
+        restarts,
+        source: None,
     }
 }
 
@@ -1013,49 +1072,6 @@ impl Troubles {
         } else if self.shown == Self::SHOWN + 1 {
             eprintln!("usf: more records refused or rejected; timing.json counts them all");
         }
-    }
-}
-
-/// One line per scene, redrawn in place on a terminal.
-struct Progress {
-    enabled: bool,
-    lines: usize,
-}
-
-impl Progress {
-    fn new(enabled: bool) -> Progress {
-        Progress {
-            enabled: enabled && std::io::stderr().is_terminal(),
-            lines: 0,
-        }
-    }
-
-    fn show(&mut self, s: &Snapshot) {
-        if !self.enabled {
-            return;
-        }
-        let mut err = std::io::stderr().lock();
-        if self.lines > 0 {
-            let _ = write!(err, "\x1b[{}A", self.lines);
-        }
-        let eta = s
-            .eta_seconds
-            .map_or("?".to_string(), |e| format!("{e:.0} s"));
-        let _ = writeln!(
-            err,
-            "\x1b[K{}: {:.1}% of samples, {:.0} s elapsed, ETA {eta}",
-            s.name,
-            100.0 * s.progress,
-            s.elapsed_seconds
-        );
-        for sc in &s.scenes {
-            let _ = writeln!(err, "\x1b[K  {}", scene_line(sc));
-        }
-        self.lines = 1 + s.scenes.len();
-    }
-
-    fn finish(&mut self) {
-        self.lines = 0;
     }
 }
 

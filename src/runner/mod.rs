@@ -6,7 +6,10 @@
 //! - [`worker`]: runs trajectories and streams them.
 //! - [`aggregator`]: checks records and keeps per-trajectory statistics.
 //! - [`coordinator`]: processes, scheduling, acknowledgements, progress, snapshots, results.
+//! - [`board`]: what the snapshot board carries for `usf monitor`.
+//! - [`progress`]: `usf run`'s progress bars (a line a minute into a log).
 //! - [`registry`]: where `usf monitor` finds running runs.
+//! - [`watch`]: the shards of a run in a shared folder, merged into one board.
 //! - [`schedule`]: which trajectories run (fixed numbers, or rounds up to a target accuracy).
 //!
 //! What the coordinator tells a worker (its [`Setup`], then one [`Job`] per trajectory)
@@ -15,14 +18,17 @@
 //! the one the aggregator derives from its own copy, and the two can be compared exactly.
 
 pub mod aggregator;
+pub mod board;
 pub mod checkpoint;
 pub mod coordinator;
 pub mod inflight;
+pub mod progress;
 pub mod protocol;
 pub mod registry;
 pub mod schedule;
 pub mod shard;
 pub mod signals;
+pub mod watch;
 pub mod worker;
 
 use crate::scene::Scene;

@@ -76,7 +76,8 @@ impl SampleSink for BlockSink<'_> {
         let block = self.block.as_mut().expect("loaned").payload_mut();
         block.push(energy);
         block.collisions = collisions;
-        if block.is_full() || (block.len % 64 == 0 && self.opened.elapsed() > FLUSH_AFTER) {
+        if block.is_full() || (block.len.is_multiple_of(64) && self.opened.elapsed() > FLUSH_AFTER)
+        {
             self.flush()?;
         }
         Ok(())
