@@ -30,7 +30,7 @@ for r in $(seq "$repeats"); do
       "$usf" monitor quick --json > "$dir/board-$r.jsonl" & pids+=($!)
       "$usf" monitor quick --json > /dev/null & pids+=($!)
       # stdin held open and silent: the view reads no keys.
-      sleep 100000 | script -q -c "stty rows 34 cols 100; exec $usf monitor quick" /dev/null > /dev/null &
+      sleep 100000 | script -q -c "stty rows 34 cols 100; exec $usf monitor quick" /dev/null > /dev/null 2>&1 &
       pids+=($!)
     fi
     samples=()

@@ -12,6 +12,7 @@
 //!   workers and aggregator on top of it (knows nothing of any one model).
 //! - [`plot`]: the figures of results folders (reads what [`results`] wrote), with [`fields`]:
 //!   the structure factor and the profiles along the gradient of [`snapshot`]s.
+//! - [`view`]: `usf monitor`'s full-screen view, drawn from the boards [`runner`] publishes.
 //! - [`cli`]: the `usf` command line: clap arguments, validated plans, output formatting.
 //!
 //! [`atomic`] writes every output file (a failure leaves the previous file or none).
