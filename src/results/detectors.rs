@@ -2,7 +2,7 @@
 //! modes of an inhomogeneous flow, collapsed trajectories, the halves of the measurement.
 
 use super::SceneRecord;
-use super::summary::est;
+use super::est;
 use crate::scene::Scene;
 use crate::stats::Estimate;
 use serde_json::{Value, json};

@@ -30,9 +30,16 @@ pub use live::{
 pub use partial::{Histogram, PARTIAL_VERSION, Partial, SceneRecord, TrajectoryRecord};
 pub use summary::{SceneResult, ensemble, scene_result, target_reached};
 
+use crate::stats::Estimate;
 use anyhow::{Context, Result};
 use serde_json::json;
 use std::path::Path;
+
+/// An estimate as summary.json writes it. Here, below `summary` and the detectors that both
+/// use it, so that neither imports the other for it.
+fn est(e: Estimate) -> serde_json::Value {
+    json!({"value": e.value, "error": e.error})
+}
 
 /// Writes the partial, then what is derived from it (the CSVs, summary.json), into `dir`,
 /// each file atomically: a failure (a full disk) leaves the raw record if anything, from

@@ -4,6 +4,7 @@
 use super::detectors::{
     INHOMOGENEOUS, STATIONARITY_SIGMAS, Structure, collapsed, half_difference, structure,
 };
+use super::est;
 use super::partial::{BINS, Histogram, SceneRecord, Z_MAX};
 use crate::scene::{MIN_TRAJECTORIES_FOR_SPREAD, ModelKind, Scene};
 use crate::stats::{Ensemble, Estimate, ExpectedRates, SeriesStats, WindowRule, fit_decay};
@@ -58,10 +59,6 @@ pub struct SceneResult {
     pub modes_csv: Option<String>,
     /// The transverse velocity mode's correlation (MD without shear).
     pub transverse_csv: Option<String>,
-}
-
-pub(super) fn est(e: Estimate) -> Value {
-    json!({"value": e.value, "error": e.error})
 }
 
 /// Fewer units than this and the jackknife error bar is itself uncertain by > 25%.

@@ -9,7 +9,7 @@
 //! as the energy's C*(s) ([`crate::stats::fit_correlation`]).
 
 use super::SceneRecord;
-use super::summary::est;
+use super::est;
 use crate::scene::Scene;
 use crate::stats::{CorrelationView, ExpectedRates, WindowRule, fit_correlation, jackknife_of};
 use crate::trajectory::TransverseCorrelation;
