@@ -150,6 +150,19 @@ fn a_monitor_with_no_run_and_an_incompatible_board_say_so() {
     let app = App::new("every run of this user".into());
     let s = text(&view::render_app(&app, 80, 24));
     assert!(s.contains("No run yet (every run of this user)"), "{s}");
+    // A run that ended before this monitor read its board says how it ended.
+    let mut app = App::new("a test".into());
+    app.update(vec![RunView {
+        id: "abc".into(),
+        name: "short".into(),
+        state: RunState::Ended("finished".into()),
+        snapshot: None,
+    }]);
+    let s = text(&view::render_app(&app, 80, 24));
+    assert!(
+        s.contains("short (abc): finished") && s.contains("[finished]"),
+        "{s}"
+    );
     let old = br#"{"run":"x","name":"old","elapsed_seconds":1.0,"workers":1,"progress":0.5,"eta_seconds":null,"scenes":[]}"#;
     let why = usf::runner::board::incompatible(old).expect("an old board");
     assert!(

@@ -236,6 +236,11 @@ pub fn draw(frame: &mut Frame, app: &App) {
             frame.render_widget(Paragraph::new(why.as_str()), header);
             return;
         }
+        (RunState::Ended(how), None) => {
+            let line = format!("{} ({}): {how}", run.name, run.id);
+            frame.render_widget(Paragraph::new(line).wrap(Wrap { trim: true }), header);
+            return;
+        }
         (_, None) => {
             frame.render_widget(
                 Paragraph::new(format!("{} ({}): starting", run.name, run.id)),
