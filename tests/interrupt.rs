@@ -139,3 +139,19 @@ fn sigterm_stops_a_run_the_same_way() {
     interrupt(&config, &dir.join("out"), libc::SIGTERM, "SIGTERM");
     assert!(dir.join("out/rs/checkpoint.postcard").exists());
 }
+
+/// A run whose records come rarely (MD of 20 000 disks: the coordinator sits in its wait on
+/// the stream almost all the time) ends the same way when the signal interrupts that wait:
+/// "interrupted by SIGTERM", not a failed wait.
+#[test]
+fn sigterm_during_the_wait_for_records_is_the_signal() {
+    let dir = scratch("sigterm-wait");
+    let config = dir.join("c.toml");
+    std::fs::write(
+        &config,
+        "name = \"slow\"\nseed = 2\n[[scene]]\nmodel = \"md\"\nparticles = 20000\nalpha = 0.9\n\
+         trajectories = 2\nwarmup = 10\nmeasure = 300\n",
+    )
+    .unwrap();
+    interrupt(&config, &dir.join("out"), libc::SIGTERM, "SIGTERM");
+}

@@ -577,7 +577,13 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
                 progress.show(&snap);
             }
             if drained {
-                receiver.wait(Duration::from_millis(200))?;
+                // A signal interrupts the wait: it is the signal that ends the run.
+                if let Err(e) = receiver.wait(Duration::from_millis(200)) {
+                    if let Some(sig) = super::signals::received() {
+                        bail!(Interrupted(sig));
+                    }
+                    return Err(e);
+                }
             }
         }
     })();
