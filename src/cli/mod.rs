@@ -55,7 +55,7 @@ pub enum Command {
     Sweep(sweep::SweepArgs),
     /// Each model's CPU and expected systematic at every scene, and the one `model = "auto"` runs.
     Plan(plan::PlanArgs),
-    /// Attach to running ensembles and show their progress.
+    /// Watch running ensembles: a full-screen live view, or lines for scripts.
     Monitor(monitor::MonitorArgs),
     /// Combine the partials of a run's shards into its results (byte-identical to one run).
     Merge(merge::MergeArgs),

@@ -20,7 +20,9 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 #[derive(Debug, Args)]
-#[command(after_help = "Examples:\n  usf monitor\n  usf monitor quick --once --json")]
+#[command(
+    after_help = "On a terminal: a full-screen view (←/→ run, ↑/↓ scene, x the x axis, q quit; NO_COLOR honoured). Into a pipe, or with --plain, --once or --json: lines.\n\nExamples:\n  usf monitor\n  usf monitor quick --once --json\n  usf monitor --shards results/quick --once"
+)]
 pub struct MonitorArgs {
     /// Run id, or run name (or its beginning); default: every running run.
     pub run: Option<String>,
