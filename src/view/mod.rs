@@ -511,7 +511,12 @@ fn correlation_chart(frame: &mut Frame, app: &App, sc: &SceneProgress, area: Rec
                 .collect()
         })
         .unwrap_or_default();
-    let xb = bounds(value.iter().map(|p| p.0).chain([0.0]));
+    // Lags start at zero; with no curve yet, the unit interval.
+    let xb = if value.is_empty() {
+        [0.0, 1.0]
+    } else {
+        bounds(value.iter().map(|p| p.0).chain([0.0]))
+    };
     let yb = bounds(upper.iter().chain(&lower).map(|p| p.1).chain([0.0, 1.0]));
     let datasets = vec![
         Dataset::default()
