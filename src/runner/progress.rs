@@ -60,24 +60,27 @@ impl Progress {
             }
             Mode::Bars { multi, run, scenes } => {
                 if scenes.is_empty() {
-                    let style = ProgressStyle::with_template(
-                        "{prefix} [{bar:30}] {percent:>3}% {msg} (ETA {eta})",
-                    )
-                    .expect("a valid template")
-                    .progress_chars("=> ");
+                    // The bar takes what the text leaves: lines fit 80 columns.
+                    let style = ProgressStyle::with_template("{prefix} [{wide_bar}] {msg}")
+                        .expect("a valid template")
+                        .progress_chars("=> ");
                     *run = multi.add(ProgressBar::new(1000).with_style(style.clone()));
-                    run.set_prefix(s.name.clone());
+                    run.set_prefix(format!("{:<28}", s.name));
                     for sc in s.scenes.iter().take(BARS) {
                         let bar = multi.add(ProgressBar::new(sc.samples_total.max(1)));
                         bar.set_style(style.clone());
-                        bar.set_prefix(format!("  {:<28}", sc.label));
+                        bar.set_prefix(format!("  {:<26}", sc.label));
                         scenes.push(bar);
                     }
                 }
                 run.set_position((1000.0 * s.progress).round() as u64);
                 let more = s.scenes.len().saturating_sub(BARS);
+                let eta = s
+                    .eta_seconds
+                    .map_or("?".to_string(), |e| format!("{e:.0} s"));
                 run.set_message(format!(
-                    "of samples, {:.0} s{}",
+                    "{:.0}%, {:.0} s, ETA {eta}{}",
+                    100.0 * s.progress,
                     s.elapsed_seconds,
                     if more > 0 {
                         format!(", {more} more scenes")
@@ -91,12 +94,19 @@ impl Progress {
                     let est = sc.n_eps2.map_or("—".to_string(), |e| {
                         format!("{:.4} ± {:.4}", e.value, e.error)
                     });
+                    // A scene's own ETA only while it moves (indicatif's, from its rate).
+                    let moving = sc.samples > 0 && sc.samples < sc.samples_total;
+                    let eta = if moving {
+                        format!(" ETA {} s", bar.eta().as_secs())
+                    } else {
+                        String::new()
+                    };
                     bar.set_message(format!(
-                        "{}/{} done, N⟨ε²⟩ {est}{}",
+                        "{}/{}{} N⟨ε²⟩ {est}{eta}",
                         sc.done,
                         sc.trajectories,
                         if sc.failed > 0 {
-                            format!(", {} failed", sc.failed)
+                            format!(" ({} failed)", sc.failed)
                         } else {
                             String::new()
                         }
