@@ -261,7 +261,7 @@ pub fn run(args: &MonitorArgs, out: &mut dyn Write) -> Result<()> {
     let entries = f.scan();
     for e in entries.iter().filter(|e| e.ended == Some(Ending::Killed)) {
         eprintln!(
-            "usf: run {} ({}) was killed: {}",
+            "usf: run {} ({}): {}",
             e.name,
             e.run,
             ending_text(&Ending::Killed)
