@@ -482,14 +482,25 @@ pub(super) fn emptiest_corner(
     data: &SeriesPoints,
     height: f64,
 ) -> SeriesLabelPosition {
-    let height = height.clamp(0.2, 0.95);
     let (w, h) = (alpha.1 - alpha.0, y.end - y.start);
+    let fractions = data
+        .iter()
+        .flat_map(|(_, p)| p.iter())
+        .map(|q| ((q.x - alpha.0) / w, (q.y - y.start) / h));
+    emptiest_corner_of(fractions, height)
+}
+
+/// [`emptiest_corner`] of points given as fractions (0 to 1) of the plot's width and
+/// height, however the axes map them (a log axis: fractions of the logarithm).
+pub(super) fn emptiest_corner_of(
+    fractions: impl Iterator<Item = (f64, f64)> + Clone,
+    height: f64,
+) -> SeriesLabelPosition {
+    let height = height.clamp(0.2, 0.95);
     let count = |right: bool, upper: bool| {
-        data.iter()
-            .flat_map(|(_, p)| p.iter())
-            .filter(|q| {
-                let fx = (q.x - alpha.0) / w;
-                let fy = (q.y - y.start) / h;
+        fractions
+            .clone()
+            .filter(|&(fx, fy)| {
                 (if right { fx > 0.55 } else { fx < 0.45 })
                     && (if upper {
                         fy > 1.0 - height

@@ -162,8 +162,30 @@ impl Instability<'_> {
                 .label(label.clone())
                 .legend(move |(x, y)| Circle::new((x, y), 5, color.filled()));
         }
-        finish_legend(&mut chart, SeriesLabelPosition::UpperLeft)
+        // Where the legend hides no point (nor the theory's curve, low on the left).
+        let marks = groups
+            .iter()
+            .flat_map(|(_, v)| v.iter())
+            .filter_map(|(p, x)| Some((*x, p.summary.structure.as_ref()?.max_ratio.value)))
+            .chain([(0.0, 1.0), (0.93, 7.0)]);
+        let corner = log_y_corner(marks, x1, (y0, y1), 0.3);
+        finish_legend(&mut chart, corner)
     }
+}
+
+/// The emptiest corner for a legend over points on a linear x axis from 0 to `x1` and a
+/// log y axis over `y`.
+fn log_y_corner(
+    points: impl Iterator<Item = (f64, f64)> + Clone,
+    x1: f64,
+    y: (f64, f64),
+    height: f64,
+) -> SeriesLabelPosition {
+    let span = (y.1 / y.0).ln();
+    emptiest_corner_of(
+        points.map(move |(x, v)| (x / x1, (v.max(y.0) / y.0).ln() / span)),
+        height,
+    )
 }
 
 impl Instability<'_> {
@@ -257,7 +279,9 @@ impl Instability<'_> {
                 .label(format!("MD, {label}"))
                 .legend(move |(x, y)| Circle::new((x, y), 5, color.filled()));
         }
-        finish_legend(&mut chart, SeriesLabelPosition::UpperLeft)
+        let marks = pts.iter().flatten().map(|&(x, y, _)| (x, y));
+        let corner = log_y_corner(marks, x1, (y0, y1), 0.2);
+        finish_legend(&mut chart, corner)
     }
 }
 
