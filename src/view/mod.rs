@@ -418,6 +418,15 @@ fn labels(b: [f64; 2]) -> Vec<Line<'static>> {
     ]
 }
 
+/// A line of Braille dots through `data`.
+fn curve(data: &[(f64, f64)], style: Style) -> Dataset<'_> {
+    Dataset::default()
+        .marker(Marker::Braille)
+        .graph_type(GraphType::Line)
+        .style(style)
+        .data(data)
+}
+
 fn history_chart(frame: &mut Frame, app: &App, sc: &SceneProgress, area: Rect) {
     let pts = &sc.history.points;
     let x: Vec<f64> = pts.iter().map(|p| app.axis.of(p)).collect();
@@ -450,31 +459,11 @@ fn history_chart(frame: &mut Frame, app: &App, sc: &SceneProgress, area: Rect) {
             .chain(th.n_eps2_moments),
     );
     let datasets = vec![
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(app.style(Color::Yellow))
-            .data(&eq),
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(app.style(Color::Magenta))
-            .data(&moments),
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(app.dim())
-            .data(&upper),
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(app.dim())
-            .data(&lower),
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(app.style(Color::Green))
-            .data(&value),
+        curve(&eq, app.style(Color::Yellow)),
+        curve(&moments, app.style(Color::Magenta)),
+        curve(&upper, app.dim()),
+        curve(&lower, app.dim()),
+        curve(&value, app.style(Color::Green)),
     ];
     let title = Line::from(vec![
         Span::styled(" N⟨ε²⟩", app.style(Color::Green)),
@@ -519,26 +508,10 @@ fn correlation_chart(frame: &mut Frame, app: &App, sc: &SceneProgress, area: Rec
     };
     let yb = bounds(upper.iter().chain(&lower).map(|p| p.1).chain([0.0, 1.0]));
     let datasets = vec![
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(app.dim())
-            .data(&upper),
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(app.dim())
-            .data(&lower),
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(app.style(Color::Green))
-            .data(&value),
-        Dataset::default()
-            .marker(Marker::Braille)
-            .graph_type(GraphType::Line)
-            .style(app.style(Color::Red))
-            .data(&fit),
+        curve(&upper, app.dim()),
+        curve(&lower, app.dim()),
+        curve(&value, app.style(Color::Green)),
+        curve(&fit, app.style(Color::Red)),
     ];
     let title = Line::from(vec![
         Span::styled(" C*(s)", app.style(Color::Green)),
