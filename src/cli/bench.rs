@@ -10,7 +10,7 @@ use crate::model::Model;
 use crate::rng::seeded;
 use crate::scene::Scene;
 use crate::theory::{Dim, Prediction, steady_temperature};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use std::io::Write;
 use std::time::Instant;
@@ -40,6 +40,19 @@ pub struct BenchArgs {
     /// scene's density): the cost per collision and the memory per particle against N.
     #[arg(long, value_name = "N")]
     pub particles: Option<usize>,
+    /// md: time a trajectory of a run's checkpoint (DIR/checkpoint.inflight.postcard) from
+    /// where it stands, instead of a fresh scene: the cost per collision of a state a long
+    /// run reached (clusters, bands), and of any engine on the same state.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["scene", "particles"])]
+    pub state: Option<std::path::PathBuf>,
+    /// With --state: the trajectory to time (scene and trajectory number as the checkpoint
+    /// holds them, "S:T"); the first one in the file by default.
+    #[arg(long, value_name = "S:T", requires = "state")]
+    pub trajectory: Option<String>,
+    /// md: keep the homogeneous gas' cell grid, never refitted to clusters (the engine before
+    /// the refit): what the refit saves, on the same scene or state.
+    #[arg(long)]
+    pub fixed_grid: bool,
 }
 
 /// The resident memory of this process, bytes (/proc/self/status), if it can be read.
@@ -223,6 +236,9 @@ fn bench_dsmc(args: &BenchArgs, out: &mut impl Write, enskog: bool) -> Result<()
 /// The MD scenes of the issue: the paper's, its cooling state, a dilute and a dense elastic
 /// gas, a sheared one.
 fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
+    if let Some(file) = &args.state {
+        return bench_md_state(args, file, out);
+    }
     let only = args.scene.as_deref();
     let th = Prediction::new(0.9, Dim::Two)?;
     let a = 6.32e-3;
@@ -322,6 +338,9 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
             let built = Instant::now();
             let rss0 = resident_bytes();
             let mut m = Md::new(dim, p, seeded(3))?;
+            if args.fixed_grid {
+                m.fix_grid();
+            }
             let model_bytes = rss0.zip(resident_bytes()).map(|(a, b)| b.saturating_sub(a));
             engine = m.engine();
             // Out of the timing: two collisions per particle, to leave the initial state.
@@ -366,6 +385,99 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         writeln!(out, "{line}")?;
         out.flush()?;
     }
+    Ok(())
+}
+
+/// `usf bench md --state FILE`: one trajectory of a checkpoint, restored and timed from its
+/// saved state, every run from the same state (the state's own seed path: the same events).
+fn bench_md_state(args: &BenchArgs, file: &std::path::Path, out: &mut impl Write) -> Result<()> {
+    use crate::runner::inflight;
+    let saved = inflight::read(file).with_context(|| format!("reading {}", file.display()))?;
+    let chosen = match &args.trajectory {
+        None => saved.first(),
+        Some(st) => {
+            let parse = || -> Option<(u32, u64)> {
+                let (s, t) = st.split_once(':')?;
+                Some((s.parse().ok()?, t.parse().ok()?))
+            };
+            let (s, t) = parse().with_context(|| {
+                format!("--trajectory {st:?}: expected SCENE:TRAJECTORY, as 0:1")
+            })?;
+            saved.iter().find(|x| x.scene == s && x.trajectory == t)
+        }
+    };
+    let Some(entry) = chosen else {
+        let held: Vec<String> = saved
+            .iter()
+            .map(|x| format!("{}:{}", x.scene, x.trajectory))
+            .collect();
+        anyhow::bail!(
+            "{} holds no such trajectory in flight (it holds {})",
+            file.display(),
+            if held.is_empty() {
+                "none".into()
+            } else {
+                held.join(", ")
+            }
+        );
+    };
+    let flight: crate::trajectory::InFlight = crate::state::restore(&entry.state)
+        .with_context(|| format!("{}: the trajectory's saved state", file.display()))?;
+    let md: Md = crate::state::restore(&flight.model).with_context(|| {
+        format!(
+            "{}: scene {} trajectory {} is not an MD state",
+            file.display(),
+            entry.scene,
+            entry.trajectory
+        )
+    })?;
+    let n = md.particles();
+    let mut md = md;
+    if args.fixed_grid {
+        md.fix_grid();
+    }
+    let mut grid = md.grid();
+    let (run, rates) = median_run(args.runs, || {
+        let mut m = md.clone();
+        let d0 = m.diagnostics();
+        // Legs of model time grown until each holds about N/20 collisions, so that the
+        // loop's own cost stays out of the figure whatever the state's collision rate.
+        let mut dt = 1e-6;
+        let mut t = m.time();
+        let start = Instant::now();
+        while args.more(start, m.diagnostics().collisions - d0.collisions) {
+            let c = m.diagnostics().collisions;
+            t += dt;
+            m.advance_to(t)?;
+            if m.diagnostics().collisions - c < n as u64 / 20 {
+                dt *= 2.0;
+            }
+        }
+        let seconds = start.elapsed().as_secs_f64();
+        let d = m.diagnostics();
+        // The grid at the end of the timing (the refit may change it on the way).
+        grid = m.grid();
+        Ok(Timed {
+            work: d.collisions - d0.collisions,
+            events: d.events - d0.events,
+            seconds,
+        })
+    })?;
+    let d = md.diagnostics();
+    let line = serde_json::json!({
+        "state": file.display().to_string(), "scene_index": entry.scene,
+        "trajectory": entry.trajectory, "model": "md", "engine": md.engine(),
+        "particles": n, "time": md.time(),
+        "collisions_per_particle": 2.0 * d.collisions as f64 / n as f64,
+        "fixed_grid": args.fixed_grid, "grid": grid.0, "refits": grid.1,
+        "collisions": run.work, "events": run.events,
+        "seconds": run.seconds, "collisions_per_second": run.rate(),
+        "events_per_collision": run.events as f64 / run.work as f64,
+        "ns_per_collision": 1e9 / run.rate(),
+        "runs_collisions_per_second": rates,
+    });
+    writeln!(out, "{line}")?;
+    out.flush()?;
     Ok(())
 }
 

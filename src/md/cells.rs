@@ -23,6 +23,15 @@
 //! cell index wraps, so a scan knows each neighbour cell's image shift once per cell and
 //! never reduces a pair's separation mod L.
 //!
+//! Clusters: the grid is sized for the mean density, and a cooling state past its critical
+//! side gathers most particles into clusters several times denser, where a cell then holds
+//! tens of them and every scan reads them all (5 × 10⁴ disks at α = 0.9 clustered: 42 in
+//! a neighbourhood against 8 in the homogeneous gas). So each re-binning (every ln 2/b in
+//! the scaled cooling state, every 1/a under shear) measures the occupancy a particle sees,
+//! Σ n_c² / N − 1, and refits the grid when it strays from the design's by more than
+//! REFIT_FACTOR (`refit_grid`). The rule reads the state only, so a trajectory is the same
+//! whoever runs it; a homogeneous gas never meets the threshold and keeps its grid.
+//!
 //! Energy: as in the reference engine, but with the time origin t0 of C_i = V_x + a v_y (t_i − t0)
 //! moved to each re-binning, so that a(t − t0) ≤ 1 and nothing cancels in 10⁹-collision runs.
 
@@ -40,6 +49,13 @@ use std::mem::MaybeUninit;
 /// 2–4% slower), 0.2–0.3 in d = 3 (cells of ≈ 2σ in the dilute gas, 17 events per collision),
 /// and the dense gas is held at cells of σ anyway.
 pub const CELL_OCCUPANCY: [f64; 2] = [0.8, 0.2];
+
+/// The grid is refitted (at a re-binning) when the rule's cells per side differ from the
+/// present ones by more than this factor: a homogeneous gas, whose measured occupancy only
+/// scatters about its target, keeps its grid (and its trajectory) as it always had.
+const REFIT_FACTOR: f64 = 1.25;
+/// At most this many cells a particle (4 bytes each in `head`), however tight the clusters.
+const MAX_CELLS_PER_PARTICLE: usize = 16;
 const NONE: u32 = u32::MAX;
 
 #[derive(Clone, Copy, Debug)]
@@ -126,6 +142,10 @@ pub struct CellMd<const D: usize> {
     events: u64,
     crossings: u64,
     rebins: u64,
+    /// Whether re-binnings refit the grid to the clusters (see `refit_grid`); off only to
+    /// measure what the refit saves.
+    refit: bool,
+    refits: u64,
     overlaps: u64,
     dissipated: f64,
     /// The TC model's clocks and count.
@@ -169,6 +189,42 @@ pub fn cells_per_side(d: usize, l: f64, density: f64, sheared: bool) -> Option<[
     Some(nc)
 }
 
+/// The grid a clustered gas needs: cells shrunk until a particle shares its cell with as
+/// many others on average as the design grid offers a homogeneous gas (its occupancy), so
+/// that a scan reads about as many particles as there. `seen` is that mean number of others
+/// now (Σ n_c² / N − 1, which a homogeneous gas holds at the mean occupancy), `nc` the
+/// present cells per side, `design` the homogeneous grid's (`cells_per_side`), `min_width`
+/// per axis the contact reach. Cells never grow past the design's; the seen occupancy is
+/// taken to scale as the cell volume (clusters larger than cells). `None`: keep `nc`.
+pub fn refit_grid<const D: usize>(
+    seen: f64,
+    nc: [usize; D],
+    design: [usize; D],
+    l: f64,
+    min_width: [f64; D],
+    particles: usize,
+) -> Option<[usize; D]> {
+    let occupancy = CELL_OCCUPANCY[if D == 2 { 0 } else { 1 }];
+    if !seen.is_finite() {
+        return None;
+    }
+    // Nobody shares a cell (seen = 0): the design grid, the widest allowed.
+    let scale = (seen.max(0.0) / occupancy).powf(1.0 / D as f64);
+    let mut want: [usize; D] = std::array::from_fn(|k| {
+        let most = ((l / min_width[k]).floor() as usize).min(1 << (30 / D));
+        ((nc[k] as f64 * scale).round() as usize).clamp(design[k], most.max(design[k]))
+    });
+    // The memory bound, applied evenly to every axis.
+    let cap = MAX_CELLS_PER_PARTICLE * particles;
+    while want.iter().product::<usize>() > cap && want.iter().zip(&design).any(|(w, d)| w > d) {
+        for (w, d) in want.iter_mut().zip(&design) {
+            *w = ((*w as f64 / 1.05) as usize).max(*d);
+        }
+    }
+    let ratio = want[0] as f64 / nc[0] as f64;
+    (!(1.0 / REFIT_FACTOR..=REFIT_FACTOR).contains(&ratio) && want != nc).then_some(want)
+}
+
 impl<const D: usize> CellMd<D> {
     pub fn new(p: MdParams, mut rng: TrajectoryRng) -> Result<Self, ModelError> {
         assert!(D == 2 || D == 3, "MD is defined for d = 2 and 3");
@@ -179,7 +235,6 @@ impl<const D: usize> CellMd<D> {
             ))
         })?;
         let nc: [usize; D] = std::array::from_fn(|k| nc3[k]);
-        let width: [f64; D] = std::array::from_fn(|k| l / nc[k] as f64);
         let n = pos.len();
         let mut md = CellMd {
             p,
@@ -201,18 +256,13 @@ impl<const D: usize> CellMd<D> {
             stamp: vec![0; n],
             cell: vec![[0; D]; n],
             prev: vec![NONE; n],
-            head: vec![NONE; nc.iter().product()],
+            head: Vec::new(),
             nc,
-            width,
-            axis_cells: axis_cells(nc),
-            near_offsets: neighbour_offsets(nc, None),
-            joint: joint_neighbourhoods(nc),
-            layer_offsets: std::array::from_fn(|k| {
-                [
-                    neighbour_offsets(nc, Some((k, -1))),
-                    neighbour_offsets(nc, Some((k, 1))),
-                ]
-            }),
+            width: [0.0; D],
+            axis_cells: std::array::from_fn(|_| Vec::new()),
+            near_offsets: Vec::new(),
+            joint: Vec::new(),
+            layer_offsets: std::array::from_fn(|_| [Vec::new(), Vec::new()]),
             queue: Calendar::new(n + 1),
             kind: vec![Kind::Cross { axis: 0, up: true }; n],
             candidate: vec![NO_CANDIDATE; n],
@@ -222,6 +272,8 @@ impl<const D: usize> CellMd<D> {
             events: 0,
             crossings: 0,
             rebins: 0,
+            refit: true,
+            refits: 0,
             overlaps: 0,
             dissipated: 0.0,
             tc: TcModel::new(p.restitution, p.tc, n),
@@ -232,9 +284,92 @@ impl<const D: usize> CellMd<D> {
             watch: (0.0, 0),
             failure: None,
         };
+        md.set_grid(nc);
         md.rebin();
         md.queue.rebuild(md.t);
         Ok(md)
+    }
+
+    /// Lays out a grid of `nc` cells per side (the cells' lists are left empty: `rebin`
+    /// fills them).
+    fn set_grid(&mut self, nc: [usize; D]) {
+        self.nc = nc;
+        self.width = std::array::from_fn(|k| self.l / nc[k] as f64);
+        self.head = vec![NONE; nc.iter().product()];
+        self.axis_cells = axis_cells(nc);
+        self.near_offsets = neighbour_offsets(nc, None);
+        self.joint = joint_neighbourhoods(nc);
+        self.layer_offsets = std::array::from_fn(|k| {
+            [
+                neighbour_offsets(nc, Some((k, -1))),
+                neighbour_offsets(nc, Some((k, 1))),
+            ]
+        });
+    }
+
+    /// Cells per side now.
+    pub fn grid(&self) -> [usize; D] {
+        self.nc
+    }
+
+    /// Times the grid was refitted to the clusters.
+    pub fn refits(&self) -> u64 {
+        self.refits
+    }
+
+    /// Back to the homogeneous design grid, kept from now on (re-binnings refit it by
+    /// default): the engine as it was before the refit, to measure what the refit saves.
+    pub fn fix_grid(&mut self) {
+        self.refit = false;
+        let design = cells_per_side(D, self.l, self.p.density, self.p.shear_rate > 0.0)
+            .expect("a cell engine's box holds its design grid");
+        let design = std::array::from_fn(|k| design[k]);
+        if design != self.nc {
+            self.regrid(design);
+        }
+    }
+
+    /// The grid `refit_grid` asks for, from the cell lists as they stand (before a
+    /// re-binning clears them); `None` to keep the present one.
+    fn grid_for_clusters(&self) -> Option<[usize; D]> {
+        let n = self.body.len();
+        if n == 0 || self.head.is_empty() {
+            return None;
+        }
+        let mut squares = 0u64;
+        for &first in &self.head {
+            let mut count = 0u64;
+            let mut j = first;
+            while j != NONE {
+                count += 1;
+                j = self.body[j as usize].next;
+            }
+            squares += count * count;
+        }
+        if squares == 0 {
+            // Not yet binned (the first re-binning of `new`).
+            return None;
+        }
+        let seen = squares as f64 / n as f64 - 1.0;
+        let sheared = self.p.shear_rate > 0.0;
+        let design = cells_per_side(D, self.l, self.p.density, sheared)?;
+        let min_width = std::array::from_fn(|k| if k == 0 && sheared { 1.125 } else { 1.0 });
+        refit_grid(
+            seen,
+            self.nc,
+            std::array::from_fn(|k| design[k]),
+            self.l,
+            min_width,
+            n,
+        )
+    }
+
+    /// Re-bins every particle into a grid of `nc` cells per side and re-predicts every
+    /// event (O(N)); `nc` must hold at least 4 cells of at least the contact reach per side.
+    fn regrid(&mut self, nc: [usize; D]) {
+        self.set_grid(nc);
+        self.rebin();
+        self.queue.rebuild(self.t);
     }
 
     fn strain(&self, t: f64) -> f64 {
@@ -659,6 +794,12 @@ impl<const D: usize> CellMd<D> {
     fn rebin(&mut self) {
         let t = self.t;
         let a = self.p.shear_rate;
+        if self.refit
+            && let Some(nc) = self.grid_for_clusters()
+        {
+            self.set_grid(nc);
+            self.refits += 1;
+        }
         self.head.iter_mut().for_each(|h| *h = NONE);
         let s = self.strain(t);
         for i in 0..self.body.len() {
@@ -995,6 +1136,10 @@ impl<const D: usize> CellMd<D> {
         self.queue.rebuild(self.t);
     }
 
+    pub fn particle_count(&self) -> usize {
+        self.body.len()
+    }
+
     pub fn crossings(&self) -> u64 {
         self.crossings
     }
@@ -1235,7 +1380,7 @@ crate::state_struct!(Joint { shared, extra });
 crate::state_struct!(CellMd<D> {
     p, l, t, base, m, t0, body, stamp, cell, prev, head, nc, width, axis_cells, near_offsets,
     layer_offsets, joint, queue, kind, candidate, exit, sums, collisions, events, crossings,
-    rebins, overlaps, dissipated, tc, transfer, kick_frame, streaming_work, work_time, watch,
+    rebins, refit, refits, overlaps, dissipated, tc, transfer, kick_frame, streaming_work, work_time, watch,
     failure,
 });
 

@@ -134,6 +134,37 @@ impl Md {
             .map_or(1.0, |c| c.factor(dispatch!(&self.engine, s => s.time())))
     }
 
+    /// Number of particles.
+    pub fn particles(&self) -> usize {
+        match &self.engine {
+            Engine::Cells2(s) => s.particle_count(),
+            Engine::Cells3(s) => s.particle_count(),
+            Engine::Reference2(s) => s.particle_count(),
+            Engine::Reference3(s) => s.particle_count(),
+        }
+    }
+
+    /// The cell engine's grid from now on the homogeneous one, never refitted to clusters
+    /// (`CellMd::fix_grid`): what the refit saves is measured against it.
+    pub fn fix_grid(&mut self) {
+        match &mut self.engine {
+            Engine::Cells2(s) => s.fix_grid(),
+            Engine::Cells3(s) => s.fix_grid(),
+            Engine::Reference2(_) | Engine::Reference3(_) => {}
+        }
+    }
+
+    /// Cells per side (the first d entries; zeros for the reference engine) and refits of
+    /// the grid so far.
+    pub fn grid(&self) -> ([usize; 3], u64) {
+        let pad = |g: &[usize]| std::array::from_fn(|k| g.get(k).copied().unwrap_or(1));
+        match &self.engine {
+            Engine::Cells2(s) => (pad(&s.grid()), s.refits()),
+            Engine::Cells3(s) => (pad(&s.grid()), s.refits()),
+            Engine::Reference2(_) | Engine::Reference3(_) => ([0; 3], 0),
+        }
+    }
+
     /// Rebases of the scaled time so far (0 without an anti-drag).
     pub fn rebases(&self) -> u64 {
         self.clock.as_ref().map_or(0, ScaledClock::rebases)

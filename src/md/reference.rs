@@ -73,6 +73,10 @@ pub struct ReferenceMd<const D: usize> {
 }
 
 impl<const D: usize> ReferenceMd<D> {
+    pub fn particle_count(&self) -> usize {
+        self.pos.len()
+    }
+
     pub fn new(p: MdParams, mut rng: TrajectoryRng) -> Result<Self, ModelError> {
         assert!(D == 2 || D == 3, "MD is defined for d = 2 and 3");
         let (l, pos, vel) = super::setup::initial_state::<D>(&p, &mut rng)?;
