@@ -96,3 +96,63 @@ fn a_fixed_number_of_collisions_is_the_same_work_every_time() {
         "{stderr}"
     );
 }
+
+/// `usf bench md --state`: a trajectory of a real checkpoint (a run stopped by
+/// --max-hours keeps its trajectories in flight) timed from where it stood, on its own grid
+/// or the homogeneous one; a trajectory the file does not hold, and a file that is not a
+/// checkpoint, refused in one line.
+#[test]
+fn a_checkpointed_trajectory_is_timed_from_its_state() {
+    let dir = common::scratch("bench-state");
+    let config = dir.join("c.toml");
+    std::fs::write(
+        &config,
+        "name = \"st\"\nseed = 5\n[[scene]]\nmodel = \"md\"\nparticles = 2000\n\
+         shear_rate = 0.0\nalpha = 0.9\ntrajectories = 2\nmeasure = 100000\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let (code, _, stderr) = usf(&[
+        "run",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--workers",
+        "2",
+        "--quiet",
+        "--max-hours",
+        "0.0004",
+    ]);
+    assert_eq!(code, 75, "{stderr}");
+    let file = out.join("st/checkpoint.inflight.postcard");
+    let f = file.to_str().unwrap();
+    for extra in [&[][..], &["--fixed-grid"][..], &["--trajectory", "0:1"][..]] {
+        let mut args = vec!["bench", "md", "--state", f, "--seconds", "0.05"];
+        args.extend_from_slice(extra);
+        let (code, stdout, stderr) = usf(&args);
+        assert_eq!(code, 0, "{extra:?}: {stderr}");
+        let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+        println!("{extra:?}: {v}");
+        assert_eq!(v["particles"], 2000);
+        assert_eq!(v["engine"], "cells");
+        assert!(v["collisions"].as_u64().unwrap() > 0);
+        assert!(v["collisions_per_particle"].as_f64().unwrap() > 0.0);
+        assert_eq!(
+            v["fixed_grid"],
+            !extra.is_empty() && extra[0] == "--fixed-grid"
+        );
+        if extra.len() == 2 {
+            assert_eq!(v["trajectory"], 1);
+        }
+    }
+    let (code, _, stderr) = usf(&["bench", "md", "--state", f, "--trajectory", "7:0"]);
+    assert_eq!(code, 1);
+    assert!(
+        stderr.contains("holds no such trajectory") && stderr.contains("0:0"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    let (code, _, stderr) = usf(&["bench", "md", "--state", config.to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(stderr.contains("not a usf in-flight file"), "{stderr}");
+}

@@ -334,6 +334,7 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         // Set-up (placement and the two collisions per particle below) and the model's
         // resident memory, of the median run's build.
         let mut setup = Vec::new();
+        let mut grid = ([0; 3], 0);
         let (run, rates) = median_run(args.runs, || {
             let built = Instant::now();
             let rss0 = resident_bytes();
@@ -361,6 +362,7 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
             }
             let seconds = start.elapsed().as_secs_f64();
             let d = m.diagnostics();
+            grid = m.grid();
             Ok(Timed {
                 work: d.collisions - d0.collisions,
                 events: d.events - d0.events,
@@ -369,6 +371,7 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         })?;
         let line = serde_json::json!({
             "scene": name, "model": "md", "engine": engine, "dim": dim.get(),
+            "fixed_grid": args.fixed_grid, "grid": grid.0, "refits": grid.1,
             "particles": p.particles, "density": p.density, "alpha": p.restitution,
             "shear_rate": p.shear_rate, "collisions": run.work, "events": run.events,
             "seconds": run.seconds, "collisions_per_second": run.rate(),
