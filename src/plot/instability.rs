@@ -105,7 +105,7 @@ impl Instability<'_> {
         chart
             .draw_series(LineSeries::new(theory, BLACK.stroke_width(2)))
             .drawn()?
-            .label("shear mode, linear theory: 1/(1 − x²), x = box side / critical side")
+            .label("shear mode, linear theory: 1/(1 − x²)")
             .legend(legend_line(BLACK.stroke_width(2)));
         let threshold = self
             .series
@@ -262,7 +262,7 @@ impl Instability<'_> {
                         color.stroke_width(2),
                     ))
                     .drawn()?
-                    .label(format!("DSMC (homogeneous, no box), {label}"))
+                    .label(format!("DSMC (no box), {label}"))
                     .legend(legend_dashed!(color.stroke_width(2), 7));
             }
             chart
