@@ -333,9 +333,13 @@ impl Scene {
     /// at N = 2 × 10⁵, BENCHMARKS.md; taken as 200 and 250) and twice that for a saved state
     /// at a checkpoint, DSMC's velocities and weights, and the process itself.
     pub fn bytes_per_worker(&self) -> u64 {
+        // MD: the model (BENCHMARKS.md "MD against N") and the most cells a grid refitted to
+        // clusters may take (4 bytes each), three times over (the model, its saved state,
+        // the checkpoint's copy).
+        let cells = 4 * crate::md::cells::MAX_CELLS_PER_PARTICLE as u64;
         let per_particle = match (self.model, self.dim) {
-            (ModelKind::Md, Dim::Two) => 3 * 200,
-            (ModelKind::Md, Dim::Three) => 3 * 250,
+            (ModelKind::Md, Dim::Two) => 3 * (200 + cells),
+            (ModelKind::Md, Dim::Three) => 3 * (250 + cells),
             (ModelKind::Dsmc | ModelKind::Enskog, d) => 3 * 8 * (d.get() as u64 + 1),
             (ModelKind::Langevin, _) => 0,
         };

@@ -55,7 +55,7 @@ pub const CELL_OCCUPANCY: [f64; 2] = [0.8, 0.2];
 /// scatters about its target, keeps its grid (and its trajectory) as it always had.
 const REFIT_FACTOR: f64 = 1.25;
 /// At most this many cells a particle (4 bytes each in `head`), however tight the clusters.
-const MAX_CELLS_PER_PARTICLE: usize = 16;
+pub const MAX_CELLS_PER_PARTICLE: usize = 16;
 const NONE: u32 = u32::MAX;
 
 #[derive(Clone, Copy, Debug)]
