@@ -13,8 +13,11 @@ for r in $(seq 1 "$rounds"); do
   for f in "$@"; do
     for t in 0:0 0:1; do
       for g in "" "--fixed-grid"; do
+        # A trajectory the state does not hold (one finished, or one of a 1-trajectory
+        # file) is skipped, with usf's line on stderr.
         # shellcheck disable=SC2086 # $g is one flag or none
-        "$usf" bench md --state "$f" --trajectory "$t" --seconds 5 $g | sed "s|^{|{\"round\":$r,|"
+        line=$("$usf" bench md --state "$f" --trajectory "$t" --seconds 5 $g) || continue
+        echo "${line/#\{/\{\"round\":$r,}"
       done
     done
   done

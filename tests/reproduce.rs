@@ -33,7 +33,7 @@ fn folders() -> Vec<String> {
 
 /// (figures folder, the folders `usf plot` draws them from), as results/README.md and
 /// scripts/stability.sh make them.
-const FIGURES: [(&str, &[&str]); 17] = [
+const FIGURES: [(&str, &[&str]); 18] = [
     ("paper-fig1/figures", &["paper-fig1"]),
     ("models/figures", &["models", "paper-fig1"]),
     ("hcs/figures", &["hcs"]),
@@ -48,6 +48,7 @@ const FIGURES: [(&str, &[&str]); 17] = [
     ("flow-pictures/figures", &["flow-pictures"]),
     ("shear-band/figures", &["shear-band"]),
     ("hcs-clusters/figures", &["hcs-clusters"]),
+    ("hcs-clusters-long/figures", &["hcs-clusters-long"]),
     ("auto-sweep/figures", &["auto-sweep", "paper-fig1"]),
     ("d3/figures", &["d3"]),
     ("theory-comparison/figures", &["paper-fig1", "models", "d3"]),
