@@ -15,9 +15,12 @@ use std::time::{Duration, Instant};
 const USER: &str = "usf-second-user";
 
 /// Named per test process, so that other runs on the machine are not counted.
+// Long enough (about 5 s for two at once) that a monitor polling every 50 ms sees the runs
+// while they run: at measure = 100000 a fast machine finished them in 2 s, before either
+// monitor had listed one.
 const CONFIG: &str = "name = \"NAME\"\nseed = 4\n\
     [[scene]]\nmodel = \"langevin\"\nalpha = [0.8, 0.9]\nparticles = 1000\n\
-    trajectories = 12\nmeasure = 100000\n";
+    trajectories = 12\nmeasure = 400000\n";
 
 fn start(bin: &Path, config: &Path, out: &Path, uid: Option<(u32, u32)>) -> Child {
     let mut cmd = Command::new(bin);

@@ -17,7 +17,7 @@ use std::time::Instant;
 
 #[derive(Debug, Args)]
 #[command(
-    after_help = "Examples:\n  usf bench md\n  usf bench md --scene dense-3d --runs 3 --seconds 3\n  usf bench md --scene paper-2d --collisions 200000\n  usf bench md --scene paper-2d --particles 200000 --seconds 10\n  usf bench dsmc"
+    after_help = "Examples:\n  usf bench md\n  usf bench md --scene dense-3d --runs 3 --seconds 3\n  usf bench md --scene paper-2d --collisions 200000\n  usf bench md --scene paper-2d --particles 200000 --seconds 10\n  usf bench md --state results/RUN/checkpoint.inflight.postcard --fixed-grid\n  usf bench dsmc"
 )]
 pub struct BenchArgs {
     /// Which model to benchmark.
