@@ -354,20 +354,12 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
                 m.advance_to(t)?;
             }
             setup.push((built.elapsed().as_secs_f64(), model_bytes));
-            let d0 = m.diagnostics();
-            let start = Instant::now();
-            while args.more(start, m.diagnostics().collisions - d0.collisions) {
+            let timed = time_md(args, &mut m, |_| {
                 t += free_time;
-                m.advance_to(t)?;
-            }
-            let seconds = start.elapsed().as_secs_f64();
-            let d = m.diagnostics();
+                t
+            })?;
             grid = m.grid();
-            Ok(Timed {
-                work: d.collisions - d0.collisions,
-                events: d.events - d0.events,
-                seconds,
-            })
+            Ok(timed)
         })?;
         let line = serde_json::json!({
             "scene": name, "model": "md", "engine": engine, "dim": dim.get(),
@@ -389,6 +381,24 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         out.flush()?;
     }
     Ok(())
+}
+
+/// Advances `m` to the times `next` gives, leg by leg, until the bench's budget (seconds or
+/// collisions) is spent: the collisions and events of the timed legs.
+fn time_md(args: &BenchArgs, m: &mut Md, mut next: impl FnMut(&Md) -> f64) -> Result<Timed> {
+    let d0 = m.diagnostics();
+    let start = Instant::now();
+    while args.more(start, m.diagnostics().collisions - d0.collisions) {
+        let t = next(m);
+        m.advance_to(t)?;
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    let d = m.diagnostics();
+    Ok(Timed {
+        work: d.collisions - d0.collisions,
+        events: d.events - d0.events,
+        seconds,
+    })
 }
 
 /// `usf bench md --state FILE`: one trajectory of a checkpoint, restored and timed from its
@@ -426,7 +436,7 @@ fn bench_md_state(args: &BenchArgs, file: &std::path::Path, out: &mut impl Write
     };
     let flight: crate::trajectory::InFlight = crate::state::restore(&entry.state)
         .with_context(|| format!("{}: the trajectory's saved state", file.display()))?;
-    let md: Md = crate::state::restore(&flight.model).with_context(|| {
+    let mut md: Md = crate::state::restore(&flight.model).with_context(|| {
         format!(
             "{}: scene {} trajectory {} is not an MD state",
             file.display(),
@@ -435,36 +445,28 @@ fn bench_md_state(args: &BenchArgs, file: &std::path::Path, out: &mut impl Write
         )
     })?;
     let n = md.particles();
-    let mut md = md;
     if args.fixed_grid {
         md.fix_grid();
     }
     let mut grid = md.grid();
     let (run, rates) = median_run(args.runs, || {
         let mut m = md.clone();
-        let d0 = m.diagnostics();
         // Legs of model time grown until each holds about N/20 collisions, so that the
         // loop's own cost stays out of the figure whatever the state's collision rate.
-        let mut dt = 1e-6;
-        let mut t = m.time();
-        let start = Instant::now();
-        while args.more(start, m.diagnostics().collisions - d0.collisions) {
+        let (mut t, mut dt) = (m.time(), 1e-6);
+        let mut last: Option<u64> = None;
+        let timed = time_md(args, &mut m, |m| {
             let c = m.diagnostics().collisions;
-            t += dt;
-            m.advance_to(t)?;
-            if m.diagnostics().collisions - c < n as u64 / 20 {
+            if last.is_some_and(|l| c - l < n as u64 / 20) {
                 dt *= 2.0;
             }
-        }
-        let seconds = start.elapsed().as_secs_f64();
-        let d = m.diagnostics();
+            last = Some(c);
+            t += dt;
+            t
+        })?;
         // The grid at the end of the timing (the refit may change it on the way).
         grid = m.grid();
-        Ok(Timed {
-            work: d.collisions - d0.collisions,
-            events: d.events - d0.events,
-            seconds,
-        })
+        Ok(timed)
     })?;
     let d = md.diagnostics();
     let line = serde_json::json!({

@@ -321,12 +321,17 @@ impl<const D: usize> CellMd<D> {
     /// default): the engine as it was before the refit, to measure what the refit saves.
     pub fn fix_grid(&mut self) {
         self.refit = false;
-        let design = cells_per_side(D, self.l, self.p.density, self.p.shear_rate > 0.0)
-            .expect("a cell engine's box holds its design grid");
-        let design = std::array::from_fn(|k| design[k]);
+        let design = self.design_grid();
         if design != self.nc {
             self.regrid(design);
         }
+    }
+
+    /// The homogeneous gas' grid (`cells_per_side`), which `new` checked the box holds.
+    fn design_grid(&self) -> [usize; D] {
+        let nc = cells_per_side(D, self.l, self.p.density, self.p.shear_rate > 0.0)
+            .expect("a cell engine's box holds its design grid");
+        std::array::from_fn(|k| nc[k])
     }
 
     /// The grid `refit_grid` asks for, from the cell lists as they stand (before a
@@ -352,16 +357,8 @@ impl<const D: usize> CellMd<D> {
         }
         let seen = squares as f64 / n as f64 - 1.0;
         let sheared = self.p.shear_rate > 0.0;
-        let design = cells_per_side(D, self.l, self.p.density, sheared)?;
         let min_width = std::array::from_fn(|k| if k == 0 && sheared { 1.125 } else { 1.0 });
-        refit_grid(
-            seen,
-            self.nc,
-            std::array::from_fn(|k| design[k]),
-            self.l,
-            min_width,
-            n,
-        )
+        refit_grid(seen, self.nc, self.design_grid(), self.l, min_width, n)
     }
 
     /// Re-bins every particle into a grid of `nc` cells per side and re-predicts every

@@ -136,12 +136,7 @@ impl Md {
 
     /// Number of particles.
     pub fn particles(&self) -> usize {
-        match &self.engine {
-            Engine::Cells2(s) => s.particle_count(),
-            Engine::Cells3(s) => s.particle_count(),
-            Engine::Reference2(s) => s.particle_count(),
-            Engine::Reference3(s) => s.particle_count(),
-        }
+        dispatch!(&self.engine, s => s.particle_count())
     }
 
     /// The cell engine's grid from now on the homogeneous one, never refitted to clusters
