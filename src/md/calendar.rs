@@ -19,6 +19,9 @@ const NEVER: u32 = u32::MAX;
 /// Bucket numbers are capped here (2^62).
 const FAR: f64 = 4.611_686_018_427_388e18;
 
+/// Buckets after the current one that `upcoming` looks into.
+const LOOKAHEAD: i64 = 2;
+
 /// Events per bucket the width aims at near the front of the queue.
 const PER_BUCKET: f64 = 1.0;
 
@@ -181,6 +184,18 @@ impl Calendar {
                 self.redistribute();
             }
         }
+    }
+
+    /// Items due soon after the earliest: the first of each of the next few non-empty
+    /// buckets (the order within a bucket is not looked at). What is worth fetching from
+    /// memory early; some will have been set again before their turn.
+    #[inline(always)]
+    pub fn upcoming(&self) -> impl Iterator<Item = usize> + '_ {
+        let mask = self.heads.len() as i64 - 1;
+        (1..=LOOKAHEAD)
+            .map(move |k| self.heads[((self.current + k) & mask) as usize])
+            .filter(|&h| h != NONE)
+            .map(|h| h as usize)
     }
 
     /// With nothing within the horizon, moves the calendar to the earliest overflow item's

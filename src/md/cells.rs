@@ -58,21 +58,11 @@ const REFIT_FACTOR: f64 = 1.25;
 pub const MAX_CELLS_PER_PARTICLE: usize = 16;
 const NONE: u32 = u32::MAX;
 
-#[derive(Clone, Copy, Debug)]
-enum Kind {
-    Pair {
-        j: u32,
-        sj: u32,
-    },
-    /// Leaves its cell along `axis` (0 = ξ, 1 = y, 2 = z), upwards or not.
-    Cross {
-        axis: u8,
-        up: bool,
-    },
-}
+/// `Plan::next` of a particle whose next event is its candidate collision; otherwise the
+/// crossing along axis k, upwards or not: 2k + up.
+const PAIR: u8 = u8::MAX;
 
-/// The earliest collision a particle found among its neighbours, kept so that a crossing
-/// only has to look at the cells it brings into the neighbourhood.
+/// The earliest collision a particle found among its neighbours.
 #[derive(Clone, Copy, Debug)]
 struct Candidate {
     time: f64,
@@ -86,12 +76,38 @@ const NO_CANDIDATE: Candidate = Candidate {
     sj: 0,
 };
 
+/// What a neighbourhood scan reads of each neighbour: position and velocity (lab frame) at
+/// the local clock, the cell-list link, and the stamp that dates a prediction. One cache
+/// line, aligned: in a big box every neighbour read is a cache miss, and a record across two
+/// lines would be two.
 #[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
 struct Body<const D: usize> {
     r: [f64; D],
     v: [f64; D],
     clock: f64,
     next: u32,
+    /// Bumped by each collision (and re-binning): an event predicted with an older stamp
+    /// of its partner is void.
+    stamp: u32,
+}
+
+/// What only a particle's own events read of it: its scheduled event, its exits from its
+/// cell, its cell and its backward list link. One cache line too, apart from the `Body`
+/// the neighbours' scans read.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+struct Plan<const D: usize> {
+    /// The earliest collision found among the neighbours, kept so that a crossing only has
+    /// to look at the cells it brings into the neighbourhood.
+    candidate: Candidate,
+    /// When it leaves its cell along each axis; bit k of `up`: upwards along k.
+    exit: [f64; D],
+    cell: [u32; D],
+    prev: u32,
+    up: u8,
+    /// The scheduled event: `PAIR` (the candidate) or a crossing, 2 axis + up.
+    next: u8,
 }
 
 /// One MD trajectory with cell lists, in dimension `D`.
@@ -108,12 +124,8 @@ pub struct CellMd<const D: usize> {
     m: f64,
     /// Time origin of the energy sums.
     t0: f64,
-    /// Position and velocity (lab frame) at the local clock, and the cell-list link: what
-    /// a neighbourhood scan reads of each neighbour, in one cache line (d = 3).
     body: Vec<Body<D>>,
-    stamp: Vec<u32>,
-    cell: Vec<[u32; D]>,
-    prev: Vec<u32>,
+    plan: Vec<Plan<D>>,
     head: Vec<u32>,
     nc: [usize; D],
     width: [f64; D],
@@ -133,10 +145,6 @@ pub struct CellMd<const D: usize> {
     joint: Vec<Joint>,
     /// Items 0..N are the particles, item N the re-binning.
     queue: Calendar,
-    kind: Vec<Kind>,
-    candidate: Vec<Candidate>,
-    /// Per particle and axis: when it leaves its cell that way, and whether upwards.
-    exit: Vec<[(f64, bool); D]>,
     sums: [f64; 4],
     collisions: u64,
     events: u64,
@@ -251,11 +259,20 @@ impl<const D: usize> CellMd<D> {
                     v,
                     clock: 0.0,
                     next: NONE,
+                    stamp: 0,
                 })
                 .collect(),
-            stamp: vec![0; n],
-            cell: vec![[0; D]; n],
-            prev: vec![NONE; n],
+            plan: vec![
+                Plan {
+                    candidate: NO_CANDIDATE,
+                    exit: [f64::INFINITY; D],
+                    cell: [0; D],
+                    prev: NONE,
+                    up: 0,
+                    next: 0,
+                };
+                n
+            ],
             head: Vec::new(),
             nc,
             width: [0.0; D],
@@ -264,9 +281,6 @@ impl<const D: usize> CellMd<D> {
             joint: Vec::new(),
             layer_offsets: std::array::from_fn(|_| [Vec::new(), Vec::new()]),
             queue: Calendar::new(n + 1),
-            kind: vec![Kind::Cross { axis: 0, up: true }; n],
-            candidate: vec![NO_CANDIDATE; n],
-            exit: vec![[(f64::INFINITY, true); D]; n],
             sums: [0.0; 4],
             collisions: 0,
             events: 0,
@@ -394,26 +408,26 @@ impl<const D: usize> CellMd<D> {
     }
 
     fn link(&mut self, i: usize) {
-        let c = self.index(&self.cell[i]);
+        let c = self.index(&self.plan[i].cell);
         let h = self.head[c];
         self.body[i].next = h;
-        self.prev[i] = NONE;
+        self.plan[i].prev = NONE;
         if h != NONE {
-            self.prev[h as usize] = i as u32;
+            self.plan[h as usize].prev = i as u32;
         }
         self.head[c] = i as u32;
     }
 
     fn unlink(&mut self, i: usize) {
-        let (p, n) = (self.prev[i], self.body[i].next);
+        let (p, n) = (self.plan[i].prev, self.body[i].next);
         if p != NONE {
             self.body[p as usize].next = n;
         } else {
-            let c = self.index(&self.cell[i]);
+            let c = self.index(&self.plan[i].cell);
             self.head[c] = n;
         }
         if n != NONE {
-            self.prev[n as usize] = p;
+            self.plan[n as usize].prev = p;
         }
     }
 
@@ -499,7 +513,7 @@ impl<const D: usize> CellMd<D> {
     #[inline]
     fn axis_exit(&self, i: usize, k: usize) -> (f64, bool) {
         let (r, v) = (&self.body[i].r, &self.body[i].v);
-        let c = self.cell[i][k];
+        let c = self.plan[i].cell[k];
         let w = self.width[k];
         let (tau, up) = if k == 0 {
             // ξ(τ) = ξ0 + B τ + A τ², the sheared coordinate under free flight.
@@ -526,22 +540,24 @@ impl<const D: usize> CellMd<D> {
     /// in y leaves ξ's motion unchanged too). Returns the earliest exit.
     #[inline]
     fn update_exits(&mut self, i: usize, axes: Option<usize>) -> (f64, u8, bool) {
+        let mut set = |k: usize| {
+            let (time, up) = self.axis_exit(i, k);
+            let plan = &mut self.plan[i];
+            plan.exit[k] = time;
+            plan.up = plan.up & !(1 << k) | (up as u8) << k;
+        };
         match axes {
-            None => {
-                for k in 0..D {
-                    self.exit[i][k] = self.axis_exit(i, k);
-                }
-            }
-            Some(k) => self.exit[i][k] = self.axis_exit(i, k),
+            None => (0..D).for_each(&mut set),
+            Some(k) => set(k),
         }
-        let e = &self.exit[i];
-        let mut best = (e[0].0, 0u8, e[0].1);
-        for (k, &(time, up)) in e.iter().enumerate().skip(1) {
+        let plan = &self.plan[i];
+        let mut best = (plan.exit[0], 0u8);
+        for (k, &time) in plan.exit.iter().enumerate().skip(1) {
             if time < best.0 {
-                best = (time, k as u8, up);
+                best = (time, k as u8);
             }
         }
-        best
+        (best.0, best.1, plan.up >> best.1 & 1 != 0)
     }
 
     /// Earliest collision of i (brought to the current time) with the particles of its
@@ -549,7 +565,7 @@ impl<const D: usize> CellMd<D> {
     /// Some((axis, side))` only of the cells at offset `side` (±1) along `axis`.
     #[inline(always)]
     fn scan(&self, i: usize, layer: Option<(usize, i8)>) -> Candidate {
-        let c = self.cell[i];
+        let c = self.plan[i].cell;
         let range = |d: usize| -> &[(u32, u8)] {
             let at = c[d] as usize;
             match layer {
@@ -684,7 +700,7 @@ impl<const D: usize> CellMd<D> {
             *best = Candidate {
                 time: t + tau,
                 j: j as u32,
-                sj: self.stamp[j],
+                sj: bj.stamp,
             };
         }
     }
@@ -701,7 +717,7 @@ impl<const D: usize> CellMd<D> {
     /// (In d = 3 the two passes of `predict` are faster: dense-3d lost 10–14% of its rate
     /// with one pass, though it ran 2–5% fewer instructions.)
     fn predict_both(&mut self, i: usize, j: usize) {
-        let (ci, cj) = (self.cell[i], self.cell[j]);
+        let (ci, cj) = (self.plan[i].cell, self.plan[j].cell);
         let step = |d: usize| cj[d] as i64 - ci[d] as i64;
         if D == 3
             || !(self.interior(&ci) && self.interior(&cj))
@@ -751,15 +767,13 @@ impl<const D: usize> CellMd<D> {
     #[inline(always)]
     fn schedule(&mut self, i: usize, candidate: Candidate, axes: Option<usize>) {
         let (cross, axis, up) = self.update_exits(i, axes);
-        self.candidate[i] = candidate;
+        let plan = &mut self.plan[i];
+        plan.candidate = candidate;
         if candidate.time < cross {
-            self.kind[i] = Kind::Pair {
-                j: candidate.j,
-                sj: candidate.sj,
-            };
+            plan.next = PAIR;
             self.queue.set(i, candidate.time);
         } else {
-            self.kind[i] = Kind::Cross { axis, up };
+            plan.next = 2 * axis + up as u8;
             self.queue.set(i, cross);
         }
     }
@@ -775,8 +789,8 @@ impl<const D: usize> CellMd<D> {
     /// After i crossed along `axis`: only the layer of cells it brought into its
     /// neighbourhood is new; the rest is covered by its kept candidate, if still valid.
     fn predict_after_crossing(&mut self, i: usize, axis: usize, up: bool) {
-        let kept = self.candidate[i];
-        if kept.j != NONE && self.stamp[kept.j as usize] != kept.sj {
+        let kept = self.plan[i].candidate;
+        if kept.j != NONE && self.body[kept.j as usize].stamp != kept.sj {
             self.predict(i);
             return;
         }
@@ -823,9 +837,9 @@ impl<const D: usize> CellMd<D> {
             if D == 3 {
                 c[2] = coord(2, r[2]);
             }
-            self.cell[i] = c;
+            self.plan[i].cell = c;
             self.link(i);
-            self.stamp[i] = self.stamp[i].wrapping_add(1);
+            self.body[i].stamp = self.body[i].stamp.wrapping_add(1);
         }
         self.settle_work(t);
         self.t0 = t;
@@ -851,7 +865,7 @@ impl<const D: usize> CellMd<D> {
         self.bring(i, t);
         self.unlink(i);
         let n = self.nc[axis] as u32;
-        let c = &mut self.cell[i][axis];
+        let c = &mut self.plan[i].cell[axis];
         let wrapped = if up {
             *c += 1;
             let w = *c == n;
@@ -918,8 +932,8 @@ impl<const D: usize> CellMd<D> {
         }
         self.add_sums(i, 1.0);
         self.add_sums(j, 1.0);
-        self.stamp[i] = self.stamp[i].wrapping_add(1);
-        self.stamp[j] = self.stamp[j].wrapping_add(1);
+        self.body[i].stamp = self.body[i].stamp.wrapping_add(1);
+        self.body[j].stamp = self.body[j].stamp.wrapping_add(1);
         self.collisions += 1;
         if hit.distance < 1.0 - 1e-9 {
             self.overlaps += 1;
@@ -973,10 +987,10 @@ impl<const D: usize> CellMd<D> {
         }
         self.body.iter_mut().for_each(|b| b.clock -= shift);
         self.tc.shift(shift);
-        self.candidate.iter_mut().for_each(|c| c.time -= shift);
-        self.exit
-            .iter_mut()
-            .for_each(|e| e.iter_mut().for_each(|x| x.0 -= shift));
+        for plan in &mut self.plan {
+            plan.candidate.time -= shift;
+            plan.exit.iter_mut().for_each(|x| *x -= shift);
+        }
         self.queue.shift(shift, self.t);
     }
 
@@ -985,11 +999,32 @@ impl<const D: usize> CellMd<D> {
         self.t
     }
 
+    /// Asks the memory for what an event of particle j reads of it, so that the loads
+    /// overlap the event being processed (in a big box each is a cache miss otherwise).
+    #[inline(always)]
+    fn prefetch(&self, j: usize) {
+        #[cfg(target_arch = "x86_64")]
+        if j < self.body.len() {
+            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+            fn at<T>(v: &[T], j: usize) -> *const i8 {
+                v.as_ptr().wrapping_add(j) as *const i8
+            }
+            // SAFETY: prefetching is a hint; it never faults, whatever the address.
+            unsafe {
+                _mm_prefetch(at(&self.body, j), _MM_HINT_T0);
+                _mm_prefetch(at(&self.plan, j), _MM_HINT_T0);
+            }
+        }
+    }
+
     /// Processes the next event if it happens no later than `target`.
     fn step(&mut self, target: f64) -> bool {
         let (i, time) = self.queue.top();
         if time > target {
             return false;
+        }
+        for j in self.queue.upcoming() {
+            self.prefetch(j);
         }
         self.events += 1;
         self.t = time;
@@ -999,16 +1034,17 @@ impl<const D: usize> CellMd<D> {
             self.rebin();
             return true;
         }
-        match self.kind[i] {
-            Kind::Cross { axis, up } => self.cross(i, axis as usize, up),
-            Kind::Pair { j, sj } => {
-                if self.stamp[j as usize] == sj {
+        match self.plan[i].next {
+            PAIR => {
+                let Candidate { j, sj, .. } = self.plan[i].candidate;
+                if self.body[j as usize].stamp == sj {
                     self.collide(i, j as usize);
                 } else {
                     // The partner changed course: i needs a new prediction.
                     self.predict(i);
                 }
             }
+            code => self.cross(i, (code >> 1) as usize, code & 1 != 0),
         }
         true
     }
@@ -1372,45 +1408,16 @@ impl<const D: usize> Model for CellMd<D> {
 // The exact state of a trajectory (`crate::state`): every field, the calendar and the
 // cached predictions included.
 crate::state_struct!(Candidate { time, j, sj });
-crate::state_struct!(Body<D> { r, v, clock, next });
+crate::state_struct!(Body<D> { r, v, clock, next, stamp });
+crate::state_struct!(Plan<D> { candidate, exit, cell, prev, up, next });
 crate::state_struct!(Joint { shared, extra });
 crate::state_struct!(CellMd<D> {
-    p, l, t, base, m, t0, body, stamp, cell, prev, head, nc, width, axis_cells, near_offsets,
-    layer_offsets, joint, queue, kind, candidate, exit, sums, collisions, events, crossings,
+    p, l, t, base, m, t0, body, plan, head, nc, width, axis_cells, near_offsets,
+    layer_offsets, joint, queue, sums, collisions, events, crossings,
     rebins, refit, refits, overlaps, dissipated, tc, transfer, kick_frame, streaming_work, work_time, watch,
     failure,
 });
 
-impl crate::state::State for Kind {
-    fn put(&self, out: &mut Vec<u8>) {
-        match *self {
-            Kind::Pair { j, sj } => {
-                0u8.put(out);
-                j.put(out);
-                sj.put(out);
-            }
-            Kind::Cross { axis, up } => {
-                1u8.put(out);
-                axis.put(out);
-                up.put(out);
-            }
-        }
-    }
-    fn take(input: &mut &[u8]) -> anyhow::Result<Self> {
-        use crate::state::State;
-        Ok(match u8::take(input)? {
-            0 => Kind::Pair {
-                j: State::take(input)?,
-                sj: State::take(input)?,
-            },
-            1 => Kind::Cross {
-                axis: State::take(input)?,
-                up: State::take(input)?,
-            },
-            k => anyhow::bail!("a saved MD state holds event kind {k}"),
-        })
-    }
-}
 #[cfg(test)]
 mod tests {
     use super::parabola_exit;
