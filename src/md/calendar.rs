@@ -1,95 +1,106 @@
-//! The event queue of the cell engine: a calendar (bucket) queue with one entry per item.
+//! The event queue of the cell engine: one key per item, the earliest first.
 //!
 //! Event-driven MD reschedules the event it just processed, and the new time usually lies
 //! far behind the front: in a heap that entry sinks through every level (≈ 360 instructions
-//! per update with 2000 particles, a fifth of all the engine's work). Here time is cut into
-//! buckets of a width tuned to hold about one event each; an update unlinks the item from
-//! its bucket and links it into another (O(1)), and the earliest event is found by scanning
-//! the current bucket only (G. Paul, J. Comput. Phys. 221, 615 (2007), in a simpler form:
-//! no sorted front bucket). Items beyond the calendar's horizon wait in an overflow list
-//! that is redistributed once per turn of the calendar; items at infinity are set aside.
+//! per update with 2000 particles). A calendar cuts time into bins (G. Paul, J. Comput.
+//! Phys. 221, 615 (2007)); here a bin holds about `PER_BIN` events, and only the bin at the
+//! front is ordered, sorted when it becomes the front.
 //!
-//! The order is exact and deterministic: the earliest time first, ties by the smaller item.
+//! An update appends an entry (time, item) to the end of its bin and leaves the item's
+//! earlier entry where it is: the item's key (`due`) is the truth, and an entry whose time
+//! is no longer its item's key is stale, dropped when it is met. In a big box this is what
+//! matters: unlinking from doubly linked bucket lists touched four random places of a large
+//! array at every update (the item, both its list neighbours, the bucket's head), where an
+//! append touches the end of one of a few thousand bins, all of them in cache.
+//! Items beyond the calendar's horizon wait in an overflow list that is refiled once per
+//! turn of the calendar; items at infinity have no entry.
+//!
+//! The order is exact and deterministic: the earliest time first, ties by the smaller item,
+//! whatever the bin width (which only sets the cost).
 
-const NONE: u32 = u32::MAX;
-/// Bucket tags beyond the calendar: the overflow list, and items never due.
-const OVERFLOW: u32 = u32::MAX - 1;
-const NEVER: u32 = u32::MAX;
+use crate::state::State;
 
-/// Bucket numbers are capped here (2^62).
+/// Bin numbers are capped here (2^62).
 const FAR: f64 = 4.611_686_018_427_388e18;
 
-/// Buckets after the current one that `upcoming` looks into.
-const LOOKAHEAD: i64 = 2;
+/// Events per bin the width aims at: the length of the front.
+const PER_BIN: f64 = 64.0;
 
-/// Events per bucket the width aims at near the front of the queue.
-const PER_BUCKET: f64 = 1.0;
+/// Bins the calendar's ring covers, per `PER_BIN` items: the horizon, about four mean leads.
+const TURN: usize = 4;
+
+/// Slices of a bin in the counting sort that orders the front.
+const SUB: usize = 64;
+
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    time: f64,
+    item: u32,
+}
+
+/// The order of entries as integers: the time's bits (a non-negative float's bits order as
+/// the float; −0 is taken as +0, as `<` sees them), then the item. Integer comparisons make
+/// sorting a front bin cheap.
+#[inline(always)]
+fn order(e: &Entry) -> (u64, u32) {
+    let bits = (e.time + 0.0).to_bits();
+    // Negative times (none in the engine, whose times count from the present) order too.
+    let key = if bits >> 63 == 0 {
+        bits | 1 << 63
+    } else {
+        !bits
+    };
+    (key, e.item)
+}
 
 #[derive(Clone, Debug)]
 pub struct Calendar {
-    items: Vec<Item>,
-    /// First item of each bucket slot; `heads.len()` is a power of 2.
-    heads: Vec<u32>,
-    overflow: u32,
-    /// Absolute number of the current bucket: bucket k covers [origin + kΔ, origin + (k+1)Δ).
+    /// Each item's key (infinity: never due).
+    due: Vec<f64>,
+    /// The entries of the bins up to `current`, the front, sorted (the earliest last).
+    front: Vec<Entry>,
+    /// The ring of bins after `current`; `bins.len()` is a power of 2.
+    bins: Vec<Vec<Entry>>,
+    /// Entries in `bins`, stale ones included.
+    in_bins: usize,
+    overflow: Vec<Entry>,
+    /// Absolute number of the front bin: bin k covers [origin + kΔ, origin + (k+1)Δ).
     current: i64,
     origin: f64,
     inv_width: f64,
-    /// Items linked into the bucket slots (not the overflow or the never set).
-    in_buckets: usize,
-}
-
-/// One item's key and its place in a bucket's doubly linked list, together: an update
-/// touches one record.
-#[derive(Clone, Copy, Debug)]
-struct Item {
-    time: f64,
-    next: u32,
-    prev: u32,
-    /// The bucket slot, or OVERFLOW / NEVER.
-    bucket: u32,
-}
-
-#[inline(always)]
-fn before(a: (f64, u32), b: (f64, u32)) -> bool {
-    a.0 < b.0 || (a.0 == b.0 && a.1 < b.1)
 }
 
 impl Calendar {
     /// `n` items, all at infinity.
     pub fn new(n: usize) -> Calendar {
-        let slots = (4 * n).next_power_of_two().max(16);
+        let slots = (TURN * n)
+            .div_ceil(PER_BIN as usize)
+            .next_power_of_two()
+            .max(16);
         Calendar {
-            items: vec![
-                Item {
-                    time: f64::INFINITY,
-                    next: NONE,
-                    prev: NONE,
-                    bucket: NEVER,
-                };
-                n
-            ],
-            heads: vec![NONE; slots],
-            overflow: NONE,
+            due: vec![f64::INFINITY; n],
+            front: Vec::new(),
+            bins: vec![Vec::new(); slots],
+            in_bins: 0,
+            overflow: Vec::new(),
             current: 0,
             origin: 0.0,
             inv_width: 1.0,
-            in_buckets: 0,
         }
     }
 
     #[cfg(test)]
     fn time_of(&self, item: usize) -> f64 {
-        self.items[item].time
+        self.due[item]
     }
 
-    /// Absolute bucket number of a finite time, never before the current bucket.
+    /// Absolute bin number of a finite time, never before the current bin.
     #[inline(always)]
     fn number(&self, time: f64) -> i64 {
         // The cast truncates, a floor for the non-negative (and f64::floor is a libm call);
-        // a time before the calendar's start is clamped to the current bucket anyway, and
-        // one absurdly far ahead is capped at 2^62, still past any horizon, so that moving
-        // the calendar forward can never overflow.
+        // a time before the calendar's start is clamped to the current bin anyway, and one
+        // absurdly far ahead is capped at 2^62, still past any horizon, so that moving the
+        // calendar forward can never overflow.
         let x = (time - self.origin) * self.inv_width;
         if x <= 0.0 {
             self.current
@@ -99,149 +110,169 @@ impl Calendar {
     }
 
     #[inline(always)]
-    fn unlink(&mut self, item: usize) {
-        let b = self.items[item].bucket;
-        if b == NEVER {
-            return;
-        }
-        let (p, n) = (self.items[item].prev, self.items[item].next);
-        if p != NONE {
-            self.items[p as usize].next = n;
-        } else if b == OVERFLOW {
-            self.overflow = n;
+    fn file(&mut self, e: Entry) {
+        let k = self.number(e.time) - self.current;
+        let mask = self.bins.len() as i64 - 1;
+        if k == 0 {
+            // Rare (a bin is a small slice of the events' leads), and the front is short.
+            let at = self.front.partition_point(|x| order(x) > order(&e));
+            self.front.insert(at, e);
+        } else if k > mask {
+            self.overflow.push(e);
         } else {
-            self.heads[b as usize] = n;
-        }
-        if n != NONE {
-            self.items[n as usize].prev = p;
-        }
-        if b != OVERFLOW {
-            self.in_buckets -= 1;
+            let slot = ((self.current + k) & mask) as usize;
+            // SAFETY: masked by the ring's size minus one.
+            unsafe { self.bins.get_unchecked_mut(slot) }.push(e);
+            self.in_bins += 1;
         }
     }
 
     #[inline(always)]
-    fn link(&mut self, item: usize) {
-        let time = self.items[item].time;
-        if time == f64::INFINITY {
-            self.items[item].bucket = NEVER;
-            return;
-        }
-        let k = self.number(time);
-        let mask = self.heads.len() as i64 - 1;
-        let head = if k - self.current > mask {
-            self.items[item].bucket = OVERFLOW;
-            &mut self.overflow
-        } else {
-            let slot = (k & mask) as usize;
-            self.items[item].bucket = slot as u32;
-            self.in_buckets += 1;
-            &mut self.heads[slot]
-        };
-        let h = *head;
-        *head = item as u32;
-        self.items[item].next = h;
-        self.items[item].prev = NONE;
-        if h != NONE {
-            self.items[h as usize].prev = item as u32;
-        }
+    fn valid(&self, e: &Entry) -> bool {
+        self.due[e.item as usize] == e.time
     }
 
     /// Gives `item` the time `time` (infinity: never due).
     #[inline]
     pub fn set(&mut self, item: usize, time: f64) {
-        self.unlink(item);
-        self.items[item].time = time;
-        self.link(item);
+        debug_assert!(!time.is_nan(), "item {item} set to NaN");
+        self.due[item] = time;
+        if time != f64::INFINITY {
+            self.file(Entry {
+                time,
+                item: item as u32,
+            });
+        }
     }
 
     /// The earliest item and its time, (_, infinity) if none is due. Moves the calendar
-    /// forward past empty buckets, which is why it needs `&mut`; call it only when every
-    /// item that will be set later is due no earlier than the item it returns.
+    /// forward past the front bin when it is spent, which is why it needs `&mut`; call it
+    /// only when every item that will be set later is due no earlier than the item it
+    /// returns.
     pub fn top(&mut self) -> (usize, f64) {
-        if self.in_buckets == 0 && !self.jump_to_overflow() {
-            return (0, f64::INFINITY);
-        }
-        let mask = self.heads.len() as i64 - 1;
-        // Some bucket within one turn is not empty (a wrap's redistribution only adds).
         loop {
-            let mut j = self.heads[(self.current & mask) as usize];
-            if j != NONE {
-                let items = &self.items;
-                let mut best = (items[j as usize].time, j);
-                j = items[j as usize].next;
-                while j != NONE {
-                    let it = &items[j as usize];
-                    if before((it.time, j), best) {
-                        best = (it.time, j);
-                    }
-                    j = it.next;
+            while let Some(e) = self.front.last() {
+                if self.valid(e) {
+                    return (e.item as usize, e.time);
                 }
-                return (best.1 as usize, best.0);
+                self.front.pop();
             }
-            self.current += 1;
-            if self.current & mask == 0 {
-                self.redistribute();
+            if self.in_bins == 0 && !self.jump_to_overflow() {
+                return (0, f64::INFINITY);
             }
+            self.advance();
         }
     }
 
-    /// Items due soon after the earliest: the first of each of the next few non-empty
-    /// buckets (the order within a bucket is not looked at). What is worth fetching from
-    /// memory early; some will have been set again before their turn.
+    /// The items due after the earliest, as the front stands (some stale, or set again
+    /// before their turn): what is worth fetching from memory early.
     #[inline(always)]
     pub fn upcoming(&self) -> impl Iterator<Item = usize> + '_ {
-        let mask = self.heads.len() as i64 - 1;
-        (1..=LOOKAHEAD)
-            .map(move |k| self.heads[((self.current + k) & mask) as usize])
-            .filter(|&h| h != NONE)
-            .map(|h| h as usize)
+        self.front
+            .iter()
+            .rev()
+            .skip(1)
+            .take(2)
+            .map(|e| e.item as usize)
     }
 
-    /// With nothing within the horizon, moves the calendar to the earliest overflow item's
-    /// bucket; false if there is none.
+    /// Moves the front to the next bin and sorts its live entries into the front.
+    fn advance(&mut self) {
+        let mask = self.bins.len() as i64 - 1;
+        self.current += 1;
+        if self.current & mask == 0 {
+            self.redistribute();
+        }
+        let slot = (self.current & mask) as usize;
+        let mut bin = std::mem::take(&mut self.bins[slot]);
+        self.in_bins -= bin.len();
+        let due = &self.due;
+        bin.retain(|e| due[e.item as usize] == e.time);
+        // With the overflow's entries of this bin, just refiled.
+        bin.append(&mut self.front);
+        self.sort_into_front(&bin);
+        bin.clear();
+        // The allocation goes back to the ring: a bin's capacity is reused turn after turn.
+        self.bins[slot] = bin;
+    }
+
+    /// Makes the front the entries of the current bin, latest first: a counting sort on
+    /// `SUB` slices of the bin (a position monotone in time, so slices come in time order),
+    /// then an insertion sort for the order within slices (about one entry each).
+    fn sort_into_front(&mut self, bin: &[Entry]) {
+        let (origin, inv_width, base) = (self.origin, self.inv_width, self.current as f64);
+        let slice = |e: &Entry| {
+            let x = ((e.time - origin) * inv_width - base) * SUB as f64;
+            x.clamp(0.0, (SUB - 1) as f64) as usize
+        };
+        let mut start = [0u32; SUB];
+        for e in bin {
+            start[slice(e)] += 1;
+        }
+        let mut at = 0;
+        for s in start.iter_mut().rev() {
+            let n = *s;
+            *s = at;
+            at += n;
+        }
+        self.front.clear();
+        self.front.resize(bin.len(), Entry { time: 0.0, item: 0 });
+        for e in bin {
+            let s = &mut start[slice(e)];
+            self.front[*s as usize] = *e;
+            *s += 1;
+        }
+        let front = &mut self.front[..];
+        for i in 1..front.len() {
+            let e = front[i];
+            let key = order(&e);
+            let mut j = i;
+            while j > 0 && order(&front[j - 1]) < key {
+                front[j] = front[j - 1];
+                j -= 1;
+            }
+            front[j] = e;
+        }
+    }
+
+    /// With nothing within the horizon, moves the calendar to just before the earliest live
+    /// overflow entry's bin; false if there is none.
     #[cold]
     fn jump_to_overflow(&mut self) -> bool {
-        if self.overflow == NONE {
+        let due = &self.due;
+        self.overflow.retain(|e| due[e.item as usize] == e.time);
+        let Some(k) = self.overflow.iter().map(|e| self.number(e.time)).min() else {
             return false;
-        }
-        let mut k = i64::MAX;
-        let mut j = self.overflow;
-        while j != NONE {
-            k = k.min(self.number(self.items[j as usize].time));
-            j = self.items[j as usize].next;
-        }
-        self.current = k;
+        };
+        // `advance` then steps onto bin k and refiles the overflow when the ring turns.
+        self.current = k - 1;
         self.redistribute();
         true
     }
 
-    /// Moves the overflow items that the horizon now reaches into their buckets.
+    /// Moves the overflow entries that the horizon now reaches into their bins.
     fn redistribute(&mut self) {
-        let mut j = self.overflow;
-        self.overflow = NONE;
-        while j != NONE {
-            let item = j as usize;
-            j = self.items[item].next;
-            self.items[item].bucket = NEVER;
-            self.link(item);
+        let waiting = std::mem::take(&mut self.overflow);
+        for e in waiting {
+            if self.valid(&e) {
+                self.file(e);
+            }
         }
     }
 
-    /// Re-tunes the bucket width to the present spread of the events, with the calendar's
-    /// start at `now`, and files every item afresh (O(n)). Keys are kept as they are.
+    /// Re-tunes the bin width to the present spread of the events, with the calendar's
+    /// start at `now`, and files every item afresh (O(n)), stale entries dropped. Keys are
+    /// kept as they are.
     pub fn rebuild(&mut self, now: f64) {
         // Mean lead of the events over `now`: with n events of that mean lead due, about
         // n / lead of them fall per unit time at the front.
         let (sum, count) = self
-            .items
+            .due
             .iter()
-            .filter(|it| it.time.is_finite())
-            .fold((0.0, 0usize), |(s, c), it| {
-                (s + (it.time - now).max(0.0), c + 1)
-            });
+            .filter(|t| t.is_finite())
+            .fold((0.0, 0usize), |(s, c), &t| (s + (t - now).max(0.0), c + 1));
         let lead = sum / count as f64;
-        let width = PER_BUCKET * lead / count as f64;
+        let width = PER_BIN * lead / count as f64;
         self.inv_width = if width.is_finite() && width > 0.0 {
             1.0 / width
         } else {
@@ -249,40 +280,65 @@ impl Calendar {
         };
         self.origin = now;
         self.current = 0;
-        self.heads.iter_mut().for_each(|h| *h = NONE);
-        self.overflow = NONE;
-        self.in_buckets = 0;
-        for item in 0..self.items.len() {
-            self.items[item].bucket = NEVER;
-            self.link(item);
+        self.front.clear();
+        self.bins.iter_mut().for_each(Vec::clear);
+        self.in_bins = 0;
+        self.overflow.clear();
+        for item in 0..self.due.len() {
+            let time = self.due[item];
+            if time != f64::INFINITY {
+                self.file(Entry {
+                    time,
+                    item: item as u32,
+                });
+            }
         }
     }
 
     /// Subtracts `dt` from every key, then rebuilds: the order is unchanged.
     pub fn shift(&mut self, dt: f64, now: f64) {
-        self.items.iter_mut().for_each(|it| it.time -= dt);
+        self.due.iter_mut().for_each(|t| *t -= dt);
         self.rebuild(now);
     }
 }
 
-crate::state_struct!(Item {
-    time,
-    next,
-    prev,
-    bucket
-});
-crate::state_struct!(Calendar {
-    items,
-    heads,
-    overflow,
-    current,
-    origin,
-    inv_width,
-    in_buckets
-});
+/// Saved as the keys and the width: the entries are refiled on restore, which gives the
+/// same order (the order is the keys'), with the stale entries dropped.
+impl State for Calendar {
+    fn put(&self, out: &mut Vec<u8>) {
+        self.due.put(out);
+        self.origin.put(out);
+        self.inv_width.put(out);
+        self.current.put(out);
+    }
+    fn take(input: &mut &[u8]) -> anyhow::Result<Self> {
+        let due = Vec::<f64>::take(input)?;
+        let (origin, inv_width, current) =
+            (f64::take(input)?, f64::take(input)?, i64::take(input)?);
+        let mut q = Calendar::new(due.len());
+        q.due = due;
+        q.origin = origin;
+        q.inv_width = inv_width;
+        q.current = current;
+        for item in 0..q.due.len() {
+            let time = q.due[item];
+            if time != f64::INFINITY {
+                q.file(Entry {
+                    time,
+                    item: item as u32,
+                });
+            }
+        }
+        Ok(q)
+    }
+}
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn before(a: (f64, u32), b: (f64, u32)) -> bool {
+        a.0 < b.0 || (a.0 == b.0 && a.1 < b.1)
+    }
     use rand::{RngExt, SeedableRng};
     use rand_pcg::Pcg64Mcg;
 
@@ -359,6 +415,42 @@ mod tests {
         q.set(0, 1e300);
         q.set(1, 1e299);
         assert_eq!(q.top(), (1, 1e299));
+    }
+
+    /// A calendar saved in the middle of a run (stale entries in its bins, an overflow,
+    /// a front half spent) and restored gives the same items in the same order.
+    #[test]
+    fn a_restored_calendar_pops_the_same_sequence() {
+        let mut rng = Pcg64Mcg::seed_from_u64(11);
+        let n = 500;
+        let mut q = Calendar::new(n);
+        for i in 0..n {
+            q.set(i, rng.random::<f64>());
+        }
+        q.rebuild(0.0);
+        let drive = |q: &mut Calendar, rng: &mut Pcg64Mcg, steps: usize| {
+            let mut seen = Vec::new();
+            for _ in 0..steps {
+                let (i, t) = q.top();
+                seen.push((i, t.to_bits()));
+                let lead = if rng.random_range(0..50) == 0 {
+                    1e4
+                } else {
+                    rng.random::<f64>()
+                };
+                q.set(i, t + lead);
+                let j = rng.random_range(0..n);
+                q.set(j, t + rng.random::<f64>());
+            }
+            seen
+        };
+        drive(&mut q, &mut rng, 20_000);
+        let mut copy: Calendar = crate::state::restore(&crate::state::save(&q)).unwrap();
+        let mut rng_copy = rng.clone();
+        assert_eq!(
+            drive(&mut q, &mut rng, 20_000),
+            drive(&mut copy, &mut rng_copy, 20_000)
+        );
     }
 
     #[test]
