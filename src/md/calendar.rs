@@ -38,6 +38,35 @@ struct Entry {
     item: u32,
 }
 
+const NO_ENTRY: Entry = Entry { time: 0.0, item: 0 };
+const NONE: u32 = u32::MAX;
+
+/// Entries a chunk of a bin holds: with its link and length, 248 bytes.
+const CHUNK: usize = 15;
+
+/// Bins are lists of chunks from one pool, so that a bin's room is returned when it is
+/// poured into the front: every bin passes the front, where it holds PER_BIN entries, and
+/// room kept per bin would add up to TURN entries a particle (64 B) where the bins hold
+/// about one. The free chunks are reused last-freed first, while still in cache.
+#[derive(Clone, Debug)]
+struct Chunk {
+    entries: [Entry; CHUNK],
+    len: u32,
+    next: u32,
+}
+
+/// A bin: its first and last chunk (NONE: empty).
+#[derive(Clone, Copy, Debug)]
+struct Bin {
+    head: u32,
+    tail: u32,
+}
+
+const EMPTY: Bin = Bin {
+    head: NONE,
+    tail: NONE,
+};
+
 /// The order of entries as integers: the time's bits (a non-negative float's bits order as
 /// the float; −0 is taken as +0, as `<` sees them), then the item. Integer comparisons make
 /// sorting a front bin cheap.
@@ -57,10 +86,18 @@ fn order(e: &Entry) -> (u64, u32) {
 pub struct Calendar {
     /// Each item's key (infinity: never due).
     due: Vec<f64>,
-    /// The entries of the bins up to `current`, the front, sorted (the earliest last).
+    /// The entries of the bins up to `current`, the front, sorted (the earliest last) once
+    /// `sorted`: before the first `rebuild` every item falls into the front (the width is
+    /// not known yet), and is pushed unsorted, since sorted insertion would take O(n²).
     front: Vec<Entry>,
+    sorted: bool,
     /// The ring of bins after `current`; `bins.len()` is a power of 2.
-    bins: Vec<Vec<Entry>>,
+    bins: Vec<Bin>,
+    pool: Vec<Chunk>,
+    /// First free chunk of the pool, linked through `next`.
+    free: u32,
+    /// A bin's entries on their way to the front (kept for its allocation).
+    pouring: Vec<Entry>,
     /// Entries in `bins`, stale ones included.
     in_bins: usize,
     overflow: Vec<Entry>,
@@ -80,12 +117,17 @@ impl Calendar {
         Calendar {
             due: vec![f64::INFINITY; n],
             front: Vec::new(),
-            bins: vec![Vec::new(); slots],
+            sorted: false,
+            bins: vec![EMPTY; slots],
+            pool: Vec::new(),
+            free: NONE,
+            pouring: Vec::new(),
             in_bins: 0,
             overflow: Vec::new(),
             current: 0,
             origin: 0.0,
-            inv_width: 1.0,
+            // No width before the first `rebuild`: every item goes to the front.
+            inv_width: 0.0,
         }
     }
 
@@ -114,16 +156,65 @@ impl Calendar {
         let k = self.number(e.time) - self.current;
         let mask = self.bins.len() as i64 - 1;
         if k == 0 {
-            // Rare (a bin is a small slice of the events' leads), and the front is short.
-            let at = self.front.partition_point(|x| order(x) > order(&e));
-            self.front.insert(at, e);
+            if self.sorted {
+                // Rare (a bin is a small slice of the events' leads), and the front short.
+                let at = self.front.partition_point(|x| order(x) > order(&e));
+                self.front.insert(at, e);
+            } else {
+                self.front.push(e);
+            }
         } else if k > mask {
             self.overflow.push(e);
         } else {
             let slot = ((self.current + k) & mask) as usize;
-            // SAFETY: masked by the ring's size minus one.
-            unsafe { self.bins.get_unchecked_mut(slot) }.push(e);
+            self.append(slot, e);
             self.in_bins += 1;
+        }
+    }
+
+    #[inline(always)]
+    fn append(&mut self, slot: usize, e: Entry) {
+        let bin = self.bins[slot];
+        if bin.tail == NONE || self.pool[bin.tail as usize].len as usize == CHUNK {
+            let c = if self.free != NONE {
+                let c = self.free;
+                self.free = self.pool[c as usize].next;
+                c
+            } else {
+                self.pool.push(Chunk {
+                    entries: [NO_ENTRY; CHUNK],
+                    len: 0,
+                    next: NONE,
+                });
+                (self.pool.len() - 1) as u32
+            };
+            let chunk = &mut self.pool[c as usize];
+            chunk.len = 0;
+            chunk.next = NONE;
+            if bin.tail == NONE {
+                self.bins[slot].head = c;
+            } else {
+                self.pool[bin.tail as usize].next = c;
+            }
+            self.bins[slot].tail = c;
+        }
+        let chunk = &mut self.pool[self.bins[slot].tail as usize];
+        chunk.entries[chunk.len as usize] = e;
+        chunk.len += 1;
+    }
+
+    /// Takes a bin's entries out into `pouring` and returns its chunks to the pool.
+    fn empty_bin(&mut self, slot: usize) {
+        let mut c = self.bins[slot].head;
+        self.bins[slot] = EMPTY;
+        while c != NONE {
+            let chunk = &self.pool[c as usize];
+            let next = chunk.next;
+            self.pouring
+                .extend_from_slice(&chunk.entries[..chunk.len as usize]);
+            self.pool[c as usize].next = self.free;
+            self.free = c;
+            c = next;
         }
     }
 
@@ -150,6 +241,11 @@ impl Calendar {
     /// only when every item that will be set later is due no earlier than the item it
     /// returns.
     pub fn top(&mut self) -> (usize, f64) {
+        if !self.sorted {
+            self.front
+                .sort_unstable_by_key(|e| std::cmp::Reverse(order(e)));
+            self.sorted = true;
+        }
         loop {
             while let Some(e) = self.front.last() {
                 if self.valid(e) {
@@ -184,16 +280,16 @@ impl Calendar {
             self.redistribute();
         }
         let slot = (self.current & mask) as usize;
-        let mut bin = std::mem::take(&mut self.bins[slot]);
-        self.in_bins -= bin.len();
+        self.pouring.clear();
+        self.empty_bin(slot);
+        self.in_bins -= self.pouring.len();
+        let mut bin = std::mem::take(&mut self.pouring);
         let due = &self.due;
         bin.retain(|e| due[e.item as usize] == e.time);
         // With the overflow's entries of this bin, just refiled.
         bin.append(&mut self.front);
         self.sort_into_front(&bin);
-        bin.clear();
-        // The allocation goes back to the ring: a bin's capacity is reused turn after turn.
-        self.bins[slot] = bin;
+        self.pouring = bin;
     }
 
     /// Makes the front the entries of the current bin, latest first: a counting sort on
@@ -280,8 +376,13 @@ impl Calendar {
         };
         self.origin = now;
         self.current = 0;
+        // Only the first rebuild finds a long front (everything set before it).
         self.front.clear();
-        self.bins.iter_mut().for_each(Vec::clear);
+        self.front.shrink_to(4 * PER_BIN as usize);
+        self.sorted = true;
+        self.bins.iter_mut().for_each(|b| *b = EMPTY);
+        self.pool.clear();
+        self.free = NONE;
         self.in_bins = 0;
         self.overflow.clear();
         for item in 0..self.due.len() {
