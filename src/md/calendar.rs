@@ -11,7 +11,9 @@
 //! is no longer its item's key is stale, dropped when it is met. In a big box this is what
 //! matters: unlinking from doubly linked bucket lists touched four random places of a large
 //! array at every update (the item, both its list neighbours, the bucket's head), where an
-//! append touches the end of one of a few thousand bins, all of them in cache.
+//! append touches the end of one bin, and the bins near the front, where most updates
+//! land, stay in cache. The ordered front also tells the next events exactly, which the
+//! engine fetches from memory ahead of their turn (`upcoming`).
 //! Items beyond the calendar's horizon wait in an overflow list that is refiled once per
 //! turn of the calendar; items at infinity have no entry.
 //!
