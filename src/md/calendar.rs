@@ -84,6 +84,12 @@ fn order(e: &Entry) -> (u64, u32) {
     (key, e.item)
 }
 
+/// Whether an entry still holds its item's key (a later set leaves it stale).
+#[inline(always)]
+fn live(due: &[f64], e: &Entry) -> bool {
+    due[e.item as usize] == e.time
+}
+
 #[derive(Clone, Debug)]
 pub struct Calendar {
     /// Each item's key (infinity: never due).
@@ -222,7 +228,19 @@ impl Calendar {
 
     #[inline(always)]
     fn valid(&self, e: &Entry) -> bool {
-        self.due[e.item as usize] == e.time
+        live(&self.due, e)
+    }
+
+    /// Files `item` at its key, if it is ever due.
+    #[inline(always)]
+    fn file_due(&mut self, item: usize) {
+        let time = self.due[item];
+        if time != f64::INFINITY {
+            self.file(Entry {
+                time,
+                item: item as u32,
+            });
+        }
     }
 
     /// Gives `item` the time `time` (infinity: never due).
@@ -230,12 +248,7 @@ impl Calendar {
     pub fn set(&mut self, item: usize, time: f64) {
         debug_assert!(!time.is_nan(), "item {item} set to NaN");
         self.due[item] = time;
-        if time != f64::INFINITY {
-            self.file(Entry {
-                time,
-                item: item as u32,
-            });
-        }
+        self.file_due(item);
     }
 
     /// The earliest item and its time, (_, infinity) if none is due. Moves the calendar
@@ -287,7 +300,7 @@ impl Calendar {
         self.in_bins -= self.pouring.len();
         let mut bin = std::mem::take(&mut self.pouring);
         let due = &self.due;
-        bin.retain(|e| due[e.item as usize] == e.time);
+        bin.retain(|e| live(due, e));
         // With the overflow's entries of this bin, just refiled.
         bin.append(&mut self.front);
         self.sort_into_front(&bin);
@@ -338,7 +351,7 @@ impl Calendar {
     #[cold]
     fn jump_to_overflow(&mut self) -> bool {
         let due = &self.due;
-        self.overflow.retain(|e| due[e.item as usize] == e.time);
+        self.overflow.retain(|e| live(due, e));
         let Some(k) = self.overflow.iter().map(|e| self.number(e.time)).min() else {
             return false;
         };
@@ -387,15 +400,7 @@ impl Calendar {
         self.free = NONE;
         self.in_bins = 0;
         self.overflow.clear();
-        for item in 0..self.due.len() {
-            let time = self.due[item];
-            if time != f64::INFINITY {
-                self.file(Entry {
-                    time,
-                    item: item as u32,
-                });
-            }
-        }
+        (0..self.due.len()).for_each(|item| self.file_due(item));
     }
 
     /// Subtracts `dt` from every key, then rebuilds: the order is unchanged.
@@ -423,15 +428,7 @@ impl State for Calendar {
         q.origin = origin;
         q.inv_width = inv_width;
         q.current = current;
-        for item in 0..q.due.len() {
-            let time = q.due[item];
-            if time != f64::INFINITY {
-                q.file(Entry {
-                    time,
-                    item: item as u32,
-                });
-            }
-        }
+        (0..q.due.len()).for_each(|item| q.file_due(item));
         Ok(q)
     }
 }

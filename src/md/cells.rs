@@ -1003,6 +1003,8 @@ impl<const D: usize> CellMd<D> {
     /// overlap the event being processed (in a big box each is a cache miss otherwise).
     #[inline(always)]
     fn prefetch(&self, j: usize) {
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = j;
         #[cfg(target_arch = "x86_64")]
         if j < self.body.len() {
             use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
