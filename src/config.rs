@@ -324,6 +324,51 @@ pub fn variants(spec: &SceneSpec, alpha: f64) -> Vec<(ModelKind, Result<Scene>)>
 }
 
 fn resolve(spec: &SceneSpec, alpha: f64, index: u32, model: ModelKind) -> Result<Scene> {
+    let gas = gas(spec, alpha, model)?;
+    let drive = drive(spec, alpha, model, &gas)?;
+    let trajectories = spec.trajectories.unwrap_or(8);
+    if trajectories < 2 {
+        bail!("trajectories must be at least 2 (error bars come from their spread)");
+    }
+    let sampling = sampling(spec, model, &gas, drive.shear_rate)?;
+    let tc_guard = spec.tc_guard.unwrap_or(0.0);
+    if !(tc_guard.is_finite() && tc_guard >= 0.0) {
+        bail!("tc_guard must be a finite number ≥ 0 (in s), got {tc_guard}");
+    }
+    if tc_guard > 0.0 && model != ModelKind::Md {
+        bail!("tc_guard (the TC model against inelastic collapse) applies to model = \"md\" only");
+    }
+    let target = resolve_target(spec, trajectories)?;
+    Ok(Scene {
+        index,
+        model,
+        dim: gas.dim,
+        particles: gas.particles,
+        density: gas.density,
+        alpha,
+        shear_rate: drive.shear_rate,
+        initial_temperature: drive.initial_temperature,
+        reference_temperature: drive.reference_temperature,
+        trajectories,
+        warmup: sampling.warmup,
+        measure: sampling.measure,
+        sample_every: sampling.sample_every,
+        lags: sampling.lags,
+        tc_guard,
+        target,
+    })
+}
+
+/// What a scene simulates: its dimension, size and density (checked against what the model
+/// can hold), and the theory's prediction at its α.
+struct Gas {
+    dim: Dim,
+    prediction: Prediction,
+    particles: u64,
+    density: f64,
+}
+
+fn gas(spec: &SceneSpec, alpha: f64, model: ModelKind) -> Result<Gas> {
     let dim = Dim::new(spec.dim.unwrap_or(2)).context("dim")?;
     theory::check_restitution(alpha).context("alpha")?;
     let prediction = Prediction::new(alpha, dim)?;
@@ -351,6 +396,24 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32, model: ModelKind) -> Result
             );
         }
     }
+    Ok(Gas {
+        dim,
+        prediction,
+        particles,
+        density,
+    })
+}
+
+/// What holds the gas in its state: the shear rate, the temperature the sampling grid is
+/// scaled to (the steady one under shear) and the one it starts at.
+struct Drive {
+    shear_rate: f64,
+    reference_temperature: f64,
+    initial_temperature: f64,
+}
+
+fn drive(spec: &SceneSpec, alpha: f64, model: ModelKind, gas: &Gas) -> Result<Drive> {
+    let (dim, density) = (gas.dim, gas.density);
     // MD collides χ times more often than the dilute gas of the same density (Enskog), which
     // lowers its steady temperature by χ² at a given shear: the dilute prediction at density
     // χ n. The collisional transfer (the shear carried across the contact) then raises it by
@@ -398,7 +461,8 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32, model: ModelKind) -> Result
                 bail!("an elastic gas under shear heats up forever: no steady state at α = 1");
             }
             let t = if a > 0.0 {
-                transfer * theory::steady_temperature(a, collision_density, prediction.a_s_grad)?
+                transfer
+                    * theory::steady_temperature(a, collision_density, gas.prediction.a_s_grad)?
             } else {
                 spec.initial_temperature.unwrap_or(1.0)
             };
@@ -417,10 +481,24 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32, model: ModelKind) -> Result
         "initial_temperature",
         spec.initial_temperature.unwrap_or(reference_temperature),
     )?;
-    let trajectories = spec.trajectories.unwrap_or(8);
-    if trajectories < 2 {
-        bail!("trajectories must be at least 2 (error bars come from their spread)");
-    }
+    Ok(Drive {
+        shear_rate,
+        reference_temperature,
+        initial_temperature,
+    })
+}
+
+/// How a scene is sampled: warm-up and measure (collisions per particle), the interval
+/// between samples and the correlation's lags, by default from the theory's rates.
+struct Sampling {
+    warmup: f64,
+    measure: f64,
+    sample_every: f64,
+    lags: usize,
+}
+
+fn sampling(spec: &SceneSpec, model: ModelKind, gas: &Gas, shear_rate: f64) -> Result<Sampling> {
+    let prediction = &gas.prediction;
     // Correlation time ~ 1/ζ̄0 in s (at α = 1 the energy of an isolated gas is constant,
     // and its correlation time is the collision time).
     let tau = if prediction.zeta0_bar > 0.0 {
@@ -428,12 +506,12 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32, model: ModelKind) -> Result
     } else {
         1.0
     };
-    let nu = collisions_per_unit_s(dim);
+    let nu = collisions_per_unit_s(gas.dim);
     // The warm-up must outlast the relaxation of the initial state: 10 relaxation times of
     // the energy leave e^-10 of the initial offset (the predicted steady temperature is a
     // few percent off), and never fewer than 50 collisions per particle (the velocity
     // distribution's own relaxation). At α = 0.99 in the paper's scene that is ~1000.
-    let relaxation = crate::scene::expected_slow_rate(model, shear_rate, &prediction);
+    let relaxation = crate::scene::expected_slow_rate(model, shear_rate, prediction);
     let warmup_default = if relaxation > 0.0 {
         (10.0 / relaxation * nu).max(50.0)
     } else {
@@ -447,7 +525,7 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32, model: ModelKind) -> Result
     // Six correlation times, and at least 10% beyond the end of the fit window the theory's
     // rates place: at small α the fast mode is close to the slow one and the window starts
     // late (d = 3, α = 0.3: it ends at 1.8/ζ̄0).
-    let expected = crate::scene::expected_rates(model, shear_rate, &prediction);
+    let expected = crate::scene::expected_rates(model, shear_rate, prediction);
     let window_end = if expected.slow > 0.0 {
         crate::stats::WindowRule::default().place(expected)[1]
     } else {
@@ -470,14 +548,6 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32, model: ModelKind) -> Result
             (2.0 * max_lag * nu).ceil()
         );
     }
-    let tc_guard = spec.tc_guard.unwrap_or(0.0);
-    if !(tc_guard.is_finite() && tc_guard >= 0.0) {
-        bail!("tc_guard must be a finite number ≥ 0 (in s), got {tc_guard}");
-    }
-    if tc_guard > 0.0 && model != ModelKind::Md {
-        bail!("tc_guard (the TC model against inelastic collapse) applies to model = \"md\" only");
-    }
-    let target = resolve_target(spec, trajectories)?;
     let lags = (max_lag / sample_every).ceil() as usize;
     if lags > 100_000 {
         bail!("max_lag / sample_every = {lags} lags: raise sample_every or lower max_lag");
@@ -490,23 +560,11 @@ fn resolve(spec: &SceneSpec, alpha: f64, index: u32, model: ModelKind) -> Result
              per particle ({measure_s:.3} s): at least 10 are needed; sample more often or measure longer"
         );
     }
-    Ok(Scene {
-        index,
-        model,
-        dim,
-        particles,
-        density,
-        alpha,
-        shear_rate,
-        initial_temperature,
-        reference_temperature,
-        trajectories,
+    Ok(Sampling {
         warmup,
         measure,
         sample_every,
         lags,
-        tc_guard,
-        target,
     })
 }
 
