@@ -7,7 +7,8 @@
 //!   same summary.
 //! - [`accumulator`]: [`TrajectoryAccumulator`], a trajectory's statistics in flight.
 //! - [`summary`]: [`scene_result`], a scene's summary.json entry and its CSV files (C*(s),
-//!   the energy distribution), reduced in trajectory order; [`target_reached`].
+//!   the energy distribution), reduced in trajectory order.
+//! - [`target`]: when a scene with a target accuracy stops ([`target_reached`]).
 //! - [`transverse`]: the slowest transverse velocity mode's time correlation and decay rate
 //!   (MD without shear).
 //! - [`detectors`]: the Fourier modes, collapses and halves behind the flags, and
@@ -19,6 +20,7 @@ mod detectors;
 pub mod live;
 mod partial;
 mod summary;
+pub mod target;
 mod transverse;
 
 pub use accumulator::{TrajectoryAccumulator, run_in_process};
@@ -28,7 +30,8 @@ pub use live::{
     TheoryLines,
 };
 pub use partial::{Histogram, PARTIAL_VERSION, Partial, SceneRecord, TrajectoryRecord};
-pub use summary::{SceneResult, ensemble, scene_result, target_reached};
+pub use summary::{SceneResult, ensemble, scene_result};
+pub use target::target_reached;
 
 use crate::stats::Estimate;
 use anyhow::{Context, Result};

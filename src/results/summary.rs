@@ -61,8 +61,11 @@ pub struct SceneResult {
     pub transverse_csv: Option<String>,
 }
 
-/// Fewer units than this and the jackknife error bar is itself uncertain by > 25%.
-pub(super) const FEW_UNITS: usize = 8;
+/// Fewer units than this and the jackknife error bar is itself uncertain by more than 18%
+/// (1/√(2(k − 1))), and its z-scores spread as Student's t with k − 1 degrees of freedom,
+/// wider than a normal's by √((k − 1)/(k − 3)) (1.18 at 8 units; results/md-coverage
+/// measured 1.55 for MD's 8 trajectories as units, 1.06 for 32 blocks of them).
+pub(super) const FEW_UNITS: usize = 16;
 
 /// χ − 1 beyond which a dilute model's scene is flagged: 5% (the paper's n = 0.02 in d = 2
 /// gives 2.5%, where DSMC and MD agree to 2% on N⟨ε²⟩ at α ≥ 0.9).
@@ -140,9 +143,20 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         ));
     }
     if units.len() < FEW_UNITS && units.len() >= 2 {
+        let k = units.len() as f64;
+        let wider = if k > 3.0 {
+            format!(
+                "z-scores spread {:.2} times a normal's",
+                ((k - 1.0) / (k - 3.0)).sqrt()
+            )
+        } else {
+            "z-scores without a finite spread".into()
+        };
         flags.push(format!(
-            "few_trajectories: error bars from the spread of only {} units",
-            units.len()
+            "few_units: error bars from the spread of only {} units ({} degrees of freedom: the bar itself is uncertain by {:.0}%, {wider}); read them as rough",
+            units.len(),
+            units.len() - 1,
+            100.0 / (2.0 * (k - 1.0)).sqrt()
         ));
     }
     let mut guards: BTreeMap<String, u64> = BTreeMap::new();
@@ -404,20 +418,39 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             (None, None)
         }
     };
-    if let Some(t) = scene.target {
-        let reached = reached(&t, obj);
+    if let (Some(t), Some(v)) = (scene.target, super::target::verdict(scene, rec)) {
         let ran = (rec.done.len() + rec.failed.len()) as u64;
-        if !reached {
+        if !v.reached {
+            let why = match v.planned {
+                None => format!(
+                    "its {} finished trajectories hold {} units of statistics, fewer than the {} a stop is decided on",
+                    rec.done.len(),
+                    v.units,
+                    super::target::MIN_STOP_UNITS
+                ),
+                Some(p) if ran < p => format!(
+                    "it stopped after {ran} of the {p} trajectories its first stage planned: interrupted, or run by an earlier rule that stopped at the first round within the target"
+                ),
+                Some(_) => format!(
+                    "the error bars are still above it at max_trajectories = {}",
+                    t.max_trajectories
+                ),
+            };
             flags.push(format!(
-                "target_not_reached: the accuracy asked for was not reached within max_trajectories = {}",
-                t.max_trajectories
+                "target_not_reached: the accuracy asked for was not reached by the stop rule ({why})"
             ));
         }
+        let stage = v.first_stage.map(|(n, units, e)| {
+            json!({"trajectories": n, "units": units,
+                   "N_eps2_relative_error": e.n_eps2, "rate_relative_error": e.rate})
+        });
         obj.insert(
             "target".into(),
             json!({"N_eps2_relative_error": t.n_eps2, "rate_relative_error": t.rate,
                    "max_trajectories": t.max_trajectories, "round": scene.trajectories,
-                   "rounds": ran.div_ceil(scene.trajectories), "reached": reached}),
+                   "rounds": ran.div_ceil(scene.trajectories),
+                   "min_units": super::target::MIN_STOP_UNITS,
+                   "first_stage": stage, "planned": v.planned, "reached": v.reached}),
         );
     }
     let transverse = super::transverse::transverse(scene, rec);
@@ -434,29 +467,6 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         modes_csv: super::detectors::modes_csv(rec),
         transverse_csv: transverse.map(|(_, csv)| csv),
     }
-}
-
-/// Whether a scene's finished trajectories reach its target accuracy: the relative error
-/// bars of N⟨ε²⟩ and of the decay rate, of the estimates the summary would report.
-pub fn target_reached(scene: &Scene, rec: &SceneRecord) -> bool {
-    match scene.target {
-        Some(t) => {
-            let r = scene_result(scene, rec).summary;
-            reached(&t, r.as_object().expect("object"))
-        }
-        None => true,
-    }
-}
-
-pub(super) fn reached(t: &crate::scene::Target, summary: &serde_json::Map<String, Value>) -> bool {
-    let relative = |v: Option<&Value>| -> Option<f64> {
-        let v = v?;
-        Some(v["error"].as_f64()? / v["value"].as_f64()?.abs())
-    };
-    let ok = |want: Option<f64>, key: &str| {
-        want.is_none_or(|w| relative(summary.get(key)).is_some_and(|e| e <= w))
-    };
-    ok(t.n_eps2, "N_eps2") && ok(t.rate, "decay_rate")
 }
 
 /// Beyond this many standard errors the curvature of ln C* over the window rejects one
