@@ -3,10 +3,16 @@
 //! which is synced, then renamed over the target, and the folder is synced so that the
 //! rename itself survives a power cut. A failed write removes its temporary file (on a full
 //! disk it holds the space the next attempt needs).
+//!
+//! A temporary file is named `.NAME.HOST.PID.tmp` after its writer: shards on several
+//! nodes may share one folder on a cluster's file system, where a pid means nothing on
+//! another node, so a sweep removes only the temporaries of this host whose process is
+//! gone, and any other only once it is older than any live write could be ([`STALE`]).
 
 use anyhow::{Context, Result};
 use std::io::Write as _;
 use std::path::Path;
+use std::time::{Duration, SystemTime};
 
 /// Writes `bytes` to `path` atomically and durably; the error names `path`.
 pub fn write(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -48,7 +54,7 @@ fn replace(
     let name = path
         .file_name()
         .map_or("file".into(), |n| n.to_string_lossy());
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let tmp = dir.join(temporary(&name));
     if let Some(prev) = previous
         && path.exists()
     {
@@ -74,6 +80,167 @@ fn replace(
         let _ = d.sync_all();
     }
     Ok(())
+}
+
+/// A temporary file not modified for this long belongs to no live write, wherever its
+/// writer ran: a write streams its bytes as it goes (16 MB of a snapshot in under a
+/// second), so a day without a change is a writer killed, or a node gone.
+pub const STALE: Duration = Duration::from_secs(24 * 3600);
+
+/// This machine's name as temporaries carry it: the kernel's host name, each character
+/// other than a letter, a digit, `-` or `_` made `-`, so that the name holds no dot and
+/// `.NAME.HOST.PID.tmp` parses from its end whatever NAME is.
+pub fn host() -> &'static str {
+    static HOST: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    HOST.get_or_init(|| {
+        let raw = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap_or_default();
+        let tag = tag_of_host(raw.trim());
+        if tag.is_empty() { "host".into() } else { tag }
+    })
+}
+
+fn tag_of_host(raw: &str) -> String {
+    raw.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect()
+}
+
+/// `.NAME.HOST.PID.tmp`: the temporary file of this process' write of NAME.
+fn temporary(name: &str) -> String {
+    format!(".{name}.{}.{}.tmp", host(), std::process::id())
+}
+
+/// Who writes a temporary file: (the file it becomes, host, pid), from its name.
+pub fn writer_of(file_name: &str) -> Option<(&str, &str, u32)> {
+    let stem = file_name.strip_prefix('.')?.strip_suffix(".tmp")?;
+    let (rest, pid) = stem.rsplit_once('.')?;
+    let (target, host) = rest.rsplit_once('.')?;
+    Some((target, host, pid.parse().ok()?))
+}
+
+/// Whether a process of this host's pid namespace has this pid.
+fn alive(pid: u32) -> bool {
+    Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// Whether the temporary file `name`, last modified `age` ago, may be removed by a sweep
+/// run on `host` by process `me`: its writer is a process of this host that is gone, or it
+/// is [`STALE`]. A file of another host is never judged by a pid, which means nothing
+/// here.
+fn torn(name: &str, age: Duration, host: &str, me: u32, alive: impl Fn(u32) -> bool) -> bool {
+    writer_of(name).is_some_and(|(_, h, pid)| gone(h, pid, age, host, me, alive))
+}
+
+/// Whether the writer `writer_host`/`pid` of something last modified `age` ago is gone,
+/// judged on `host` by process `me` ([`torn`]'s rule).
+fn gone(
+    writer_host: &str,
+    pid: u32,
+    age: Duration,
+    host: &str,
+    me: u32,
+    alive: impl Fn(u32) -> bool,
+) -> bool {
+    if writer_host == host {
+        pid != me && (!alive(pid) || age > STALE)
+    } else {
+        age > STALE
+    }
+}
+
+/// Whether the owner of `path`, named `HOST.PID` ([`owner_tag`]), is gone by the rule of
+/// the temporaries; `None` for a name of another form.
+pub fn owner_gone(path: &Path) -> Option<bool> {
+    let name = path.file_name()?.to_string_lossy().into_owned();
+    let (h, pid) = name.rsplit_once('.')?;
+    let pid = pid.parse().ok()?;
+    let meta = std::fs::symlink_metadata(path).ok()?;
+    Some(gone(h, pid, age(&meta), host(), std::process::id(), alive))
+}
+
+/// `HOST.PID` of this process: the name of something only it may remove while it lives.
+pub fn owner_tag() -> String {
+    format!("{}.{}", host(), std::process::id())
+}
+
+fn age(meta: &std::fs::Metadata) -> Duration {
+    meta.modified()
+        .ok()
+        .and_then(|t| SystemTime::now().duration_since(t).ok())
+        .unwrap_or_default()
+}
+
+/// Removes from `dir` the temporary files of writes that never finished (by the rule of
+/// [`torn`]): they hold space and nothing else. The files it removes, and those it could
+/// not remove with why, are returned; a folder that does not exist holds none.
+pub fn sweep(dir: &Path) -> Sweep {
+    sweep_as(dir, host(), std::process::id())
+}
+
+fn sweep_as(dir: &Path, host: &str, me: u32) -> Sweep {
+    let mut out = Sweep::default();
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return out;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Ok(meta) = e.metadata() else { continue };
+        if !meta.is_file() || !torn(&name, age(&meta), host, me, alive) {
+            continue;
+        }
+        match std::fs::remove_file(e.path()) {
+            Ok(()) => out.removed.push(e.path()),
+            Err(err) if err.kind() == std::io::ErrorKind::NotFound => {}
+            Err(err) => out.failed.push(format!("{}: {err}", e.path().display())),
+        }
+    }
+    out
+}
+
+/// What a [`sweep`] did.
+#[derive(Debug, Default)]
+pub struct Sweep {
+    pub removed: Vec<std::path::PathBuf>,
+    pub failed: Vec<String>,
+}
+
+/// A live write of `target` by another process (another host's within [`STALE`], or a
+/// live process of this host): "host B (pid 12, its temporary written 3 s ago)".
+pub fn other_writer(target: &Path) -> Option<String> {
+    let dir = match target.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let want = target.file_name()?.to_string_lossy().into_owned();
+    for e in std::fs::read_dir(dir).ok()?.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some((of, h, pid)) = writer_of(&name) else {
+            continue;
+        };
+        let Ok(meta) = e.metadata() else { continue };
+        if of != want || torn(&name, age(&meta), host(), std::process::id(), alive) {
+            continue;
+        }
+        if h == host() && pid == std::process::id() {
+            continue;
+        }
+        let who = if h == host() {
+            format!("this host ({h})")
+        } else {
+            format!("host {h}")
+        };
+        return Some(format!(
+            "{who}, pid {pid} (its temporary {name} written {:.0} s ago)",
+            age(&meta).as_secs_f64()
+        ));
+    }
+    None
 }
 
 /// Whether `err` comes from a full disk (or a full quota).
@@ -123,6 +290,67 @@ mod tests {
         assert_eq!(std::fs::read(&prev).unwrap(), b"second, longer");
         write_keeping(&path, Some(&prev), b"fourth").unwrap();
         assert_eq!(std::fs::read(&prev).unwrap(), b"th");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn temporaries_name_their_host_and_pid_and_parse_back_whatever_the_target() {
+        assert_eq!(tag_of_host("node-3.cluster.local"), "node-3-cluster-local");
+        let t = temporary("checkpoint.prev.postcard");
+        let (of, h, pid) = writer_of(&t).unwrap();
+        assert_eq!(
+            (of, h, pid),
+            ("checkpoint.prev.postcard", host(), std::process::id())
+        );
+        assert!(!h.contains('.'));
+        assert_eq!(writer_of("checkpoint.postcard"), None);
+        assert_eq!(writer_of(".x.tmp"), None);
+    }
+
+    /// Two writers whose pids collide, on two hosts sharing one folder: a sweep on host A
+    /// removes A's temporary whose process is gone, and never B's, though B's pid is gone
+    /// on A too; B's goes only once stale.
+    #[test]
+    fn a_sweep_removes_only_its_own_host_s_dead_writes() {
+        let dead = |_: u32| false;
+        let fresh = Duration::from_secs(5);
+        let old = STALE + Duration::from_secs(1);
+        assert!(torn(".c.postcard.a.77.tmp", fresh, "a", 1, dead));
+        assert!(!torn(".c.postcard.b.77.tmp", fresh, "a", 1, dead));
+        assert!(torn(".c.postcard.b.77.tmp", old, "a", 1, dead));
+        // Alive on A: kept, unless stale (a pid reused); this process' own: kept.
+        assert!(!torn(".c.postcard.a.77.tmp", fresh, "a", 1, |_| true));
+        assert!(torn(".c.postcard.a.77.tmp", old, "a", 1, |_| true));
+        assert!(!torn(".c.postcard.a.1.tmp", old, "a", 1, dead));
+        // A name without host (an older usf's `.NAME.PID.tmp`) is judged by age alone.
+        assert!(!torn(".checkpoint.postcard.77.tmp", fresh, "a", 1, dead));
+        assert!(!torn("c.postcard", old, "a", 1, dead));
+
+        // The same in a folder: a forged host and this host, one pid that is gone here.
+        let dir = std::env::temp_dir().join(format!("usf-sweep-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let gone = u32::MAX - 3;
+        assert!(!alive(gone));
+        let mine = dir.join(format!(".checkpoint.postcard.{}.{gone}.tmp", host()));
+        let theirs = dir.join(format!(".checkpoint.postcard.forged-node.{gone}.tmp"));
+        for f in [&mine, &theirs] {
+            std::fs::write(f, b"half").unwrap();
+        }
+        let swept = sweep(&dir);
+        assert_eq!(swept.removed, std::slice::from_ref(&mine));
+        assert!(swept.failed.is_empty());
+        assert!(theirs.exists() && !mine.exists());
+        let target = dir.join("checkpoint.postcard");
+        let who = other_writer(&target).unwrap();
+        assert!(who.starts_with("host forged-node, pid"), "{who}");
+        // Stale: a day without a change; then swept on this host too.
+        let f = std::fs::File::options().write(true).open(&theirs).unwrap();
+        f.set_modified(SystemTime::now() - STALE - Duration::from_secs(60))
+            .unwrap();
+        drop(f);
+        assert_eq!(other_writer(&target), None);
+        assert_eq!(sweep(&dir).removed, std::slice::from_ref(&theirs));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -455,3 +455,62 @@ fn a_full_disk_leaves_whole_files_and_says_how_to_go_on() {
         let _ = Command::new("umount").arg(&disk).status();
     }
 }
+
+/// Shards of one run on two nodes sharing a folder: a shard that finishes here sweeps only
+/// this host's torn temporaries, never another node's half-written checkpoint (whose pid,
+/// gone here, means nothing on this node); a resume while another node writes the folder's
+/// checkpoint is refused in one line naming that node.
+#[test]
+fn a_shard_never_removes_another_node_s_half_written_file() {
+    let (dir, config) = setup("ck-nodes", CONFIG);
+    let out = dir.join("out");
+    let folder = out.join("ck");
+    std::fs::create_dir_all(&folder).unwrap();
+    // A pid that is no process here, on this host and on the forged one alike.
+    let gone = u32::MAX - 7;
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap();
+    let host: String = host
+        .trim()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    let theirs = folder.join(format!(
+        ".checkpoint-shard-2-of-2.postcard.node-b.{gone}.tmp"
+    ));
+    let mine = folder.join(format!(
+        ".checkpoint-shard-1-of-2.postcard.{host}.{gone}.tmp"
+    ));
+    std::fs::write(&theirs, b"half of node b's checkpoint").unwrap();
+    std::fs::write(&mine, b"half of a checkpoint killed here").unwrap();
+    let (code, err) = finish(
+        usf_run(&config, &out, 2, &["--shard", "1/2"])
+            .spawn()
+            .unwrap(),
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(folder.join("shard-1-of-2.postcard").exists());
+    assert!(
+        theirs.exists(),
+        "shard 1 removed node b's half-written checkpoint"
+    );
+    assert!(!mine.exists(), "this host's torn temporary is left");
+    println!("shard 1 finished: node b's temporary kept, this host's torn one removed");
+
+    // Node b is writing shard 2's checkpoint: its resume here is refused, naming node b.
+    let (code, err) = finish(
+        usf_run(&config, &out, 1, &["--shard", "2/2", "--resume"])
+            .spawn()
+            .unwrap(),
+    );
+    println!("{err}");
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("being written by host node-b"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(theirs.exists());
+}

@@ -46,23 +46,28 @@ pub fn remove(dir: &Path, shard: Option<Shard>) {
     remove_torn(dir);
 }
 
-/// Temporary files of atomic writes that never finished (their process was killed): they
-/// hold space and nothing else.
+/// Temporary files of atomic writes that never finished (their writer was killed), by the
+/// rule of [`crate::atomic::sweep`]: this host's whose process is gone, another host's only
+/// once stale — never a live write of another node sharing the folder.
 pub fn remove_torn(dir: &Path) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().into_owned();
-        let pid = name
-            .strip_suffix(".tmp")
-            .and_then(|n| n.rsplit_once('.'))
-            .and_then(|(_, pid)| pid.parse::<u32>().ok());
-        let alive = |pid: u32| Path::new(&format!("/proc/{pid}")).exists();
-        if name.starts_with('.') && pid.is_some_and(|p| p != std::process::id() && !alive(p)) {
-            let _ = std::fs::remove_file(e.path());
+    for f in crate::atomic::sweep(dir).failed {
+        eprintln!("usf: cannot remove a torn temporary file, {f}");
+    }
+}
+
+/// Refuses to resume a checkpoint that another process (of this host or another node
+/// sharing the folder) is writing: two runs of one folder would overwrite each other's.
+pub fn refuse_if_written(dir: &Path, shard: Option<Shard>) -> Result<()> {
+    for file in [path(dir, shard), super::inflight::path(dir, shard)] {
+        if let Some(who) = crate::atomic::other_writer(&file) {
+            bail!(
+                "{} is being written by {who}: another run of this folder is going; stop it first (a temporary unchanged for {} h counts as dead)",
+                file.display(),
+                crate::atomic::STALE.as_secs() / 3600
+            );
         }
     }
+    Ok(())
 }
 
 /// The checkpoint in `dir`, checked against the run about to resume.
@@ -73,6 +78,7 @@ pub fn load(
     scenes: &[Scene],
     hash: u64,
 ) -> Result<Partial> {
+    refuse_if_written(dir, shard)?;
     let newest = path(dir, shard);
     let prev = previous(dir, shard);
     if !newest.exists() && !prev.exists() {
