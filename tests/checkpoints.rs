@@ -362,11 +362,15 @@ fn all_whole(dir: &Path) -> Vec<String> {
         let path = e.path();
         let name = e.file_name().to_string_lossy().into_owned();
         if path.is_dir() {
-            // The workers' state files of a checkpoint: whole too, or none.
+            // The workers' state files of a checkpoint, in their run's folder: whole too,
+            // or none.
             assert_eq!(name, ".inflight");
-            for f in std::fs::read_dir(&path).unwrap().flatten() {
-                let b = std::fs::read(f.path()).unwrap();
-                assert!(usf::state::restore::<usf::trajectory::InFlight>(&b).is_ok());
+            for run in std::fs::read_dir(&path).unwrap().flatten() {
+                assert!(run.path().is_dir(), "{}", run.path().display());
+                for f in std::fs::read_dir(run.path()).unwrap().flatten() {
+                    let b = std::fs::read(f.path()).unwrap();
+                    assert!(usf::state::restore::<usf::trajectory::InFlight>(&b).is_ok());
+                }
             }
             continue;
         }

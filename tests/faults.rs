@@ -398,3 +398,41 @@ fn a_batch_means_scene_that_lost_one_of_two_trajectories_still_gives_finite_numb
         "{flags}"
     );
 }
+
+/// A run killed with SIGKILL (forged here: an entry whose coordinator is gone, and its
+/// shared memory): the next usf command of any kind frees both, and `usf monitor` says
+/// what it freed when it is the one that finds it.
+#[test]
+fn any_next_command_frees_what_a_killed_run_left_and_the_monitor_says_what() {
+    let registry = usf::runner::registry::dir().unwrap();
+    std::fs::create_dir_all(&registry).unwrap();
+    let forge = |run: &str| {
+        let entry = serde_json::json!({
+            "run": run, "name": format!("forged-{run}"), "pid": u32::MAX - 11,
+            "results": "/nonexistent", "started": 1,
+        });
+        let file = registry.join(format!("{run}.json"));
+        std::fs::write(&file, entry.to_string()).unwrap();
+        let shm = std::path::PathBuf::from(format!("/dev/shm/usf{run}_leftover.data"));
+        std::fs::write(&shm, vec![0u8; 4096]).unwrap();
+        (file, shm)
+    };
+    let run = format!("dead{:x}a", std::process::id());
+    let (file, shm) = forge(&run);
+    let (code, _, err) = common::usf(&["completions", "bash"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(!file.exists() && !shm.exists(), "usf completions left them");
+
+    let run = format!("dead{:x}b", std::process::id());
+    let (file, shm) = forge(&run);
+    let (_, _, err) = common::usf(&["monitor", "--once", &format!("forged-{run}")]);
+    println!("{err}");
+    assert!(!file.exists() && !shm.exists(), "usf monitor left them");
+    // Unless a test beside this one scanned first, this monitor reports it.
+    if err.contains(&run) {
+        assert!(
+            err.contains("killed") && err.contains("freed 1 shared-memory files (0.0 MB)"),
+            "{err}"
+        );
+    }
+}

@@ -104,6 +104,11 @@ where
         }
     };
     let mut out = std::io::stdout().lock();
+    // Any command frees what a run killed before left (its registry entry, its shared
+    // memory); a monitor does so itself, to report it, and a worker belongs to a live run.
+    if !matches!(cli.command, Command::Monitor(_) | Command::Worker(_)) {
+        let _ = crate::runner::registry::scan();
+    }
     match cli.command {
         Command::Theory(args) => theory::run(&args.plan()?, &mut out)?,
         Command::Bench(args) => bench::run(&args, &mut out)?,

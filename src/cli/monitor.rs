@@ -261,10 +261,13 @@ pub fn run(args: &MonitorArgs, out: &mut dyn Write) -> Result<()> {
     let entries = f.scan();
     for e in entries.iter().filter(|e| e.ended == Some(Ending::Killed)) {
         eprintln!(
-            "usf: run {} ({}): {}",
+            "usf: run {} ({}): {}{}",
             e.name,
             e.run,
-            ending_text(&Ending::Killed)
+            ending_text(&Ending::Killed),
+            e.freed
+                .as_ref()
+                .map_or(String::new(), |f| format!("; freed {f}"))
         );
     }
     let live: Vec<&Entry> = entries.iter().filter(|e| e.ended.is_none()).collect();

@@ -49,10 +49,15 @@ pub fn remove(dir: &Path, shard: Option<Shard>) {
 /// Temporary files of atomic writes that never finished (their writer was killed), by the
 /// rule of [`crate::atomic::sweep`]: this host's whose process is gone, another host's only
 /// once stale — never a live write of another node sharing the folder.
+/// The same for the snapshots' folder, and for the workers' state folders of runs that are
+/// gone ([`super::inflight::sweep`]).
 pub fn remove_torn(dir: &Path) {
-    for f in crate::atomic::sweep(dir).failed {
-        eprintln!("usf: cannot remove a torn temporary file, {f}");
+    for folder in [dir.to_path_buf(), dir.join("snapshots")] {
+        for f in crate::atomic::sweep(&folder).failed {
+            eprintln!("usf: cannot remove a torn temporary file, {f}");
+        }
     }
+    super::inflight::sweep(dir);
 }
 
 /// Refuses to resume a checkpoint that another process (of this host or another node

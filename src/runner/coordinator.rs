@@ -334,8 +334,9 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
         started: None,
         ended: None,
         ended_at: None,
+        freed: None,
     })?;
-    let state_dir = out_dir.join(".inflight");
+    let state_dir = super::inflight::run_dir(&out_dir);
     let setup = super::encode_frame(&Setup {
         seed: cfg.seed,
         token,
@@ -674,7 +675,7 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
         // Complete: the checkpoints have served.
         super::checkpoint::remove(&out_dir, opts.shard);
         super::inflight::remove(&out_dir, opts.shard);
-        let _ = std::fs::remove_dir(&state_dir);
+        super::inflight::remove_run_dir(&out_dir, &state_dir);
         let done: usize = partial
             .records
             .iter()
@@ -696,7 +697,7 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
     };
     super::checkpoint::remove(&out_dir, None);
     super::inflight::remove(&out_dir, None);
-    let _ = std::fs::remove_dir(&state_dir);
+    super::inflight::remove_run_dir(&out_dir, &state_dir);
     let wall_s = wall.elapsed().as_secs_f64();
     let agg_cpu = clock.seconds();
     let worker_wall: f64 = partial

@@ -47,6 +47,86 @@ fn previous(dir: &Path, shard: Option<Shard>) -> PathBuf {
     super::checkpoint::path(dir, shard).with_extension("inflight.prev.postcard")
 }
 
+/// DIR/.inflight: the workers' state files, in a folder per run.
+pub fn states_dir(dir: &Path) -> PathBuf {
+    dir.join(".inflight")
+}
+
+/// DIR/.inflight/HOST.PID, this coordinator's: where its workers leave the states a
+/// checkpoint asks them for. One folder per run, since shards on several nodes may share
+/// the folder: a run removes its own whole when it ends, and a dead run's by the rule of
+/// the atomic writer's temporaries ([`sweep`]).
+pub fn run_dir(dir: &Path) -> PathBuf {
+    states_dir(dir).join(crate::atomic::owner_tag())
+}
+
+/// Removes the state folders of runs that are gone (this host's whose coordinator is dead,
+/// another host's once stale), and DIR/.inflight once empty; what cannot be removed is
+/// reported.
+pub fn sweep(dir: &Path) {
+    let states = states_dir(dir);
+    let Ok(entries) = std::fs::read_dir(&states) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let path = e.path();
+        if path.is_dir()
+            && crate::atomic::owner_gone(&path) == Some(true)
+            && let Err(err) = std::fs::remove_dir_all(&path)
+        {
+            eprintln!("usf: cannot remove {}: {err}", path.display());
+        }
+    }
+    remove_if_empty(&states);
+}
+
+/// Removes this run's state folder and, if no other run's is left beside it, DIR/.inflight.
+pub fn remove_run_dir(dir: &Path, run_dir: &Path) {
+    match std::fs::remove_dir_all(run_dir) {
+        Err(err) if err.kind() != std::io::ErrorKind::NotFound => {
+            eprintln!("usf: cannot remove {}: {err}", run_dir.display());
+        }
+        _ => {}
+    }
+    sweep(dir);
+}
+
+/// A folder that other runs' state folders still fill is theirs (kept, silently); any
+/// other failure is reported.
+fn remove_if_empty(states: &Path) {
+    match std::fs::remove_dir(states) {
+        Ok(()) => {}
+        Err(err)
+            if matches!(
+                err.kind(),
+                std::io::ErrorKind::NotFound | std::io::ErrorKind::DirectoryNotEmpty
+            ) =>
+        {
+            let other_runs = std::fs::read_dir(states)
+                .into_iter()
+                .flatten()
+                .flatten()
+                .filter(|e| e.path().is_dir())
+                .count();
+            let left: Vec<String> = std::fs::read_dir(states)
+                .into_iter()
+                .flatten()
+                .flatten()
+                .filter(|e| !e.path().is_dir())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect();
+            if other_runs == 0 && !left.is_empty() {
+                eprintln!(
+                    "usf: {} is kept: it holds {} (not the state folder of a run; remove them by hand)",
+                    states.display(),
+                    left.join(", ")
+                );
+            }
+        }
+        Err(err) => eprintln!("usf: cannot remove {}: {err}", states.display()),
+    }
+}
+
 /// Where a worker leaves the state a checkpoint asked it for, for the coordinator to read.
 pub fn worker_file(dir: &Path, scene: u32, trajectory: u64) -> PathBuf {
     dir.join(format!("scene-{scene:02}-traj-{trajectory:06}.state"))
@@ -134,6 +214,31 @@ pub fn remove(dir: &Path, shard: Option<Shard>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Runs on two hosts share a folder: a sweep removes the state folder of this host's
+    /// dead run, keeps another host's (its pid means nothing here) and a live one's, and
+    /// keeps .inflight while they are there.
+    #[test]
+    fn a_sweep_removes_only_dead_runs_state_folders() {
+        let dir = std::env::temp_dir().join(format!("usf-inflight-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let gone = u32::MAX - 5;
+        let dead = states_dir(&dir).join(format!("{}.{gone}", crate::atomic::host()));
+        let other = states_dir(&dir).join(format!("node-b.{gone}"));
+        let mine = run_dir(&dir);
+        for d in [&dead, &other, &mine] {
+            std::fs::create_dir_all(d).unwrap();
+            std::fs::write(d.join("scene-00-traj-000001.state"), b"x").unwrap();
+        }
+        sweep(&dir);
+        assert!(!dead.exists() && other.exists() && mine.exists());
+        remove_run_dir(&dir, &mine);
+        assert!(!mine.exists() && other.exists());
+        std::fs::remove_dir_all(&other).unwrap();
+        remove_run_dir(&dir, &mine);
+        assert!(!states_dir(&dir).exists(), ".inflight left empty");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 
     #[test]
     fn in_flight_files_read_back_and_refuse_damage_and_other_configs() {

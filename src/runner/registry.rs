@@ -5,7 +5,7 @@
 //! process under the same pid — and its entry and its shared memory are cleaned up by the
 //! next scan, so that one crash never hides the runs that follow.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
@@ -27,6 +27,9 @@ pub struct Entry {
     /// process): how long an ended entry is kept does not depend on the wall clock.
     #[serde(default)]
     pub ended_at: Option<f64>,
+    /// For a run found dead: what its cleanup freed ("3 shared-memory files, 1.2 MB").
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub freed: Option<String>,
 }
 
 /// Seconds since boot (CLOCK_BOOTTIME: monotonic, counts suspend), the same in every process.
@@ -76,15 +79,11 @@ impl Drop for Registration {
     }
 }
 
+/// Written whole, synced and renamed ([`crate::atomic::write`]): a monitor never reads half
+/// an entry, and an entry survives a crash of the machine as the run's files do.
 fn write(entry: &Entry) -> Result<()> {
-    let dir = dir()?;
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    // Written whole then renamed: a monitor never reads half an entry.
     let path = path_of(&entry.run)?;
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, serde_json::to_string(entry)?)
-        .with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, &path).with_context(|| format!("cannot write {}", path.display()))
+    crate::atomic::write(&path, serde_json::to_string(entry)?.as_bytes())
 }
 
 pub fn register(entry: &Entry) -> Result<Registration> {
@@ -166,7 +165,7 @@ pub fn scan() -> Vec<Entry> {
         match &entry.ended {
             None if !alive(&entry) => {
                 let _ = std::fs::remove_file(&path);
-                let _ = crate::ipc::remove_run(&entry.run);
+                entry.freed = Some(free(&entry.run));
                 entry.ended = Some(Ending::Killed);
             }
             Some(_) if ended_age(&entry, &path) > KEEP_ENDED => {
@@ -179,7 +178,55 @@ pub fn scan() -> Vec<Entry> {
     }
     out.sort_by(|a, b| a.run.cmp(&b.run));
     remove_unregistered(&out);
+    if let Ok(dir) = dir() {
+        remove_torn(&dir);
+    }
     out
+}
+
+/// Removes a dead run's shared memory: "2 shared-memory files (1.3 MB) and its iceoryx2
+/// folder", what was there.
+fn free(run: &str) -> String {
+    let prefix = format!("usf{run}_");
+    let (mut files, mut bytes) = (0u64, 0u64);
+    for e in std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+    {
+        if e.file_name().to_string_lossy().starts_with(&prefix) {
+            files += 1;
+            bytes += e.metadata().map_or(0, |m| m.len());
+        }
+    }
+    let folder = crate::ipc::root_path(run).is_ok_and(|r| Path::new(&r).exists());
+    let what = format!(
+        "{files} shared-memory files ({:.1} MB){}",
+        bytes as f64 / 1e6,
+        if folder {
+            " and its iceoryx2 folder"
+        } else {
+            ""
+        }
+    );
+    match crate::ipc::remove_run(run) {
+        Ok(()) => what,
+        Err(e) => format!("{what}, not all: {e:#}"),
+    }
+}
+
+/// The registry's temporary files of writes that never finished, by the atomic writer's
+/// rule, and those of an older usf (`RUN.tmp`, renamed within a millisecond of their
+/// writing) once older than an ended entry is kept.
+fn remove_torn(dir: &Path) {
+    let _ = crate::atomic::sweep(dir);
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let path = e.path();
+        let name = e.file_name().to_string_lossy().into_owned();
+        if !name.starts_with('.') && name.ends_with(".tmp") && age(&path) > KEEP_ENDED {
+            let _ = std::fs::remove_file(&path);
+        }
+    }
 }
 
 /// Shared memory of runs that never registered (their coordinator died between joining
