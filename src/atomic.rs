@@ -1,8 +1,10 @@
 //! Files written so that a failure — a full disk, a kill, a crash — leaves the previous file
 //! or none, never a truncated one: the bytes go to a temporary file in the same folder,
 //! which is synced, then renamed over the target, and the folder is synced so that the
-//! rename itself survives a power cut. A failed write removes its temporary file (on a full
-//! disk it holds the space the next attempt needs).
+//! rename itself survives a power cut; a folder made for the file has its own name synced
+//! in its parent, and a folder that cannot be synced is an error, not a silence
+//! ([`sync_folder`]). A failed write removes its temporary file (on a full disk it holds
+//! the space the next attempt needs).
 //!
 //! A temporary file is named `.NAME.HOST.PID.tmp` after its writer: shards on several
 //! nodes may share one folder on a cluster's file system, where a pid means nothing on
@@ -25,7 +27,11 @@ pub fn write(path: &Path, bytes: &[u8]) -> Result<()> {
 /// done to the new one can touch. The older `previous` goes first, so that a full disk
 /// needs room for two files, not three.
 pub fn write_keeping(path: &Path, previous: Option<&Path>, bytes: &[u8]) -> Result<()> {
-    replace(path, previous, |f| f.write_all(bytes))
+    replace(path, previous, false, |tmp| {
+        let mut f = std::fs::File::create(tmp)?;
+        f.write_all(bytes)?;
+        Ok(f.sync_all()?)
+    })
 }
 
 /// [`write`] of what `fill` writes, through a buffer: a file of 10⁶ particles need not be
@@ -34,50 +40,106 @@ pub fn write_streaming(
     path: &Path,
     fill: impl FnOnce(&mut dyn std::io::Write) -> std::io::Result<()>,
 ) -> Result<()> {
-    replace(path, None, |f| {
-        let mut w = std::io::BufWriter::new(f);
+    replace(path, None, false, |tmp| {
+        let mut w = std::io::BufWriter::new(std::fs::File::create(tmp)?);
         fill(&mut w)?;
-        w.flush()
+        let f = w.into_inner().map_err(|e| e.into_error())?;
+        Ok(f.sync_all()?)
     })
 }
 
+/// [`write`] of a file another writer makes from its path (plotters' PNG, which picks its
+/// encoder by the name's extension): `make` writes the temporary path it is given, which
+/// ends as `path` does; the file is then synced and renamed like any other.
+pub fn write_via(path: &Path, make: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    replace(path, None, true, |tmp| {
+        make(tmp)?;
+        Ok(std::fs::File::open(tmp)?.sync_all()?)
+    })
+}
+
+fn folder_of(path: &Path) -> &Path {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    }
+}
+
+/// `fill` writes and syncs the temporary path it is given.
 fn replace(
     path: &Path,
     previous: Option<&Path>,
-    fill: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
+    keep_extension: bool,
+    fill: impl FnOnce(&Path) -> Result<()>,
 ) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let dir = folder_of(path);
+    create_dir(dir)?;
     let name = path
         .file_name()
         .map_or("file".into(), |n| n.to_string_lossy());
-    let tmp = dir.join(temporary(&name));
+    let ext = path
+        .extension()
+        .filter(|_| keep_extension)
+        .map(|e| e.to_string_lossy());
+    let tmp = dir.join(temporary(&name, ext.as_deref()));
     if let Some(prev) = previous
         && path.exists()
     {
         let _ = std::fs::remove_file(prev);
     }
-    let written = (|| -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        fill(&mut f)?;
-        f.sync_all()?;
-        drop(f);
+    let written = (|| -> Result<()> {
+        fill(&tmp)?;
         if let Some(prev) = previous
             && path.exists()
         {
             std::fs::rename(path, prev)?;
         }
-        std::fs::rename(&tmp, path)
+        Ok(std::fs::rename(&tmp, path)?)
     })();
     if let Err(e) = written {
         let _ = std::fs::remove_file(&tmp);
         return Err(e).with_context(|| format!("cannot write {}", path.display()));
     }
-    if let Ok(d) = std::fs::File::open(dir) {
-        let _ = d.sync_all();
+    sync_folder(dir).with_context(|| {
+        format!(
+            "{} is written, but its folder could not be synced (a power cut may lose the rename)",
+            path.display()
+        )
+    })
+}
+
+/// Syncs a folder, so that the names created or renamed in it survive a power cut. A file
+/// system that cannot sync a folder at all (EINVAL, ENOTSUP: some network and FUSE file
+/// systems) leaves nothing more to do; any other failure is an error.
+pub fn sync_folder(dir: &Path) -> std::io::Result<()> {
+    match std::fs::File::open(dir).and_then(|d| d.sync_all()) {
+        Err(e) if matches!(e.raw_os_error(), Some(libc::EINVAL | libc::ENOTSUP)) => Ok(()),
+        other => other,
+    }
+}
+
+/// Creates `dir` and the folders above it that are missing, each new folder's name synced
+/// in its parent: a folder made for a run's files survives a power cut with them.
+pub fn create_dir(dir: &Path) -> Result<()> {
+    if dir.is_dir() {
+        return Ok(());
+    }
+    let mut missing = Vec::new();
+    let mut up = Some(dir);
+    while let Some(d) = up.filter(|d| !d.as_os_str().is_empty() && !d.exists()) {
+        missing.push(d);
+        up = d.parent();
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    for d in missing.iter().rev() {
+        let parent = folder_of(d);
+        sync_folder(parent).with_context(|| {
+            format!(
+                "{} is created, but {} could not be synced",
+                d.display(),
+                parent.display()
+            )
+        })?;
     }
     Ok(())
 }
@@ -111,14 +173,29 @@ fn tag_of_host(raw: &str) -> String {
         .collect()
 }
 
-/// `.NAME.HOST.PID.tmp`: the temporary file of this process' write of NAME.
-fn temporary(name: &str) -> String {
-    format!(".{name}.{}.{}.tmp", host(), std::process::id())
+/// `.NAME.HOST.PID.tmp`: the temporary file of this process' write of NAME; with `ext`,
+/// `.NAME.HOST.PID.tmp.EXT`, for a writer that reads the format from the name.
+fn temporary(name: &str, ext: Option<&str>) -> String {
+    let tmp = format!(".{name}.{}.{}.tmp", host(), std::process::id());
+    match ext {
+        Some(e) => format!("{tmp}.{e}"),
+        None => tmp,
+    }
 }
 
 /// Who writes a temporary file: (the file it becomes, host, pid), from its name.
 pub fn writer_of(file_name: &str) -> Option<(&str, &str, u32)> {
-    let stem = file_name.strip_prefix('.')?.strip_suffix(".tmp")?;
+    let stem = file_name.strip_prefix('.')?;
+    let stem = match stem.strip_suffix(".tmp") {
+        Some(s) => s,
+        None => {
+            let (s, ext) = stem.rsplit_once('.')?;
+            if ext.is_empty() || ext.len() > 8 {
+                return None;
+            }
+            s.strip_suffix(".tmp")?
+        }
+    };
     let (rest, pid) = stem.rsplit_once('.')?;
     let (target, host) = rest.rsplit_once('.')?;
     Some((target, host, pid.parse().ok()?))
@@ -293,10 +370,46 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// A writer that makes its file from a path (plotters): its temporary ends as the
+    /// target does; a drawing that fails leaves the file before and no temporary; new
+    /// folders are made, nested.
+    #[test]
+    fn a_file_made_from_a_path_is_renamed_whole_or_not_at_all() {
+        let dir = std::env::temp_dir().join(format!("usf-via-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let fig = dir.join("a/b/fig.png");
+        write_via(&fig, |tmp| {
+            assert!(
+                tmp.to_string_lossy().ends_with(".tmp.png"),
+                "{}",
+                tmp.display()
+            );
+            Ok(std::fs::write(tmp, b"first")?)
+        })
+        .unwrap();
+        let err = write_via(&fig, |tmp| {
+            std::fs::write(tmp, b"half")?;
+            anyhow::bail!("drawing failed")
+        })
+        .unwrap_err();
+        assert!(format!("{err:#}").contains("drawing failed"), "{err:#}");
+        assert_eq!(std::fs::read(&fig).unwrap(), b"first");
+        let names: Vec<String> = std::fs::read_dir(dir.join("a/b"))
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        assert_eq!(names, ["fig.png"]);
+        create_dir(&dir.join("c/d")).unwrap();
+        assert!(dir.join("c/d").is_dir());
+        sync_folder(&dir).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     #[test]
     fn temporaries_name_their_host_and_pid_and_parse_back_whatever_the_target() {
         assert_eq!(tag_of_host("node-3.cluster.local"), "node-3-cluster-local");
-        let t = temporary("checkpoint.prev.postcard");
+        let t = temporary("checkpoint.prev.postcard", None);
         let (of, h, pid) = writer_of(&t).unwrap();
         assert_eq!(
             (of, h, pid),
@@ -305,6 +418,9 @@ mod tests {
         assert!(!h.contains('.'));
         assert_eq!(writer_of("checkpoint.postcard"), None);
         assert_eq!(writer_of(".x.tmp"), None);
+        let png = temporary("fig1.png", Some("png"));
+        assert!(png.ends_with(".tmp.png"), "{png}");
+        assert_eq!(writer_of(&png).unwrap().0, "fig1.png");
     }
 
     /// Two writers whose pids collide, on two hosts sharing one folder: a sweep on host A

@@ -74,7 +74,7 @@ impl Snapshot {
     /// streaming (16 MB for 2 × 10⁵ disks, never whole in memory): a reader never sees
     /// half a snapshot.
     pub fn write_atomic(&self, dir: &Path) -> Result<PathBuf> {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        crate::atomic::create_dir(dir)?;
         let path = dir.join(self.file_name());
         // A digest of an earlier run's snapshot of the same name would outlive its XYZ.
         match std::fs::remove_file(Digest::path(&path)) {

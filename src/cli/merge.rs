@@ -62,9 +62,9 @@ pub fn run(args: &MergeArgs, out: &mut impl Write) -> Result<()> {
                                "collisions_per_cpu_second": coll as f64 / cpu.max(1e-12)})
         }).collect::<Vec<_>>(),
     });
-    std::fs::write(
-        args.out.join("timing.json"),
-        serde_json::to_string_pretty(&timing)? + "\n",
+    crate::atomic::write(
+        &args.out.join("timing.json"),
+        (serde_json::to_string_pretty(&timing)? + "\n").as_bytes(),
     )?;
     crate::runner::coordinator::print_table(&args.out, &scene_results);
     writeln!(out, "merged {} partials", args.partials.len())?;

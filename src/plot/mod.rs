@@ -82,14 +82,18 @@ pub trait Figure {
 
 /// Draws `fig` as OUT/STEM.png only: the pictures of thousands of particles, whose SVG
 /// would be megabytes.
+///
+/// Every figure is written as the run's files are ([`crate::atomic`]): plotters writes its
+/// file in place, so it draws into a temporary path that the atomic writer then syncs and
+/// renames; a figure is never seen half drawn, and a failed drawing leaves the one before.
 pub fn render_png<F: Figure>(fig: &F, out: &Path) -> Result<PathBuf> {
     let png = out.join(format!("{}.png", fig.stem()));
-    {
-        let root = BitMapBackend::new(&png, fig.size()).into_drawing_area();
+    crate::atomic::write_via(&png, |tmp| {
+        let root = BitMapBackend::new(tmp, fig.size()).into_drawing_area();
         root.fill(&WHITE).drawn()?;
         fig.draw(&root)?;
-        root.present().drawn()?;
-    }
+        root.present().drawn()
+    })?;
     Ok(png)
 }
 
@@ -97,12 +101,14 @@ pub fn render_png<F: Figure>(fig: &F, out: &Path) -> Result<PathBuf> {
 pub fn render<F: Figure>(fig: &F, out: &Path) -> Result<[PathBuf; 2]> {
     let png = render_png(fig, out)?;
     let svg = out.join(format!("{}.svg", fig.stem()));
+    let mut text = String::new();
     {
-        let root = SVGBackend::new(&svg, fig.size()).into_drawing_area();
+        let root = SVGBackend::with_string(&mut text, fig.size()).into_drawing_area();
         root.fill(&WHITE).drawn()?;
         fig.draw(&root)?;
         root.present().drawn()?;
     }
+    crate::atomic::write(&svg, text.as_bytes())?;
     Ok([png, svg])
 }
 
@@ -275,7 +281,7 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Plotted> {
         .iter()
         .map(|d| ResultsSet::read(d))
         .collect::<Result<_>>()?;
-    std::fs::create_dir_all(out).map_err(|e| anyhow!("cannot create {}: {e}", out.display()))?;
+    crate::atomic::create_dir(out)?;
     let all = series(&sets);
     let study = study::Study::of(&all);
     let mut files = Vec::new();

@@ -45,7 +45,7 @@ fn est(e: Estimate) -> serde_json::Value {
 /// each file atomically: a failure (a full disk) leaves the raw record if anything, from
 /// which `usf merge DIR/partial.postcard -o DIR` derives the rest.
 pub fn write(dir: &Path, partial: &Partial) -> Result<Vec<SceneResult>> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    crate::atomic::create_dir(dir)?;
     let mut results: Vec<SceneResult> = partial
         .scenes
         .iter()
