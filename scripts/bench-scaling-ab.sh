@@ -3,7 +3,8 @@
 # and particle number, ROUNDS rounds of `usf bench md --particles N --seconds SECONDS`, the
 # two binaries interleaved within each round so that both see the machine's same hour. One
 # JSON line per run, with "binary": A or B; the figures to compare are the ratios of the
-# medians within one output.
+# medians within one output. Each line names its host (`host`: CPU model, family, caches, the
+# date and the commit).
 #
 #   scripts/bench-scaling-ab.sh OLD_USF NEW_USF [ROUNDS] [SECONDS] > ab.jsonl
 set -euo pipefail

@@ -5,7 +5,8 @@
 # and elastic (4000 to 2 × 10⁶). One JSON line per (scene, N), the median of RUNS runs of
 # SECONDS each (set-up and the first two collisions per particle are outside the timing;
 # `setup_seconds` and `model_bytes_per_particle` report them; at 2 × 10⁶, one run). Run it
-# on a quiet machine: the figures are ratios within one run.
+# on a quiet machine: the figures are ratios within one run. Each line names its host
+# (`host`: CPU model, family, caches, the date and the commit).
 #
 #   scripts/bench-scaling.sh [RUNS] [SECONDS] > scaling.jsonl   (USF=path/to/usf)
 set -euo pipefail

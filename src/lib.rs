@@ -24,6 +24,7 @@ pub mod cli;
 pub mod config;
 pub mod dsmc;
 pub mod fields;
+pub mod host;
 pub mod ipc;
 pub mod langevin;
 pub mod md;

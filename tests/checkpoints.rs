@@ -64,6 +64,16 @@ fn reference(_: &Path, config: &Path) -> Vec<u8> {
         let whole = config.parent().unwrap().join("whole");
         let (code, err) = finish(usf_run(config, &whole, 2, &[]).spawn().unwrap());
         assert_eq!(code, 0, "{err}");
+        // Its timings name their host.
+        let timing: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(whole.join("ck/timing.json")).unwrap()).unwrap();
+        let host = &timing["host"];
+        assert!(host["cpu"]["model_name"].is_string(), "{timing}");
+        assert!(
+            host["date"].as_str().is_some_and(|d| d.ends_with('Z')),
+            "{timing}"
+        );
+        assert!(host["cpu"]["caches"].is_array(), "{timing}");
         std::fs::read(whole.join("ck/summary.json")).unwrap()
     })
     .clone()

@@ -1,7 +1,8 @@
 //! `usf bench MODEL`: fixed scenes run for a fixed wall time, one JSON line per scene.
 //!
 //! Figures are throughput on one core (collisions or steps per second); compare them as
-//! ratios within one run, since these machines are noisy.
+//! ratios within one run, since these machines are noisy. Each line names its host
+//! (`host`: [`crate::host::describe`]), since two hosts' figures do not compare.
 
 use crate::dsmc::{Dsmc, DsmcParams};
 use crate::langevin::{Langevin, LangevinParams};
@@ -154,6 +155,7 @@ fn bench_langevin(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
         "scene": "paper-2d", "model": "langevin", "dim": 2, "particles": 2000, "alpha": 0.9,
         "steps": run.work, "seconds": run.seconds, "steps_per_second": run.rate(),
         "runs_steps_per_second": rates, "checksum": checksum,
+        "host": crate::host::describe(),
     });
     writeln!(out, "{line}")?;
     Ok(())
@@ -227,6 +229,7 @@ fn bench_dsmc(args: &BenchArgs, out: &mut impl Write, enskog: bool) -> Result<()
             "collisions_per_second": run.rate(),
             "events_per_collision": run.events as f64 / run.work as f64,
             "runs_collisions_per_second": rates,
+            "host": crate::host::describe(),
         });
         writeln!(out, "{line}")?;
     }
@@ -376,6 +379,7 @@ fn bench_md(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
                 .filter_map(|s| s.1)
                 .map(|b| b as f64 / p.particles as f64)
                 .collect::<Vec<_>>(),
+            "host": crate::host::describe(),
         });
         writeln!(out, "{line}")?;
         out.flush()?;
@@ -480,6 +484,7 @@ fn bench_md_state(args: &BenchArgs, file: &std::path::Path, out: &mut impl Write
         "events_per_collision": run.events as f64 / run.work as f64,
         "ns_per_collision": 1e9 / run.rate(),
         "runs_collisions_per_second": rates,
+        "host": crate::host::describe(),
     });
     writeln!(out, "{line}")?;
     out.flush()?;

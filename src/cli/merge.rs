@@ -54,6 +54,7 @@ pub fn run(args: &MergeArgs, out: &mut impl Write) -> Result<()> {
     let scene_results = results::write(&args.out, &merged)?;
     let timing = serde_json::json!({
         "code": crate::CODE,
+        "host": crate::host::describe(),
         "merged_from": args.partials.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "scenes": merged.scenes.iter().zip(&merged.records).map(|(s, r)| {
             let cpu: f64 = r.done.values().map(|t| t.end.cpu_seconds).sum();

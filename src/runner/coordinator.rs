@@ -712,6 +712,7 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
         .sum();
     let timing = json!({
         "code": crate::CODE,
+        "host": crate::host::describe(),
         "workers": workers,
         "wall_seconds": wall_s,
         "collisions_per_second": collisions as f64 / wall_s,
