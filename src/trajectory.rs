@@ -375,6 +375,12 @@ fn snapshots_until(
     Ok(Ok(()))
 }
 
+/// Whether the warm-up goes in steps of one sample interval, each a moment its state can be
+/// saved at ([`sample`]).
+fn warmup_in_steps(scene: &Scene) -> bool {
+    matches!(scene.model, crate::scene::ModelKind::Md)
+}
+
 /// A trajectory's clocks: this run's, and the seconds of the runs before a resume.
 struct Times {
     clock: CpuClock,
@@ -422,19 +428,78 @@ fn sample(
             ),
         };
     end.samples = start;
+    let state = |next: u64,
+                 model: &dyn Model,
+                 pressure: Sym3,
+                 first: &Option<First>,
+                 modes: &ModeSums,
+                 transverse: &Option<TransverseSums>,
+                 taken: usize,
+                 times: &Times| InFlight {
+        next,
+        model: model.save(),
+        pressure,
+        first: first.clone(),
+        modes: modes.clone(),
+        transverse: transverse.clone(),
+        taken,
+        cpu_seconds: times.before.0 + times.clock.seconds(),
+        wall_seconds: times.before.1 + times.wall.elapsed().as_secs_f64(),
+    };
+    // The set-up and the warm-up, saveable as the measure is: the warm-up goes in steps of
+    // one sample interval on the grid that ends at the first sample, and a state asked for
+    // is saved before each (the first right after the set-up), so that a kill loses at most
+    // one interval there too. Only for models whose trajectory an extra stop leaves as it
+    // is (MD: the events are the same whatever the stops; tests/snapshots.rs): Langevin's
+    // exact step would draw other numbers over two shorter steps, and its warm-up and
+    // DSMC's take milliseconds (BENCHMARKS.md).
+    if start == 0 && warmup_in_steps(scene) && plan.interval > 0.0 {
+        let steps = ((plan.start - model.time()) / plan.interval).ceil();
+        let mut m = if steps.is_finite() && steps > 1.0 {
+            steps as u64 - 1
+        } else {
+            0
+        };
+        loop {
+            if sink.wants_state() {
+                sink.save(state(
+                    0,
+                    model.as_ref(),
+                    pressure,
+                    &first,
+                    &modes,
+                    &transverse,
+                    taken,
+                    times,
+                ))?;
+            }
+            if m == 0 {
+                break;
+            }
+            let t = plan.start - m as f64 * plan.interval;
+            m -= 1;
+            if t <= model.time() {
+                continue;
+            }
+            let shot = snapshots_until(scene, trajectory, model.as_mut(), shots, &mut taken, t)?;
+            if let Err(e) = shot.and_then(|()| model.advance_to(t)) {
+                record(end, model.as_ref(), first.as_ref(), &pressure);
+                return Ok(Err(e));
+            }
+        }
+    }
     for k in start..plan.samples {
         if k > start && sink.wants_state() {
-            sink.save(InFlight {
-                next: k,
-                model: model.save(),
+            sink.save(state(
+                k,
+                model.as_ref(),
                 pressure,
-                first: first.clone(),
-                modes: modes.clone(),
-                transverse: transverse.clone(),
+                &first,
+                &modes,
+                &transverse,
                 taken,
-                cpu_seconds: times.before.0 + times.clock.seconds(),
-                wall_seconds: times.before.1 + times.wall.elapsed().as_secs_f64(),
-            })?;
+                times,
+            ))?;
         }
         // Times from the index, never accumulated: no drift of the sampling grid.
         let t = plan.start + k as f64 * plan.interval;

@@ -193,3 +193,80 @@ fn a_trajectory_resumed_mid_way_ends_as_the_one_never_stopped() {
         );
     }
 }
+
+/// Asks for the trajectory's state at the `at`-th chance (counting from 1), and keeps it.
+struct CutAtChance {
+    at: u32,
+    chances: u32,
+    samples: Vec<f64>,
+    saved: Option<usf::trajectory::InFlight>,
+}
+
+impl usf::trajectory::SampleSink for CutAtChance {
+    fn push(&mut self, e: f64, _: u64) -> anyhow::Result<()> {
+        self.samples.push(e);
+        Ok(())
+    }
+    fn wants_state(&mut self) -> bool {
+        self.chances += 1;
+        self.saved.is_none() && self.chances == self.at
+    }
+    fn save(&mut self, state: usf::trajectory::InFlight) -> anyhow::Result<()> {
+        let bytes = usf::state::save(&state);
+        self.saved = Some(usf::state::restore(&bytes)?);
+        Ok(())
+    }
+}
+
+/// MD's set-up and warm-up are saveable as its measure is: a state asked for right after
+/// the set-up, or half-way through the warm-up (which goes in steps of one sample
+/// interval), continues to the samples and end record of the trajectory never stopped.
+#[test]
+fn an_md_trajectory_saved_in_its_set_up_or_warm_up_ends_as_the_one_never_stopped() {
+    use usf::trajectory::{NoSnapshots, resume};
+    for scene in scenes()
+        .into_iter()
+        .filter(|s| s.model == usf::scene::ModelKind::Md)
+    {
+        let plan = scene.plan();
+        let steps = (plan.start / plan.interval).ceil() as u32;
+        assert!(steps >= 4, "{}: {steps} warm-up steps", scene.label());
+        let mut whole = Vec::new();
+        let mut end = usf::trajectory::run(&scene, 77, 5, &mut whole).unwrap();
+        for at in [1, steps / 2] {
+            let mut cut = CutAtChance {
+                at,
+                chances: 0,
+                samples: Vec::new(),
+                saved: None,
+            };
+            usf::trajectory::run(&scene, 77, 5, &mut cut).unwrap();
+            let saved = cut.saved.take().expect("the state was asked for");
+            assert_eq!(saved.next, 0, "{}: saved in the warm-up", scene.label());
+            let t = scene.restore(&saved.model).unwrap().time();
+            assert!(t < plan.start, "{}: at {t}", scene.label());
+            let mut rest = Vec::new();
+            let mut resumed =
+                resume(&scene, 77, 5, Some(saved), &mut rest, &mut NoSnapshots).unwrap();
+            assert!(
+                rest.len() == whole.len()
+                    && rest
+                        .iter()
+                        .zip(&whole)
+                        .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{}: the samples",
+                scene.label()
+            );
+            for e in [&mut end, &mut resumed] {
+                e.cpu_seconds = 0.0;
+                e.wall_seconds = 0.0;
+            }
+            assert_eq!(resumed, end, "{}", scene.label());
+            println!(
+                "{}: saved at chance {at} of {steps} warm-up steps (time {t:.3} of {:.3}), resumed: samples and end record identical",
+                scene.label(),
+                plan.start
+            );
+        }
+    }
+}

@@ -536,8 +536,13 @@ pub fn run(opts: &RunOptions) -> Result<Ended> {
                 );
             }
             // Before --max-hours, every trajectory in flight is asked for its state, and the
-            // run stops once they are in (or after ASK_TIMEOUT): it loses nothing.
+            // run stops once they are in, or when the time left is only enough to write
+            // them (`stop_by`): it loses nothing a sample's time can save.
             let out_of_time = deadline.is_some_and(|limit| wall.elapsed() >= limit);
+            if out_of_time && periodic.stop.is_none() {
+                let hours = opts.max_hours.unwrap_or_default();
+                periodic.cap(stop_by(wall, hours, periodic.longest));
+            }
             if (periodic.due() || (out_of_time && !periodic.asking())) && !periodic.asking() {
                 let busy: Vec<Job> = slots
                     .iter_mut()
@@ -822,9 +827,22 @@ fn unwritten(
     anyhow::anyhow!("{err:#}{full}; {next}")
 }
 
-/// How long a checkpoint waits for the states of the trajectories in flight before it is
-/// written without those still missing (a worker deep in a long step between samples).
-const ASK_TIMEOUT: Duration = Duration::from_secs(2);
+/// The least a checkpoint waits for the states of the trajectories in flight. It waits as
+/// long as a sample takes (a state is saved before the next sample, or the next step of a
+/// warm-up), up to one checkpoint interval: a state slower than that is taken at the next
+/// checkpoint; one whose worker dies or is found hung is answered by its death.
+const ASK_FLOOR: Duration = Duration::from_secs(2);
+
+/// When a `--max-hours` stop stops waiting for states: at the hours' end less the time to
+/// write the checkpoint (twice the longest periodic write, at least a second), but never
+/// sooner than [`ASK_FLOOR`] after the ask.
+fn stop_by(wall: Instant, hours: f64, longest_write: f64) -> Instant {
+    let end = wall + Duration::from_secs_f64(hours * 3600.0);
+    let margin = Duration::from_secs_f64((2.0 * longest_write).max(1.0));
+    end.checked_sub(margin)
+        .unwrap_or(end)
+        .max(Instant::now() + ASK_FLOOR)
+}
 
 /// The periodic checkpoint: every `every` of the run on the monotonic clock, each worker is
 /// asked for its trajectory's state (it saves it before its next sample), and once they
@@ -836,7 +854,7 @@ struct Periodic {
     every: Option<Duration>,
     last: Instant,
     writing: Option<std::thread::JoinHandle<Result<(u64, f64)>>>,
-    /// The jobs asked for their states, still to answer, and since when.
+    /// The jobs asked for their states, still to answer, and until when they are waited for.
     asked: Option<(Instant, std::collections::HashSet<Job>)>,
     /// Failed writes since the last that succeeded: the first is reported, then the
     /// recovery.
@@ -849,6 +867,8 @@ struct Periodic {
     bytes: u64,
     /// Seconds the coordinator itself spent copying the records (what it stalls for).
     stall: f64,
+    /// A `--max-hours` stop's last moment to wait for states.
+    stop: Option<Instant>,
 }
 
 impl Periodic {
@@ -864,6 +884,7 @@ impl Periodic {
             longest: 0.0,
             bytes: 0,
             stall: 0.0,
+            stop: None,
         }
     }
 
@@ -878,9 +899,22 @@ impl Periodic {
         self.asked.is_some()
     }
 
-    /// The coordinator asked these jobs for their states.
+    /// The coordinator asked these jobs for their states: they are waited for up to one
+    /// checkpoint interval ([`ASK_FLOOR`] at least), or until a stop's [`Periodic::cap`].
     fn ask(&mut self, jobs: Vec<Job>) {
-        self.asked = Some((Instant::now(), jobs.into_iter().collect()));
+        let wait = self.every.map_or(ASK_FLOOR, |e| e.max(ASK_FLOOR));
+        self.asked = Some((Instant::now() + wait, jobs.into_iter().collect()));
+        if let Some(until) = self.stop {
+            self.cap(until);
+        }
+    }
+
+    /// A stop: states are waited for no later than `until`.
+    fn cap(&mut self, until: Instant) {
+        self.stop = Some(until);
+        if let Some((at, _)) = self.asked.as_mut() {
+            *at = (*at).min(until);
+        }
     }
 
     /// A job answered, or ended, or lost its worker: nothing more to wait for from it.
@@ -894,7 +928,7 @@ impl Periodic {
     fn answered_all(&self) -> bool {
         self.asked
             .as_ref()
-            .is_some_and(|(at, waiting)| waiting.is_empty() || at.elapsed() > ASK_TIMEOUT)
+            .is_some_and(|(until, waiting)| waiting.is_empty() || Instant::now() >= *until)
     }
 
     fn write(
