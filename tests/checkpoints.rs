@@ -64,6 +64,16 @@ fn reference(_: &Path, config: &Path) -> Vec<u8> {
         let whole = config.parent().unwrap().join("whole");
         let (code, err) = finish(usf_run(config, &whole, 2, &[]).spawn().unwrap());
         assert_eq!(code, 0, "{err}");
+        // Its timings name their host.
+        let timing: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(whole.join("ck/timing.json")).unwrap()).unwrap();
+        let host = &timing["host"];
+        assert!(host["cpu"]["model_name"].is_string(), "{timing}");
+        assert!(
+            host["date"].as_str().is_some_and(|d| d.ends_with('Z')),
+            "{timing}"
+        );
+        assert!(host["cpu"]["caches"].is_array(), "{timing}");
         std::fs::read(whole.join("ck/summary.json")).unwrap()
     })
     .clone()
@@ -362,11 +372,15 @@ fn all_whole(dir: &Path) -> Vec<String> {
         let path = e.path();
         let name = e.file_name().to_string_lossy().into_owned();
         if path.is_dir() {
-            // The workers' state files of a checkpoint: whole too, or none.
+            // The workers' state files of a checkpoint, in their run's folder: whole too,
+            // or none.
             assert_eq!(name, ".inflight");
-            for f in std::fs::read_dir(&path).unwrap().flatten() {
-                let b = std::fs::read(f.path()).unwrap();
-                assert!(usf::state::restore::<usf::trajectory::InFlight>(&b).is_ok());
+            for run in std::fs::read_dir(&path).unwrap().flatten() {
+                assert!(run.path().is_dir(), "{}", run.path().display());
+                for f in std::fs::read_dir(run.path()).unwrap().flatten() {
+                    let b = std::fs::read(f.path()).unwrap();
+                    assert!(usf::state::restore::<usf::trajectory::InFlight>(&b).is_ok());
+                }
             }
             continue;
         }
@@ -454,4 +468,63 @@ fn a_full_disk_leaves_whole_files_and_says_how_to_go_on() {
         }
         let _ = Command::new("umount").arg(&disk).status();
     }
+}
+
+/// Shards of one run on two nodes sharing a folder: a shard that finishes here sweeps only
+/// this host's torn temporaries, never another node's half-written checkpoint (whose pid,
+/// gone here, means nothing on this node); a resume while another node writes the folder's
+/// checkpoint is refused in one line naming that node.
+#[test]
+fn a_shard_never_removes_another_node_s_half_written_file() {
+    let (dir, config) = setup("ck-nodes", CONFIG);
+    let out = dir.join("out");
+    let folder = out.join("ck");
+    std::fs::create_dir_all(&folder).unwrap();
+    // A pid that is no process here, on this host and on the forged one alike.
+    let gone = u32::MAX - 7;
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname").unwrap();
+    let host: String = host
+        .trim()
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    let theirs = folder.join(format!(
+        ".checkpoint-shard-2-of-2.postcard.node-b.{gone}.tmp"
+    ));
+    let mine = folder.join(format!(
+        ".checkpoint-shard-1-of-2.postcard.{host}.{gone}.tmp"
+    ));
+    std::fs::write(&theirs, b"half of node b's checkpoint").unwrap();
+    std::fs::write(&mine, b"half of a checkpoint killed here").unwrap();
+    let (code, err) = finish(
+        usf_run(&config, &out, 2, &["--shard", "1/2"])
+            .spawn()
+            .unwrap(),
+    );
+    assert_eq!(code, 0, "{err}");
+    assert!(folder.join("shard-1-of-2.postcard").exists());
+    assert!(
+        theirs.exists(),
+        "shard 1 removed node b's half-written checkpoint"
+    );
+    assert!(!mine.exists(), "this host's torn temporary is left");
+    println!("shard 1 finished: node b's temporary kept, this host's torn one removed");
+
+    // Node b is writing shard 2's checkpoint: its resume here is refused, naming node b.
+    let (code, err) = finish(
+        usf_run(&config, &out, 1, &["--shard", "2/2", "--resume"])
+            .spawn()
+            .unwrap(),
+    );
+    println!("{err}");
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("being written by host node-b"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(theirs.exists());
 }

@@ -54,6 +54,7 @@ pub fn run(args: &MergeArgs, out: &mut impl Write) -> Result<()> {
     let scene_results = results::write(&args.out, &merged)?;
     let timing = serde_json::json!({
         "code": crate::CODE,
+        "host": crate::host::describe(),
         "merged_from": args.partials.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "scenes": merged.scenes.iter().zip(&merged.records).map(|(s, r)| {
             let cpu: f64 = r.done.values().map(|t| t.end.cpu_seconds).sum();
@@ -62,9 +63,9 @@ pub fn run(args: &MergeArgs, out: &mut impl Write) -> Result<()> {
                                "collisions_per_cpu_second": coll as f64 / cpu.max(1e-12)})
         }).collect::<Vec<_>>(),
     });
-    std::fs::write(
-        args.out.join("timing.json"),
-        serde_json::to_string_pretty(&timing)? + "\n",
+    crate::atomic::write(
+        &args.out.join("timing.json"),
+        (serde_json::to_string_pretty(&timing)? + "\n").as_bytes(),
     )?;
     crate::runner::coordinator::print_table(&args.out, &scene_results);
     writeln!(out, "merged {} partials", args.partials.len())?;
