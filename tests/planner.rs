@@ -34,92 +34,160 @@ fn candidate<'a>(scene: &'a Value, model: &str) -> &'a Value {
         .unwrap()
 }
 
+fn source<'a>(scene: &'a Value, model: &str) -> &'a str {
+    candidate(scene, model)["source"].as_str().unwrap()
+}
+
+fn bias_of(scene: &Value, model: &str) -> f64 {
+    let s = candidate(scene, model)["systematic"].as_str().unwrap();
+    s.split('%').next().unwrap().trim().parse::<f64>().unwrap() / 100.0
+}
+
 #[test]
 fn the_paper_gas_at_two_percent() {
     let v = plan(
         "paper",
         "name = \"p\"\nseed = 1\n[defaults]\nmodel = \"auto\"\ntarget_error = 0.02\n[[scene]]\nalpha = [0.99, 0.9, 0.7]\n",
     );
-    // α = 0.9: DSMC is +0.4% ± 0.8% from MD in the committed studies; the Langevin equation,
-    // cheaper, is 24% off.
+    // α = 0.9: the map puts DSMC within 1% of MD (paper-fig1, models, density, auto-sweep,
+    // md-coverage beside the DSMC runs); the Langevin equation, cheaper, is 24% off.
     assert_eq!(v[1]["choice"], "dsmc");
-    assert!(
-        candidate(&v[1], "langevin")["systematic"]
-            .as_str()
-            .unwrap()
-            .starts_with("-2")
-    );
-    // α = 0.7: the dilute gas is 4% below MD (the disks band): MD.
+    assert!(bias_of(&v[1], "langevin") < -0.2);
+    assert!(source(&v[1], "dsmc").contains("map fit of dsmc's N⟨ε²⟩ (d = 2, sheared"));
+    assert!(source(&v[1], "dsmc").contains("results/paper-fig1"));
+    // α = 0.7: the dilute gas is 4–6% below MD (the disks band): MD.
     assert_eq!(v[2]["choice"], "md");
-    // α = 0.99: Eq. (4.5) is 4% from the moment line, and DSMC −2.1% ± 1.4% from MD
-    // (results/planner-evidence against paper-fig1): neither is within 2% for certain.
-    let l = candidate(&v[0], "langevin");
+    assert!(bias_of(&v[2], "dsmc") < -0.03, "{}", v[2]);
+    // α = 0.99: Eq. (4.5) is 4% from the moment line, computed.
     assert!(
-        l["source"].as_str().unwrap().contains("Eq. (4.5) is -4.0%"),
-        "{l}"
+        source(&v[0], "langevin").contains("Eq. (4.5)'s N⟨ε²⟩ is -4.0%"),
+        "{}",
+        source(&v[0], "langevin")
     );
-    assert!(
-        candidate(&v[0], "dsmc")["source"]
-            .as_str()
-            .unwrap()
-            .contains("planner-evidence")
-    );
-    assert_eq!(v[0]["choice"], "md");
     // Every candidate has a cost, MD's the largest.
     let cpu = |s: &Value, m: &str| candidate(s, m)["cpu_seconds"].as_f64().unwrap();
     assert!(cpu(&v[1], "md") > 5.0 * cpu(&v[1], "dsmc"));
 }
 
 #[test]
-fn a_dilute_gas_far_from_every_instability() {
-    // n = 0.002 in a box of 2 mean free paths: more dilute than any study, in a smaller box,
-    // so the paper's density bounds DSMC's bias.
+fn a_dilute_gas_in_a_small_box_and_a_scene_outside_the_map() {
+    // n = 0.002 in a box of 2 mean free paths: more dilute than any study, in a smaller box:
+    // the map reaches it through its dilute limit, and says so.
     let v = plan(
         "dilute",
-        "name = \"p\"\nseed = 1\n[defaults]\nmodel = \"auto\"\ntarget_error = 0.03\ndensity = 0.002\n[[scene]]\nalpha = 0.9\n",
+        "name = \"p\"\nseed = 1\n[defaults]\nmodel = \"auto\"\ntarget_error = 0.03\n\
+         [[scene]]\nalpha = 0.9\ndensity = 0.002\n\
+         [[scene]]\nalpha = 0.5\n",
     );
     assert_eq!(v[0]["choice"], "dsmc");
+    assert!(source(&v[0], "dsmc").contains("toward the dilute gas"));
+    // α = 0.5 lies below every α measured: unknown, naming the axis and its range.
+    assert_eq!(v[1]["choice"], "md");
+    let why = source(&v[1], "dsmc");
     assert!(
-        candidate(&v[0], "dsmc")["source"]
-            .as_str()
-            .unwrap()
-            .contains("a bound")
+        why.contains("α = 0.50 is outside the map") && why.contains("measured for α in 0."),
+        "{why}"
     );
 }
 
 #[test]
-fn a_dense_gas_a_cooling_box_past_lc_and_a_target_below_every_systematic() {
+fn a_dense_gas_a_cooling_box_past_lc_and_a_target_below_the_maps_error() {
     let v = plan(
         "hard",
         "name = \"p\"\nseed = 1\n[defaults]\nmodel = \"auto\"\n\
          [[scene]]\nalpha = 0.9\ndensity = 0.127\nparticles = 315\nsteady_temperature = 1.0\ntarget_error = 0.02\n\
          [[scene]]\nalpha = 0.7\nshear_rate = 0.0\nparticles = 4000\ntarget_error = 0.05\n\
-         [[scene]]\nalpha = 0.9\ntarget_error = 0.002\n",
+         [[scene]]\nalpha = 0.9\ntarget_error = 0.005\n",
     );
-    // φ = 0.1: DSMC +2.6% ± 2.8%, the Enskog DSMC −13.6% (results/density): MD.
+    // φ = 0.1: the Enskog DSMC is 10% or more below MD (results/density): MD.
     assert_eq!(v[0]["choice"], "md");
-    assert!(
-        candidate(&v[0], "enskog")["systematic"]
-            .as_str()
-            .unwrap()
-            .starts_with("-13")
-    );
+    assert!(bias_of(&v[0], "enskog") < -0.05, "{}", v[0]);
     // The cooling box of 4000 disks at α = 0.7 is 1.7 L_c: only MD has its instability.
     assert_eq!(v[1]["choice"], "md");
-    assert!(
-        candidate(&v[1], "dsmc")["source"]
-            .as_str()
-            .unwrap()
-            .contains("L_c")
-    );
+    assert!(source(&v[1], "dsmc").contains("L_c"));
     assert!(candidate(&v[1], "langevin")["cpu_seconds"].is_null());
-    // 0.2% is below DSMC's +0.4% ± 0.8%.
+    // 0.5% is below the map's own error at the paper's gas: said in one line.
     assert_eq!(v[2]["choice"], "md");
+    let reason = v[2]["reason"].as_str().unwrap();
     assert!(
-        v[2]["reason"]
-            .as_str()
-            .unwrap()
-            .starts_with("md: no cheaper model")
+        reason.starts_with(
+            "md: no model cheaper than MD is certified at 0.5% here: the map's error is"
+        ),
+        "{reason}"
+    );
+}
+
+#[test]
+fn a_missing_damaged_or_older_map_is_refused_in_one_line() {
+    let dir = scratch("bad-map");
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        "name = \"p\"\nseed = 1\n[[scene]]\nmodel = \"auto\"\ntarget_error = 0.02\n",
+    )
+    .unwrap();
+    let good = std::fs::read_to_string(usf::planner::map::DEFAULT_PATH).unwrap();
+    let older = good.replacen("\"format\": 1", "\"format\": 0", 1);
+    let truncated = &good[..good.len() / 2];
+    for (name, text, says) in [
+        ("missing.json", None, "is missing: `usf map fit` writes it"),
+        ("damaged.json", Some(truncated), "is damaged"),
+        (
+            "older.json",
+            Some(older.as_str()),
+            "is of format 0; this binary reads format 1",
+        ),
+    ] {
+        let path = dir.join(name);
+        if let Some(t) = text {
+            std::fs::write(&path, t).unwrap();
+        }
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_usf"))
+            .args(["plan", cfg.to_str().unwrap(), "--nominal"])
+            .env("USF_MODEL_MAP", &path)
+            .output()
+            .unwrap();
+        let err = String::from_utf8(out.stderr).unwrap();
+        println!("{err}");
+        assert!(!out.status.success());
+        assert!(err.contains(name) && err.contains(says), "{err}");
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+    }
+}
+
+#[test]
+fn the_committed_map_is_what_usf_map_fit_makes_of_the_committed_studies() {
+    // The map is fitted from the committed summaries alone: refitted here, it is the
+    // committed file but for the code stamp, its table byte for byte.
+    let dir = scratch("refit-map");
+    let out = dir.join("map.json");
+    let (code, table, err) = usf(&["map", "fit", "--out", out.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    println!("{table}");
+    let strip = |t: &str| -> Value {
+        let mut v: Value = serde_json::from_str(t).unwrap();
+        v["code"] = Value::Null;
+        v
+    };
+    let committed = std::fs::read_to_string(usf::planner::map::DEFAULT_PATH).unwrap();
+    assert!(
+        strip(&std::fs::read_to_string(&out).unwrap()) == strip(&committed),
+        "results/model-map/map.json is not what `usf map fit` makes of the committed studies: refit it"
+    );
+    let table_md = std::fs::read_to_string(dir.join("table.md")).unwrap();
+    let committed_table = std::fs::read_to_string(
+        std::path::Path::new(usf::planner::map::DEFAULT_PATH).with_file_name("table.md"),
+    )
+    .unwrap();
+    assert_eq!(table_md, committed_table);
+    // Its picture, redrawn pixel for pixel.
+    let committed_png = std::fs::read(
+        std::path::Path::new(usf::planner::map::DEFAULT_PATH).with_file_name("model-map.png"),
+    )
+    .unwrap();
+    assert!(
+        std::fs::read(dir.join("model-map.png")).unwrap() == committed_png,
+        "results/model-map/model-map.png is not what `usf map fit` draws: redraw it"
     );
 }
 

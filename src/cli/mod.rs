@@ -7,6 +7,7 @@
 //! - [`dry_run`]: `usf run --dry-run`, the plan and its CPU estimate, starting nothing.
 //! - [`run`]: `usf run`, the ensemble runner, and the hidden `usf worker`.
 //! - [`man`]: `usf man`, the man pages.
+//! - [`map`]: `usf map`, the model map the planner reads: refit and shown.
 //! - [`merge`]: `usf merge`, shards (or sittings) of a run combined exactly.
 //! - [`monitor`]: `usf monitor`, live view of running runs.
 //! - [`plan`]: `usf plan`, each model's cost and systematic at every scene, and the choice.
@@ -21,6 +22,7 @@ pub mod compare;
 pub mod completions;
 pub mod dry_run;
 pub mod man;
+pub mod map;
 pub mod merge;
 pub mod monitor;
 pub mod plan;
@@ -55,6 +57,8 @@ pub enum Command {
     Sweep(sweep::SweepArgs),
     /// Each model's CPU and expected systematic at every scene, and the one `model = "auto"` runs.
     Plan(plan::PlanArgs),
+    /// The model map the planner reads: each cheaper model's systematic fitted over the map.
+    Map(map::MapArgs),
     /// Watch running ensembles: a full-screen live view, or lines for scripts.
     Monitor(monitor::MonitorArgs),
     /// Combine the partials of a run's shards into its results (byte-identical to one run).
@@ -117,6 +121,7 @@ where
         }
         Command::Sweep(args) => sweep::run(&args)?,
         Command::Plan(args) => plan::run(&args, &mut out)?,
+        Command::Map(args) => map::run(&args, &mut out)?,
         Command::Monitor(args) => monitor::run(&args, &mut out)?,
         Command::Merge(args) => merge::run(&args, &mut out)?,
         Command::Plot(args) => plot::run(&args, &mut out)?,

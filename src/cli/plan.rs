@@ -51,6 +51,8 @@ fn per_trajectory(scene: &Scene, seed: u64, nominal: bool) -> Result<f64> {
 
 pub fn run(args: &PlanArgs, out: &mut dyn Write) -> Result<()> {
     let cfg = RunConfig::from_file(&args.config)?;
+    // The map first: a plan without it would call every cheaper model unknown.
+    let map = crate::planner::map::global().map_err(|e| anyhow::anyhow!(e))?;
     let rows = cfg.plan_rows()?;
     let basis = if args.nominal {
         "nominal throughput (BENCHMARKS.md, AMD EPYC)"
@@ -64,6 +66,19 @@ pub fn run(args: &PlanArgs, out: &mut dyn Write) -> Result<()> {
             "{}: {} scenes; CPU to each scene's accuracy from the {basis} (nothing started)",
             cfg.name,
             rows.len()
+        )?;
+        writeln!(
+            out,
+            "model map: {} (format {}, {} points in {} fits, from {} studies{})",
+            crate::planner::map::path().display(),
+            map.format,
+            map.points.len(),
+            map.fits.len(),
+            map.inputs.len(),
+            match map.stale_inputs() {
+                v if v.is_empty() => String::new(),
+                v => format!("; flagged: {}", v.join(", ")),
+            }
         )?;
     }
     for row in &rows {

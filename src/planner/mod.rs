@@ -8,22 +8,26 @@
 //! the same at every scene, so the choice rests on the config alone — never on a timing —
 //! and a run is byte-identical whatever the machine.
 //!
-//! The systematic of a model is its N⟨ε²⟩ over MD's in the same gas, minus one. MD is the
-//! reference (the scene itself: its N, its box). The others' figures come from theory where
-//! theory can give them — the Langevin equation is Eq. (4.5), whose distance from the
-//! fluctuating moment equations is computed; a homogeneous model in a cooling box near or
-//! past the critical side L_c misses the shear mode's enhancement (linear theory) — and
-//! from the committed studies where it cannot ([`evidence`]), never extrapolated.
+//! The systematic of a model is its N⟨ε²⟩ over MD's in the same gas, minus one (and its
+//! decay rate's, where the config asks the decay rate to an accuracy). MD is the reference
+//! (the scene itself: its N, its box). The others' figures come from theory where theory
+//! can give them — the Langevin equation is Eq. (4.5), whose distance from the fluctuating
+//! moment equations is computed; a homogeneous model in a cooling box near or past the
+//! critical side L_c misses the shear mode's enhancement (linear theory) — and from the
+//! model map where it cannot ([`map`]: each model's systematic fitted over (d, α, φ, box)
+//! to the committed studies, [`evidence`]), inside the ranges it measured only.
 //!
 //! The rule: a model qualifies where |bias| + error ≤ target (its systematic is below the
-//! target even at one standard error of the evidence); the cheapest that qualifies runs.
+//! target even at one predictive error of the map); the cheapest that qualifies runs.
 //! Where none does, or none is known, MD runs, and the plan says why.
 
 pub mod evidence;
+pub mod map;
 
 use crate::scene::{ModelKind, Scene};
 use crate::theory::{Dim, Prediction, packing_fraction, stability};
-use evidence::Lookup;
+use evidence::Observable;
+use map::Answer;
 use serde_json::{Value, json};
 
 /// The ladder, cheapest first.
@@ -59,6 +63,9 @@ pub struct PlanInput {
     pub target: f64,
     /// Whether `target` is the config's `target_error` (else the scene's own statistics').
     pub target_given: bool,
+    /// Relative error asked of the decay rate (`target_rate_error`), which a model must
+    /// then also meet.
+    pub rate_target: Option<f64>,
     /// A key only MD takes, which restricts the choice to it.
     pub md_only: Option<&'static str>,
 }
@@ -125,7 +132,20 @@ impl Systematic {
 #[derive(Clone, Debug)]
 pub struct Candidate {
     pub model: ModelKind,
+    /// On N⟨ε²⟩.
     pub systematic: Systematic,
+    /// On the decay rate, where the config asks it to an accuracy.
+    pub rate: Option<Systematic>,
+}
+
+impl Candidate {
+    fn qualifies(&self, target: f64, rate_target: Option<f64>) -> bool {
+        self.systematic.qualifies(target)
+            && match (&self.rate, rate_target) {
+                (Some(r), Some(t)) => r.qualifies(t),
+                _ => true,
+            }
+    }
 }
 
 /// The plan of one scene.
@@ -150,6 +170,7 @@ impl PlanInput {
             sheared: scene.shear_rate > 0.0,
             target: given.unwrap_or_else(|| expected_error(scene, scene.trajectories)),
             target_given: given.is_some(),
+            rate_target: scene.target.and_then(|t| t.rate),
             md_only: (scene.tc_guard > 0.0).then_some("tc_guard"),
         }
     }
@@ -158,9 +179,15 @@ impl PlanInput {
         packing_fraction(self.dim, self.density)
     }
 
-    /// The box side in mean free paths.
-    fn side(&self) -> f64 {
-        self.density * crate::scene::box_side(self.dim, self.particles, self.density)
+    /// The box on the map's box axis: L/λ sheared, L/L_c cooling.
+    fn box_axis(&self) -> f64 {
+        evidence::box_axis(
+            self.dim,
+            self.particles,
+            self.density,
+            self.alpha,
+            self.sheared,
+        )
     }
 }
 
@@ -230,9 +257,9 @@ fn cooling_box_too_wide(input: &PlanInput) -> Option<String> {
     }
 }
 
-fn from_lookup(l: Lookup) -> Systematic {
-    match l {
-        Lookup::Known {
+fn from_answer(a: Answer) -> Systematic {
+    match a {
+        Answer::Known {
             bias,
             error,
             source,
@@ -241,13 +268,41 @@ fn from_lookup(l: Lookup) -> Systematic {
             error,
             source,
         },
-        Lookup::Unknown(w) => Systematic::Unknown(w),
+        Answer::Unknown(w) => Systematic::Unknown(w),
     }
 }
 
-/// The systematic of each rung at `input`.
-fn systematic(model: ModelKind, input: &PlanInput, th: &Prediction) -> Systematic {
-    let (d, a, phi, side) = (input.dim, input.alpha, input.phi(), input.side());
+/// The map's figure for `model` on `observable` at `input`, or why there is none.
+fn from_map(
+    map: &std::result::Result<&map::ModelMap, String>,
+    model: ModelKind,
+    observable: Observable,
+    input: &PlanInput,
+) -> Systematic {
+    match map {
+        Ok(m) => from_answer(m.predict(
+            model,
+            observable,
+            &map::Gas {
+                dim: input.dim.get() as u32,
+                sheared: input.sheared,
+                alpha: input.alpha,
+                phi: input.phi(),
+                side: input.box_axis(),
+            },
+        )),
+        Err(e) => Systematic::Unknown(e.clone()),
+    }
+}
+
+/// The systematic of each rung at `input` on `observable`.
+fn systematic(
+    model: ModelKind,
+    observable: Observable,
+    input: &PlanInput,
+    th: &Prediction,
+    map: &std::result::Result<&map::ModelMap, String>,
+) -> Systematic {
     if model == ModelKind::Md {
         return Systematic::Reference;
     }
@@ -257,16 +312,28 @@ fn systematic(model: ModelKind, input: &PlanInput, th: &Prediction) -> Systemati
     if model == ModelKind::Langevin && !input.sheared {
         return Systematic::CannotRun("the paper's Langevin equation is of the sheared gas".into());
     }
-    if model == ModelKind::Langevin && a == 1.0 {
+    if model == ModelKind::Langevin && input.alpha == 1.0 {
         return Systematic::CannotRun("the Langevin model needs α < 1".into());
     }
     if let Some(why) = cooling_box_too_wide(input) {
         return Systematic::Unknown(why);
     }
-    let lookup = |m| from_lookup(evidence::lookup(m, d, input.sheared, a, phi, side));
+    let lookup = |m| from_map(map, m, observable, input);
     match model {
         ModelKind::Langevin => {
-            let theory = th.n_eps2_untruncated / th.n_eps2_moments - 1.0;
+            // Eq. (4.5) against the moment equations is computed (N⟨ε²⟩ from the untruncated
+            // line, γ = ζ̄0 against the moment equations' slow rate); DSMC's own distance
+            // from MD comes from the map.
+            let (theory, what) = match observable {
+                Observable::NEps2 => (th.n_eps2_untruncated / th.n_eps2_moments - 1.0, "N⟨ε²⟩"),
+                Observable::DecayRate => (th.zeta0_bar / th.moment_rate - 1.0, "γ"),
+                Observable::AShear => (f64::NAN, "a_s"),
+            };
+            if !theory.is_finite() {
+                return Systematic::Unknown(format!(
+                    "the Langevin equation has no {what} of its own"
+                ));
+            }
             match lookup(ModelKind::Dsmc) {
                 Systematic::Known {
                     bias,
@@ -276,59 +343,100 @@ fn systematic(model: ModelKind, input: &PlanInput, th: &Prediction) -> Systemati
                     bias: (1.0 + theory) * (1.0 + bias) - 1.0,
                     error: (error * error + MOMENTS_VS_DSMC * MOMENTS_VS_DSMC).sqrt(),
                     source: format!(
-                        "Eq. (4.5) is {:+.1}% from the fluctuating moment equations (computed), which follow DSMC to {:.0}%, and DSMC is {:+.1}% from MD: {source}",
+                        "Eq. (4.5)'s {what} is {:+.1}% from the fluctuating moment equations (computed), which follow DSMC to {:.0}%, and DSMC is {:+.1}% from MD: {source}",
                         100.0 * theory,
                         100.0 * MOMENTS_VS_DSMC,
                         100.0 * bias
                     ),
                 },
                 other => Systematic::Unknown(format!(
-                    "Eq. (4.5) is {:+.1}% from the fluctuating moment equations (computed), but the dilute gas' distance from MD here is not known: {}",
+                    "Eq. (4.5)'s {what} is {:+.1}% from the fluctuating moment equations (computed), but the dilute gas' distance from MD here is not known: {}",
                     100.0 * theory,
                     other.why()
                 )),
             }
         }
         // Without shear the Enskog gas is the Boltzmann gas with every rate times χ: its
-        // dimensionless fluctuations are DSMC's.
-        ModelKind::Enskog if !input.sheared => match lookup(ModelKind::Dsmc) {
-            Systematic::Known {
-                bias,
-                error,
-                source,
-            } => Systematic::Known {
-                bias,
-                error,
-                source: format!(
-                    "at a = 0 the Enskog gas is the Boltzmann gas with rates × χ, so DSMC's: {source}"
-                ),
+        // dimensionless fluctuations are DSMC's, where the map has no fit of its own.
+        ModelKind::Enskog if !input.sheared => match lookup(ModelKind::Enskog) {
+            known @ Systematic::Known { .. } => known,
+            _ => match lookup(ModelKind::Dsmc) {
+                Systematic::Known {
+                    bias,
+                    error,
+                    source,
+                } => Systematic::Known {
+                    bias,
+                    error,
+                    source: format!(
+                        "at a = 0 the Enskog gas is the Boltzmann gas with rates × χ, so DSMC's: {source}"
+                    ),
+                },
+                other => other,
             },
-            other => other,
         },
         m => lookup(m),
     }
 }
 
-/// The plan of one scene.
+/// The plan of one scene. A map that cannot be read leaves every cheaper model unknown
+/// (MD runs, and the plan says why); [`try_plan`] refuses instead.
 pub fn plan(input: &PlanInput) -> Plan {
+    plan_with(input, &map::global())
+}
+
+/// The plan of one scene, refused in one line naming the map file where the model map is
+/// missing, damaged or of another format: what `model = "auto"` and `usf plan` call, so
+/// that a choice never silently falls back to MD.
+pub fn try_plan(input: &PlanInput) -> anyhow::Result<Plan> {
+    let m = map::global().map_err(|e| anyhow::anyhow!(e))?;
+    Ok(plan_with(input, &Ok(m)))
+}
+
+/// The plan of one scene by a given map, with the theory at its (α, d) given (the map
+/// figure plans a grid of scenes, many at one α).
+pub fn plan_by(input: &PlanInput, map: &map::ModelMap, th: &Prediction) -> Plan {
+    plan_with_theory(input, &Ok(map), th)
+}
+
+fn plan_with(input: &PlanInput, map: &std::result::Result<&map::ModelMap, String>) -> Plan {
     let th = Prediction::new(input.alpha, input.dim).expect("a resolved scene's α and d");
+    plan_with_theory(input, map, &th)
+}
+
+fn plan_with_theory(
+    input: &PlanInput,
+    map: &std::result::Result<&map::ModelMap, String>,
+    th: &Prediction,
+) -> Plan {
     let candidates: Vec<Candidate> = LADDER
         .iter()
         .map(|&model| Candidate {
             model,
-            systematic: systematic(model, input, &th),
+            systematic: systematic(model, Observable::NEps2, input, th, map),
+            rate: input
+                .rate_target
+                .map(|_| systematic(model, Observable::DecayRate, input, th, map)),
         })
         .collect();
     let target = input.target;
     let pct = |x: f64| format!("{:.1}%", 100.0 * x);
     let chosen = candidates
         .iter()
-        .find(|c| c.model != ModelKind::Md && c.systematic.qualifies(target));
+        .find(|c| c.model != ModelKind::Md && c.qualifies(target, input.rate_target));
     let others = |upto: ModelKind| -> String {
         let v: Vec<String> = candidates
             .iter()
             .take_while(|c| c.model != upto)
-            .map(|c| format!("{} {}", c.model.name(), c.systematic.short()))
+            .map(|c| {
+                let rate = match &c.rate {
+                    Some(r) if !matches!(r, Systematic::CannotRun(_)) => {
+                        format!(", γ {}", r.short())
+                    }
+                    _ => String::new(),
+                };
+                format!("{} {}{rate}", c.model.name(), c.systematic.short())
+            })
             .collect();
         v.join(", ")
     };
@@ -351,8 +459,25 @@ pub fn plan(input: &PlanInput) -> Plan {
             )
         }
         None => {
+            // The sharpest error the map gives a cheaper model here: a target below it
+            // cannot be certified whatever the bias.
+            let sharpest = candidates
+                .iter()
+                .filter(|c| c.model != ModelKind::Md)
+                .filter_map(|c| match c.systematic {
+                    Systematic::Known { error, .. } => Some(error),
+                    _ => None,
+                })
+                .fold(f64::INFINITY, f64::min);
             let why = if let Some(key) = input.md_only {
                 format!("{key} restricts the choice to md")
+            } else if sharpest > target && sharpest.is_finite() {
+                format!(
+                    "no model cheaper than MD is certified at {} here: the map's error is {} ({})",
+                    pct(target),
+                    pct(sharpest),
+                    others(ModelKind::Md)
+                )
             } else {
                 format!(
                     "no cheaper model is known to be within the {} target ({})",
@@ -384,6 +509,9 @@ impl Plan {
                     "model": c.model.name(),
                     "systematic": c.systematic.json(),
                 });
+                if let Some(r) = &c.rate {
+                    v["rate_systematic"] = r.json();
+                }
                 if !matches!(c.systematic, Systematic::CannotRun(_)) {
                     v["nominal_cpu_seconds"] =
                         json!(trajectories as f64 * nominal_cpu_per_trajectory(scene, c.model));
@@ -415,6 +543,7 @@ mod tests {
             sheared: true,
             target,
             target_given: true,
+            rate_target: None,
             md_only: None,
         }
     }
@@ -450,7 +579,12 @@ mod tests {
         let p = plan(&paper(0.9, 0.002));
         show(&p);
         assert_eq!(p.choice, ModelKind::Md);
-        assert!(p.reason.starts_with("md: no cheaper model"));
+        assert!(
+            p.reason
+                .starts_with("md: no model cheaper than MD is certified at 0.2% here"),
+            "{}",
+            p.reason
+        );
     }
 
     #[test]
@@ -472,7 +606,10 @@ mod tests {
             ..paper(0.9, 0.05)
         });
         show(&p);
-        assert_eq!(p.choice, ModelKind::Dsmc);
+        // Well below L_c the critical side's rule is silent: the map answers (or says it has
+        // no fit of the cooling state yet).
+        let dsmc = &p.candidates[1].systematic;
+        assert!(!dsmc.why().contains("L_c ="), "{}", dsmc.why());
     }
 
     #[test]

@@ -26,6 +26,7 @@ pub mod density;
 pub mod distribution;
 mod frame;
 pub mod instability;
+pub mod model_map;
 pub mod n_eps2;
 pub mod profiles;
 pub mod snapshot;
@@ -44,7 +45,7 @@ use std::path::{Path, PathBuf};
 /// The font family every text style names.
 pub const FONT: &str = "sans-serif";
 
-fn register_fonts() -> Result<()> {
+pub(crate) fn register_fonts() -> Result<()> {
     static ONCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     let ok = *ONCE.get_or_init(|| {
         plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular()).is_ok()
