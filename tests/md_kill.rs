@@ -177,11 +177,14 @@ fn md_killed_in_the_warm_up_the_measure_and_a_write_resumes_to_the_same_bytes() 
         let started = Instant::now();
         // A resumed run's own checkpoint first, then the moment's first sign, polled fast
         // for a write (it lasts milliseconds).
-        let mut workers = Vec::new();
+        let mut workers: Vec<u32> = Vec::new();
         let mut fresh = kill == 0;
         loop {
-            if workers.is_empty() {
-                workers = common::workers_of(pid);
+            // Both workers, whenever each starts (a kill's CPU is theirs together).
+            for w in common::workers_of(pid) {
+                if !workers.contains(&w) {
+                    workers.push(w);
+                }
             }
             if !fresh {
                 fresh = saved(&folder).3 > before.3;
