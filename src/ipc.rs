@@ -93,6 +93,7 @@ impl Bus {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| anyhow!("cannot create the iceoryx2 node of run {run}: {e:?}"))?;
+        make_management_private(&config)?;
         Ok(Bus {
             node,
             run: run.to_string(),
@@ -401,6 +402,57 @@ impl SnapshotReader {
             std::thread::sleep(Duration::from_millis(20));
         }
     }
+}
+
+/// Takes group and other access off the run's node-management segment.
+///
+/// iceoryx2 0.10 creates that segment (`/dev/shm/PREFIXnode.0_10_0.global_mgmt`, a counter
+/// from which each node of the domain draws its id) with `enable_global_access(true)`
+/// hard-coded, and sets its mode with fchmod after creating it, so neither its `Config` nor
+/// the umask reaches it: it is left 0666, where every other segment of the run is 0600. A
+/// run's domain is this user's alone (its prefix and root path name the run), so nothing
+/// else needs the segment: every node of the run, on joining, makes it 0600 again (the
+/// first one, the coordinator, as soon as it is created). Opened through its
+/// descriptor, without following links, and only if it is this user's.
+fn make_management_private(config: &Config) -> Result<()> {
+    use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};
+    let prefix = config.global.prefix.to_string();
+    let suffix = config.global.node.global_mgmt_suffix.to_string();
+    // SAFETY: getuid has no preconditions and cannot fail.
+    let uid = unsafe { libc::getuid() };
+    let dir = std::fs::read_dir("/dev/shm").context("cannot list /dev/shm")?;
+    for entry in dir.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if !(name.starts_with(&prefix) && name.ends_with(&suffix)) {
+            continue;
+        }
+        let path = entry.path();
+        let file = match std::fs::OpenOptions::new()
+            .read(true)
+            .custom_flags(libc::O_NOFOLLOW)
+            .open(&path)
+        {
+            Ok(f) => f,
+            // Removed meanwhile by the run's own clean-up.
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => continue,
+            Err(e) => return Err(e).with_context(|| format!("cannot open {}", path.display())),
+        };
+        let meta = file
+            .metadata()
+            .with_context(|| format!("cannot inspect {}", path.display()))?;
+        if meta.uid() != uid {
+            bail!(
+                "{} belongs to uid {}, not to this user (uid {uid}): another user made it; remove it to run",
+                path.display(),
+                meta.uid()
+            );
+        }
+        if meta.permissions().mode() & 0o077 != 0 {
+            file.set_permissions(std::fs::Permissions::from_mode(0o600))
+                .with_context(|| format!("cannot make {} private", path.display()))?;
+        }
+    }
+    Ok(())
 }
 
 /// Removes what a finished run left in shared memory and on disk (iceoryx2 keeps a small
