@@ -1,12 +1,21 @@
 //! Run configuration files (TOML): a name, a master seed, scene defaults, and a list of
 //! scenes in which `alpha` may be a list — each value becomes one scene of the sweep.
-//! Unknown keys are rejected; every key and its unit is documented in `configs/`.
+//! Every key is defined once in [`keys`]; unknown keys are refused, and every refusal is a
+//! [`ConfigError`].
+
+mod error;
+pub mod keys;
+
+pub use error::ConfigError;
+pub use keys::SceneSpec;
 
 use crate::scene::{ModelKind, Scene, collisions_per_unit_s};
 use crate::theory::{self, Dim, Prediction};
-use anyhow::{Context, Result, bail};
+use keys::{default, key};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
+
+type Result<T, E = ConfigError> = std::result::Result<T, E>;
 
 /// A whole run as written in its file.
 #[derive(Clone, Debug, Deserialize)]
@@ -27,16 +36,36 @@ pub struct RunConfig {
 }
 
 /// `alpha = 0.9` or `alpha = [0.9, 0.8]`.
-#[derive(Clone, Debug, Deserialize, Serialize)]
+#[derive(Clone, Debug, Serialize)]
 #[serde(untagged)]
 pub enum OneOrMany {
     One(f64),
     Many(Vec<f64>),
 }
 
+impl<'de> Deserialize<'de> for OneOrMany {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let number = |v: &toml::Value| match v {
+            toml::Value::Float(x) => Some(*x),
+            toml::Value::Integer(n) => Some(*n as f64),
+            _ => None,
+        };
+        let value = toml::Value::deserialize(d)?;
+        let list = match &value {
+            toml::Value::Array(a) => a.iter().map(number).collect::<Option<Vec<f64>>>(),
+            _ => None,
+        };
+        match (number(&value), list) {
+            (Some(x), _) => Ok(OneOrMany::One(x)),
+            (None, Some(v)) => Ok(OneOrMany::Many(v)),
+            _ => Err(serde::de::Error::custom(ConfigError::AlphaNotNumbers)),
+        }
+    }
+}
+
 /// The model a scene asks for: one of the models, or `auto`, the cheapest whose expected
 /// systematic on N⟨ε²⟩ at the scene is below its `target_error` ([`crate::planner`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ModelChoice {
     Md,
@@ -47,6 +76,24 @@ pub enum ModelChoice {
 }
 
 impl ModelChoice {
+    /// Every choice by the name a config gives it.
+    const NAMED: [(&'static str, ModelChoice); 5] = [
+        ("md", ModelChoice::Md),
+        ("dsmc", ModelChoice::Dsmc),
+        ("langevin", ModelChoice::Langevin),
+        ("enskog", ModelChoice::Enskog),
+        ("auto", ModelChoice::Auto),
+    ];
+
+    /// The names, as a message lists them: "`md`, `dsmc`, …".
+    pub fn listed() -> String {
+        Self::NAMED
+            .iter()
+            .map(|(n, _)| format!("`{n}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
     pub fn fixed(self) -> Option<ModelKind> {
         match self {
             ModelChoice::Md => Some(ModelKind::Md),
@@ -58,29 +105,27 @@ impl ModelChoice {
     }
 }
 
-/// Keys of a scene; each falls back to `[defaults]`, then to the built-in default.
-#[derive(Clone, Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SceneSpec {
-    pub model: Option<ModelChoice>,
-    pub dim: Option<u32>,
-    pub particles: Option<u64>,
-    pub density: Option<f64>,
-    pub alpha: Option<OneOrMany>,
-    pub shear_rate: Option<f64>,
-    pub steady_temperature: Option<f64>,
-    pub initial_temperature: Option<f64>,
-    pub trajectories: Option<u64>,
-    pub warmup: Option<f64>,
-    pub measure: Option<f64>,
-    pub sample_every: Option<f64>,
-    pub max_lag: Option<f64>,
-    pub tc_guard: Option<f64>,
-    pub target_error: Option<f64>,
-    pub target_rate_error: Option<f64>,
-    pub max_trajectories: Option<u64>,
-    pub snapshots: Option<Vec<f64>>,
-    pub snapshot_trajectories: Option<Vec<u64>>,
+impl<'de> Deserialize<'de> for ModelChoice {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Name;
+        impl serde::de::Visitor<'_> for Name {
+            type Value = ModelChoice;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                write!(f, "one of {}", ModelChoice::listed())
+            }
+            fn visit_str<E: serde::de::Error>(self, given: &str) -> Result<ModelChoice, E> {
+                let named = ModelChoice::NAMED.iter();
+                match named.clone().find(|(n, _)| *n == given) {
+                    Some((_, m)) => Ok(*m),
+                    None => Err(E::custom(ConfigError::UnknownModel {
+                        given: given.to_string(),
+                        nearest: keys::nearest(given, named.map(|(n, _)| *n)),
+                    })),
+                }
+            }
+        }
+        d.deserialize_str(Name)
+    }
 }
 
 /// The snapshots of one scene: at each time (collisions per particle, increasing) of each
@@ -91,45 +136,6 @@ pub struct SnapshotRequest {
     pub trajectories: Vec<u64>,
 }
 
-impl SceneSpec {
-    fn or(&self, d: &SceneSpec) -> SceneSpec {
-        SceneSpec {
-            model: self.model.or(d.model),
-            dim: self.dim.or(d.dim),
-            particles: self.particles.or(d.particles),
-            density: self.density.or(d.density),
-            alpha: self.alpha.clone().or_else(|| d.alpha.clone()),
-            // The two ways of giving the shear belong together: a scene that names one
-            // does not inherit the other.
-            shear_rate: if self.steady_temperature.is_some() {
-                self.shear_rate
-            } else {
-                self.shear_rate.or(d.shear_rate)
-            },
-            steady_temperature: if self.shear_rate.is_some() {
-                self.steady_temperature
-            } else {
-                self.steady_temperature.or(d.steady_temperature)
-            },
-            initial_temperature: self.initial_temperature.or(d.initial_temperature),
-            trajectories: self.trajectories.or(d.trajectories),
-            warmup: self.warmup.or(d.warmup),
-            measure: self.measure.or(d.measure),
-            sample_every: self.sample_every.or(d.sample_every),
-            max_lag: self.max_lag.or(d.max_lag),
-            tc_guard: self.tc_guard.or(d.tc_guard),
-            target_error: self.target_error.or(d.target_error),
-            target_rate_error: self.target_rate_error.or(d.target_rate_error),
-            max_trajectories: self.max_trajectories.or(d.max_trajectories),
-            snapshots: self.snapshots.clone().or_else(|| d.snapshots.clone()),
-            snapshot_trajectories: self
-                .snapshot_trajectories
-                .clone()
-                .or_else(|| d.snapshot_trajectories.clone()),
-        }
-    }
-}
-
 /// The paper's scene (Fig. 1–3): the built-in defaults.
 pub const PAPER_PARTICLES: u64 = 2000;
 pub const PAPER_DENSITY: f64 = 0.02;
@@ -137,26 +143,42 @@ pub const PAPER_SHEAR_RATE: f64 = 6.32e-3;
 
 impl RunConfig {
     pub fn from_file(path: &Path) -> Result<RunConfig> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("cannot read config {}", path.display()))?;
-        let mut c =
-            RunConfig::from_toml(&text).with_context(|| format!("in config {}", path.display()))?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut c = RunConfig::from_toml(&text).map_err(|e| ConfigError::InFile {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        })?;
         c.source = Some(path.to_path_buf());
         Ok(c)
     }
 
     pub fn from_toml(text: &str) -> Result<RunConfig> {
-        let c: RunConfig = toml::from_str(text).map_err(|e| one_line(text, &e))?;
+        let line = |at: usize| text[..at.min(text.len())].matches('\n').count() + 1;
+        let toml_error = |e: toml::de::Error| ConfigError::Toml {
+            line: e.span().map(|s| line(s.start)),
+            message: e.message().trim().replace('\n', " "),
+        };
+        let doc = toml::de::DeTable::parse(text).map_err(toml_error)?;
+        let unknown = keys::first_unknown(doc.get_ref());
+        let c = match (toml::from_str::<RunConfig>(text), unknown) {
+            // Whichever mistake comes first in the file.
+            (Err(e), Some((at, _))) if e.span().is_some_and(|s| s.start < at) => {
+                return Err(toml_error(e));
+            }
+            (_, Some((at, key))) => return Err(keys::unknown_key(Some(line(at)), key)),
+            (Err(e), None) => return Err(toml_error(e)),
+            (Ok(c), None) => c,
+        };
         if c.name.is_empty()
             || !c
                 .name
                 .chars()
                 .all(|ch| ch.is_ascii_alphanumeric() || ch == '-' || ch == '_')
         {
-            bail!(
-                "name {:?} must be non-empty letters, digits, '-' or '_' (it names the results folder)",
-                c.name
-            );
+            return Err(ConfigError::BadName(c.name));
         }
         Ok(c)
     }
@@ -173,7 +195,7 @@ impl RunConfig {
 
     /// Every scene's plan ([`crate::planner`]) beside the scene each model would run, for
     /// `usf plan`: the config's scenes in order, whatever model each names.
-    pub fn plan_rows(&self) -> Result<Vec<PlanRow>> {
+    pub fn plan_rows(&self) -> anyhow::Result<Vec<PlanRow>> {
         let scenes = self.scenes()?;
         let mut rows = Vec::new();
         let mut index = 0;
@@ -186,7 +208,7 @@ impl RunConfig {
                     _ => crate::planner::plan(&crate::planner::PlanInput::of_scene(&scene)),
                 };
                 rows.push(PlanRow {
-                    requested: spec.model.unwrap_or(ModelChoice::Md),
+                    requested: spec.model.unwrap_or_else(default::model),
                     variants: variants(&spec, alpha),
                     scene,
                     plan,
@@ -206,9 +228,12 @@ impl RunConfig {
     }
 
     fn expand_all(&self) -> Result<(Vec<Scene>, Vec<SnapshotRequest>)> {
-        self.expand().with_context(|| match &self.source {
-            Some(p) => format!("in config {}", p.display()),
-            None => "in the config".to_string(),
+        self.expand().map_err(|e| match &self.source {
+            Some(path) => ConfigError::InFile {
+                path: path.clone(),
+                source: Box::new(e),
+            },
+            None => ConfigError::InConfig(Box::new(e)),
         })
     }
 
@@ -232,31 +257,22 @@ impl RunConfig {
                 .filter_map(|(key, set)| set.then_some(key))
                 .collect();
                 if !ignored.is_empty() {
-                    bail!(
-                        "scene {}: {} has no effect on model = \"langevin\" (the paper's Langevin equation has no positions, shear or temperature of its own: it is the theory in the time unit s); remove {}",
-                        k + 1,
-                        ignored.join(", "),
-                        if ignored.len() == 1 { "it" } else { "them" }
-                    );
+                    return Err(ConfigError::IgnoredByLangevin {
+                        scene: k + 1,
+                        keys: ignored,
+                    });
                 }
             }
             for alpha in alphas(&spec, k)? {
                 let index = out.len() as u32;
+                let in_scene = |e: ConfigError| e.in_scene(k + 1, alpha);
                 let model = match spec.model {
-                    Some(ModelChoice::Auto) => {
-                        choose(&spec, alpha)
-                            .with_context(|| format!("scene {} (α = {alpha})", k + 1))?
-                            .choice
-                    }
+                    Some(ModelChoice::Auto) => choose(&spec, alpha).map_err(in_scene)?.choice,
                     Some(m) => m.fixed().unwrap_or(ModelKind::Md),
                     None => ModelKind::Md,
                 };
-                let scene = resolve(&spec, alpha, index, model)
-                    .with_context(|| format!("scene {} (α = {alpha})", k + 1))?;
-                shots.push(
-                    resolve_snapshots(&spec, &scene)
-                        .with_context(|| format!("scene {} (α = {alpha})", k + 1))?,
-                );
+                let scene = resolve(&spec, alpha, index, model).map_err(in_scene)?;
+                shots.push(resolve_snapshots(&spec, &scene).map_err(in_scene)?);
                 out.push(scene);
             }
         }
@@ -270,26 +286,15 @@ pub struct PlanRow {
     pub requested: ModelChoice,
     pub scene: Scene,
     pub plan: crate::planner::Plan,
-    pub variants: Vec<(ModelKind, Result<Scene>)>,
+    pub variants: Vec<(ModelKind, anyhow::Result<Scene>)>,
 }
 
 /// The α of the `k`-th scene spec.
 fn alphas(spec: &SceneSpec, k: usize) -> Result<Vec<f64>> {
-    Ok(match &spec.alpha {
-        None => vec![0.9],
-        Some(OneOrMany::One(a)) => vec![*a],
-        Some(OneOrMany::Many(v)) if v.is_empty() => {
-            bail!("scene {}: alpha is an empty list", k + 1)
-        }
-        Some(OneOrMany::Many(v)) => v.clone(),
-    })
-}
-
-fn positive(what: &str, v: f64) -> Result<f64> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        bail!("{what} must be a finite number > 0, got {v}")
+    match spec.alpha.clone().unwrap_or_else(default::alpha) {
+        OneOrMany::One(a) => Ok(vec![a]),
+        OneOrMany::Many(v) if v.is_empty() => Err(ConfigError::EmptySweep(k + 1)),
+        OneOrMany::Many(v) => Ok(v),
     }
 }
 
@@ -297,14 +302,10 @@ fn positive(what: &str, v: f64) -> Result<f64> {
 /// against its `target_error` (which it needs: the choice is made for an accuracy).
 pub fn choose(spec: &SceneSpec, alpha: f64) -> Result<crate::planner::Plan> {
     let Some(target) = spec.target_error else {
-        bail!(
-            "model = \"auto\" picks the cheapest model within the accuracy asked: give target_error (e.g. 0.02 for 2% on N⟨ε²⟩)"
-        );
+        return Err(ConfigError::AutoWithoutTarget);
     };
     if spec.snapshots.is_some() {
-        bail!(
-            "snapshots need particle positions, which only MD has: write model = \"md\" rather than \"auto\""
-        );
+        return Err(ConfigError::AutoWithSnapshots);
     }
     // Resolving the scene as MD validates every key once, with the errors MD gives.
     let md = resolve(spec, alpha, 0, ModelKind::Md)?;
@@ -316,27 +317,22 @@ pub fn choose(spec: &SceneSpec, alpha: f64) -> Result<crate::planner::Plan> {
 
 /// Every model's scene for one α of `spec`, as `usf plan` compares them: the resolved scene,
 /// or why that model cannot run it.
-pub fn variants(spec: &SceneSpec, alpha: f64) -> Vec<(ModelKind, Result<Scene>)> {
+pub fn variants(spec: &SceneSpec, alpha: f64) -> Vec<(ModelKind, anyhow::Result<Scene>)> {
     crate::planner::LADDER
         .iter()
-        .map(|&m| (m, resolve(spec, alpha, 0, m)))
+        .map(|&m| (m, resolve(spec, alpha, 0, m).map_err(anyhow::Error::from)))
         .collect()
 }
 
 fn resolve(spec: &SceneSpec, alpha: f64, index: u32, model: ModelKind) -> Result<Scene> {
     let gas = gas(spec, alpha, model)?;
     let drive = drive(spec, alpha, model, &gas)?;
-    let trajectories = spec.trajectories.unwrap_or(8);
-    if trajectories < 2 {
-        bail!("trajectories must be at least 2 (error bars come from their spread)");
-    }
+    let trajectories =
+        key::trajectories.check_count(spec.trajectories.unwrap_or_else(default::trajectories))?;
     let sampling = sampling(spec, model, &gas, drive.shear_rate)?;
-    let tc_guard = spec.tc_guard.unwrap_or(0.0);
-    if !(tc_guard.is_finite() && tc_guard >= 0.0) {
-        bail!("tc_guard must be a finite number ≥ 0 (in s), got {tc_guard}");
-    }
+    let tc_guard = key::tc_guard.check(spec.tc_guard.unwrap_or_else(default::tc_guard))?;
     if tc_guard > 0.0 && model != ModelKind::Md {
-        bail!("tc_guard (the TC model against inelastic collapse) applies to model = \"md\" only");
+        return Err(ConfigError::TcGuardNotMd);
     }
     let target = resolve_target(spec, trajectories)?;
     Ok(Scene {
@@ -369,17 +365,16 @@ struct Gas {
 }
 
 fn gas(spec: &SceneSpec, alpha: f64, model: ModelKind) -> Result<Gas> {
-    let dim = Dim::new(spec.dim.unwrap_or(2)).context("dim")?;
-    theory::check_restitution(alpha).context("alpha")?;
+    let theory = |key: &'static str| move |source| ConfigError::Theory { key, source };
+    let dim = Dim::new(spec.dim.unwrap_or_else(default::dim)).map_err(theory(key::dim.name))?;
+    theory::check_restitution(alpha).map_err(theory(key::alpha.name))?;
     let prediction = Prediction::new(alpha, dim)?;
-    let particles = spec.particles.unwrap_or(PAPER_PARTICLES);
-    if particles < 2 {
-        bail!("particles must be at least 2, got {particles}");
-    }
-    let density = positive("density", spec.density.unwrap_or(PAPER_DENSITY))?;
+    let particles =
+        key::particles.check_count(spec.particles.unwrap_or_else(default::particles))?;
+    let density = key::density.check(spec.density.unwrap_or_else(default::density))?;
     if model == ModelKind::Md {
         crate::md::setup::check_placement(dim, particles, density)
-            .map_err(|e| anyhow::anyhow!("density: {e}"))?;
+            .map_err(ConfigError::Placement)?;
     }
     // Henderson's and Carnahan–Starling's contact values describe the fluid up to its
     // freezing (φ ≈ 0.69 for disks, 0.49 for spheres); past it there is no homogeneous
@@ -391,9 +386,12 @@ fn gas(spec: &SceneSpec, alpha: f64, model: ModelKind) -> Result<Gas> {
             Dim::Three => (0.49, "Carnahan–Starling's"),
         };
         if phi >= freezing {
-            bail!(
-                "density: n = {density} is a packing fraction φ = {phi:.3}, past the fluid's freezing at φ ≈ {freezing} where {law} contact value χ (the Enskog rate) holds: model = \"enskog\" needs a fluid"
-            );
+            return Err(ConfigError::PastFreezing {
+                density,
+                phi,
+                freezing,
+                law,
+            });
         }
     }
     Ok(Gas {
@@ -427,20 +425,20 @@ fn drive(spec: &SceneSpec, alpha: f64, model: ModelKind, gas: &Gas) -> Result<Dr
     } else {
         density
     };
-    let sheared =
-        spec.steady_temperature.is_some() || spec.shear_rate.unwrap_or(PAPER_SHEAR_RATE) > 0.0;
+    let sheared = spec.steady_temperature.is_some()
+        || spec.shear_rate.unwrap_or_else(default::shear_rate) > 0.0;
     let transfer = if dense && sheared && alpha < 1.0 {
         theory::enskog::transfer_temperature_factor(alpha, dim, density)
-            .with_context(|| format!("the Enskog temperature at n = {density}"))?
+            .map_err(|source| ConfigError::EnskogTemperature { density, source })?
     } else {
         1.0
     };
     let (shear_rate, reference_temperature) = match (spec.shear_rate, spec.steady_temperature) {
-        (Some(_), Some(_)) => bail!("give shear_rate or steady_temperature, not both"),
+        (Some(_), Some(_)) => return Err(ConfigError::BothShears),
         (_, Some(t)) => {
-            let t = positive("steady_temperature", t)?;
+            let t = key::steady_temperature.check(t)?;
             if alpha == 1.0 {
-                bail!("an elastic gas has no steady sheared state: steady_temperature needs α < 1");
+                return Err(ConfigError::ElasticSteadyTemperature);
             }
             (
                 crate::scene::Scene::shear_for_temperature(
@@ -453,12 +451,9 @@ fn drive(spec: &SceneSpec, alpha: f64, model: ModelKind, gas: &Gas) -> Result<Dr
             )
         }
         (a, None) => {
-            let a = a.unwrap_or(PAPER_SHEAR_RATE);
-            if !(a.is_finite() && a >= 0.0) {
-                bail!("shear_rate must be a finite number ≥ 0, got {a}");
-            }
+            let a = key::shear_rate.check(a.unwrap_or_else(default::shear_rate))?;
             if a > 0.0 && alpha == 1.0 {
-                bail!("an elastic gas under shear heats up forever: no steady state at α = 1");
+                return Err(ConfigError::ElasticSheared);
             }
             let t = if a > 0.0 {
                 transfer
@@ -475,12 +470,10 @@ fn drive(spec: &SceneSpec, alpha: f64, model: ModelKind, gas: &Gas) -> Result<Dr
         reference_temperature
     };
     if model == ModelKind::Langevin && alpha == 1.0 {
-        bail!("the Langevin model needs α < 1 (its relaxation rate ζ̄0 vanishes at α = 1)");
+        return Err(ConfigError::ElasticLangevin);
     }
-    let initial_temperature = positive(
-        "initial_temperature",
-        spec.initial_temperature.unwrap_or(reference_temperature),
-    )?;
+    let initial_temperature = key::initial_temperature
+        .check(spec.initial_temperature.unwrap_or(reference_temperature))?;
     Ok(Drive {
         shear_rate,
         reference_temperature,
@@ -517,11 +510,8 @@ fn sampling(spec: &SceneSpec, model: ModelKind, gas: &Gas, shear_rate: f64) -> R
     } else {
         50.0
     };
-    let warmup = spec.warmup.unwrap_or(warmup_default);
-    if !(warmup.is_finite() && warmup >= 0.0) {
-        bail!("warmup must be a finite number ≥ 0 collisions per particle, got {warmup}");
-    }
-    let sample_every = positive("sample_every", spec.sample_every.unwrap_or(tau / 20.0))?;
+    let warmup = key::warmup.check(spec.warmup.unwrap_or(warmup_default))?;
+    let sample_every = key::sample_every.check(spec.sample_every.unwrap_or(tau / 20.0))?;
     // Six correlation times, and at least 10% beyond the end of the fit window the theory's
     // rates place: at small α the fast mode is close to the slow one and the window starts
     // late (d = 3, α = 0.3: it ends at 1.8/ζ̄0).
@@ -532,33 +522,31 @@ fn sampling(spec: &SceneSpec, model: ModelKind, gas: &Gas, shear_rate: f64) -> R
         0.0
     };
     let max_lag_default = (6.0 * tau).max(1.1 * window_end);
-    let max_lag = positive("max_lag", spec.max_lag.unwrap_or(max_lag_default))?;
-    let measure = positive("measure", spec.measure.unwrap_or(400.0 * tau * nu).max(0.0))?;
+    let max_lag = key::max_lag.check(spec.max_lag.unwrap_or(max_lag_default))?;
+    let measure = key::measure.check(spec.measure.unwrap_or(400.0 * tau * nu).max(0.0))?;
     let measure_s = measure / nu;
     if measure_s < 2.0 * max_lag {
-        bail!(
-            "measure = {measure} collisions per particle ({measure_s:.3} s) is shorter than twice \
-             max_lag ({max_lag:.4} s{}): the correlation at long lags would rest on almost nothing; \
-             measure at least {:.0} collisions per particle",
-            if spec.max_lag.is_none() {
-                ", the default"
-            } else {
-                ""
-            },
-            (2.0 * max_lag * nu).ceil()
-        );
+        return Err(ConfigError::MeasureShort {
+            measure,
+            measure_s,
+            max_lag,
+            default_lag: spec.max_lag.is_none(),
+            nu,
+        });
     }
     let lags = (max_lag / sample_every).ceil() as usize;
     if lags > 100_000 {
-        bail!("max_lag / sample_every = {lags} lags: raise sample_every or lower max_lag");
+        return Err(ConfigError::TooManyLags(lags));
     }
     // Fewer samples than this give no N⟨ε²⟩ worth the name (and no histogram at all).
     let samples = (measure_s / sample_every).floor();
     if samples < 10.0 {
-        bail!(
-            "sample_every = {sample_every} s gives {samples} samples in measure = {measure} collisions \
-             per particle ({measure_s:.3} s): at least 10 are needed; sample more often or measure longer"
-        );
+        return Err(ConfigError::TooFewSamples {
+            sample_every,
+            samples,
+            measure,
+            measure_s,
+        });
     }
     Ok(Sampling {
         warmup,
@@ -572,39 +560,37 @@ fn sampling(spec: &SceneSpec, model: ModelKind, gas: &Gas, shear_rate: f64) -> R
 fn resolve_snapshots(spec: &SceneSpec, scene: &Scene) -> Result<SnapshotRequest> {
     let Some(cpp) = spec.snapshots.clone() else {
         if spec.snapshot_trajectories.is_some() {
-            bail!("snapshot_trajectories names whose snapshots are taken: give snapshots too");
+            return Err(ConfigError::SnapshotTrajectoriesAlone);
         }
         return Ok(SnapshotRequest::default());
     };
     if scene.model != ModelKind::Md {
-        bail!(
-            "snapshots need particle positions: model = \"{}\" has none (MD only)",
-            scene.model.name()
-        );
+        return Err(ConfigError::SnapshotsWithoutPositions(scene.model));
     }
     let end = scene.warmup + scene.measure;
-    for (k, &c) in cpp.iter().enumerate() {
-        if !(c.is_finite() && (0.0..=end).contains(&c)) {
-            bail!(
-                "snapshots: {c} collisions per particle is outside the run (0 to {end:.1}, warm-up included)"
-            );
+    for (k, &at) in cpp.iter().enumerate() {
+        if !(at.is_finite() && (0.0..=end).contains(&at)) {
+            return Err(ConfigError::SnapshotOutside { at, end });
         }
-        if k > 0 && c <= cpp[k - 1] {
-            bail!(
-                "snapshots must be increasing times, got {} then {c}",
-                cpp[k - 1]
-            );
+        if k > 0 && at <= cpp[k - 1] {
+            return Err(ConfigError::SnapshotsNotIncreasing {
+                before: cpp[k - 1],
+                at,
+            });
         }
     }
-    let trajectories = spec.snapshot_trajectories.clone().unwrap_or(vec![0]);
-    if let Some(&t) = trajectories
+    let trajectories = spec
+        .snapshot_trajectories
+        .clone()
+        .unwrap_or_else(default::snapshot_trajectories);
+    if let Some(&asked) = trajectories
         .iter()
         .find(|&&t| t >= scene.max_trajectories())
     {
-        bail!(
-            "snapshot_trajectories: the scene runs trajectories 0 to {}, not {t}",
-            scene.max_trajectories() - 1
-        );
+        return Err(ConfigError::SnapshotTrajectory {
+            last: scene.max_trajectories() - 1,
+            asked,
+        });
     }
     Ok(SnapshotRequest { cpp, trajectories })
 }
@@ -613,21 +599,17 @@ fn resolve_snapshots(spec: &SceneSpec, scene: &Scene) -> Result<SnapshotRequest>
 const DEFAULT_MAX_ROUNDS: u64 = 50;
 
 fn resolve_target(spec: &SceneSpec, trajectories: u64) -> Result<Option<crate::scene::Target>> {
-    let relative = |what: &str, v: Option<f64>| -> Result<Option<f64>> {
-        match v {
-            Some(e) if !(e.is_finite() && e > 0.0 && e < 1.0) => {
-                bail!("{what} is a relative error bar, between 0 and 1 (0.02 for 2%), got {e}")
-            }
-            other => Ok(other),
-        }
-    };
-    let n_eps2 = relative("target_error", spec.target_error)?;
-    let rate = relative("target_rate_error", spec.target_rate_error)?;
+    let n_eps2 = spec
+        .target_error
+        .map(|e| key::target_error.check(e))
+        .transpose()?;
+    let rate = spec
+        .target_rate_error
+        .map(|e| key::target_rate_error.check(e))
+        .transpose()?;
     if n_eps2.is_none() && rate.is_none() {
         if spec.max_trajectories.is_some() {
-            bail!(
-                "max_trajectories caps the rounds of target_error or target_rate_error: give one of them"
-            );
+            return Err(ConfigError::CapWithoutTarget);
         }
         return Ok(None);
     }
@@ -635,112 +617,16 @@ fn resolve_target(spec: &SceneSpec, trajectories: u64) -> Result<Option<crate::s
         .max_trajectories
         .unwrap_or(DEFAULT_MAX_ROUNDS * trajectories);
     if max_trajectories < trajectories {
-        bail!(
-            "max_trajectories = {max_trajectories} is below one round of trajectories = {trajectories}"
-        );
+        return Err(ConfigError::CapBelowRound {
+            max: max_trajectories,
+            trajectories,
+        });
     }
     Ok(Some(crate::scene::Target {
         n_eps2,
         rate,
         max_trajectories,
     }))
-}
-
-/// Every key a config may use: the top level's, then a scene's (suggestions, and the test
-/// that docs/configuration.md documents each; a unit test holds it to the parser's).
-pub const KEYS: [&str; 24] = [
-    "name",
-    "seed",
-    "checkpoint_every",
-    "defaults",
-    "scene",
-    "model",
-    "dim",
-    "particles",
-    "density",
-    "alpha",
-    "shear_rate",
-    "steady_temperature",
-    "initial_temperature",
-    "trajectories",
-    "warmup",
-    "measure",
-    "sample_every",
-    "max_lag",
-    "tc_guard",
-    "target_error",
-    "target_rate_error",
-    "max_trajectories",
-    "snapshots",
-    "snapshot_trajectories",
-];
-
-/// Edit distance (insertions, deletions, substitutions, adjacent swaps).
-fn distance(a: &str, b: &str) -> usize {
-    let (a, b): (Vec<char>, Vec<char>) = (a.chars().collect(), b.chars().collect());
-    let mut d = vec![vec![0usize; b.len() + 1]; a.len() + 1];
-    for (i, row) in d.iter_mut().enumerate() {
-        row[0] = i;
-    }
-    for (j, cell) in d[0].iter_mut().enumerate() {
-        *cell = j;
-    }
-    for i in 1..=a.len() {
-        for j in 1..=b.len() {
-            let cost = usize::from(a[i - 1] != b[j - 1]);
-            d[i][j] = (d[i - 1][j] + 1)
-                .min(d[i][j - 1] + 1)
-                .min(d[i - 1][j - 1] + cost);
-            if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
-                d[i][j] = d[i][j].min(d[i - 2][j - 2] + 1);
-            }
-        }
-    }
-    d[a.len()][b.len()]
-}
-
-/// The candidate nearest to `given`, if it is near enough to be a typo of it.
-fn nearest<'a>(given: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
-    candidates
-        .into_iter()
-        .map(|k| (distance(given, k), k))
-        .min()
-        .filter(|(d, k)| *d <= 2.max(k.len() / 4))
-        .map(|(_, k)| k)
-}
-
-/// A TOML or schema error as one line: where (line), what, and for an unknown key the
-/// known key it is nearest to.
-fn one_line(text: &str, e: &toml::de::Error) -> anyhow::Error {
-    let line = e.span().map(|s| {
-        format!(
-            "line {}: ",
-            text[..s.start.min(text.len())].matches('\n').count() + 1
-        )
-    });
-    let mut msg = e.message().trim().replace('\n', " ");
-    if msg.contains("untagged enum OneOrMany") {
-        msg = "alpha must be a number or a list of numbers, such as 0.9 or [0.7, 0.8, 0.9]".into();
-    }
-    if let Some(rest) = msg.strip_prefix("unknown variant `") {
-        // "unknown variant `dsnc`, expected one of `md`, `dsmc`, `langevin`"
-        let given = rest.split('`').next().unwrap_or("").to_string();
-        let allowed: Vec<&str> = rest.split('`').skip(2).step_by(2).collect();
-        if let Some(best) = nearest(&given, allowed) {
-            msg = format!("{msg}: did you mean `{best}`?");
-        }
-    }
-    if let Some(rest) = msg.strip_prefix("unknown field `") {
-        let key = rest.split('`').next().unwrap_or("").to_string();
-        msg = match nearest(&key, KEYS) {
-            Some(k) => format!("unknown key `{key}`: did you mean `{k}`?"),
-            None => format!(
-                "unknown key `{key}`; the keys are: {} (docs/configuration.md documents each)",
-                KEYS.join(", ")
-            ),
-        };
-    }
-    anyhow::anyhow!("{}{msg}", line.unwrap_or_default())
 }
 
 /// FNV-1a over the postcard bytes of (seed, scenes): names a run's physics, so partials
@@ -782,7 +668,44 @@ mod tests {
         let scene = accepted::<SceneSpec>("colour = 1\n");
         let parsed: Vec<String> = top.into_iter().chain(scene).collect();
         println!("parser: {parsed:?}");
-        assert_eq!(parsed, KEYS.map(String::from).to_vec());
+        assert_eq!(parsed, keys::names());
+    }
+
+    #[test]
+    fn a_scene_names_one_way_of_giving_the_shear_and_inherits_neither_other() {
+        let c = RunConfig::from_toml(
+            "name = \"t\"\nseed = 1\n[defaults]\nshear_rate = 0.01\ndim = 3\n[[scene]]\nsteady_temperature = 1.0\n",
+        )
+        .unwrap();
+        let spec = c.scenes[0].or(&c.defaults);
+        assert_eq!(spec.shear_rate, None);
+        assert_eq!(spec.steady_temperature, Some(1.0));
+        assert_eq!(spec.dim, Some(3));
+    }
+
+    #[test]
+    fn the_first_mistake_in_the_file_is_the_one_reported() {
+        for (text, needle) in [
+            (
+                "name = \"t\"\nseed = 1\n[[scene]]\nalpha = \"x\"\ncolour = 1\n",
+                "line 4: alpha must be a number",
+            ),
+            (
+                "name = \"t\"\nseed = 1\n[[scene]]\ncolour = 1\nalpha = \"x\"\n",
+                "line 4: unknown key `colour`",
+            ),
+            (
+                "name = \"t\"\nseed = 1\n[defaults]\nmodle = \"md\"\n",
+                "line 4: unknown key `modle`: did you mean `model`?",
+            ),
+            (
+                "name = \"t\"\nseed = 1\n[[scene]]\nmodel = \"dsnc\"\n",
+                "did you mean `dsmc`?",
+            ),
+        ] {
+            let msg = RunConfig::from_toml(text).unwrap_err().to_string();
+            assert!(msg.contains(needle), "{text}: {msg}");
+        }
     }
 
     #[test]
@@ -831,9 +754,11 @@ mod tests {
                 "shorter than twice",
             ),
         ] {
-            let err = RunConfig::from_toml(text)
-                .and_then(|c| c.scenes())
-                .expect_err(text);
+            let err = anyhow::Error::from(
+                RunConfig::from_toml(text)
+                    .and_then(|c| c.scenes())
+                    .expect_err(text),
+            );
             let msg = format!("{err:#}");
             assert!(msg.contains(needle), "{text}: {msg}");
         }

@@ -1,5 +1,5 @@
 //! The documentation cannot drift from the code it describes: every relative link resolves,
-//! docs/configuration.md lists exactly the keys the parser accepts, and the README stays a
+//! docs/configuration.md's table of keys is the one their definitions make, and the README stays a
 //! front door (at most 12 kB); the shell completions, man pages and help examples are made
 //! from the same clap definitions that parse the arguments.
 
@@ -101,8 +101,8 @@ fn link_parser_sees_links_and_skips_code() {
     assert_eq!(links(text), vec!["docs/a.md", "b.png"]);
 }
 
-/// The first column of docs/configuration.md's table under "## Every key".
-fn documented_keys(text: &str) -> Vec<String> {
+/// The table of docs/configuration.md's section "## Every key".
+fn documented_table(text: &str) -> String {
     let section = text
         .split("## Every key")
         .nth(1)
@@ -110,30 +110,28 @@ fn documented_keys(text: &str) -> Vec<String> {
     let section = section.split("\n## ").next().unwrap();
     section
         .lines()
-        .filter(|l| l.starts_with("| `"))
-        .map(|l| l[3..].split('`').next().unwrap().to_string())
+        .skip_while(|l| !l.starts_with('|'))
+        .take_while(|l| l.starts_with('|'))
+        .map(|l| format!("{l}\n"))
         .collect()
 }
 
 #[test]
-fn configuration_doc_lists_exactly_the_keys_the_parser_accepts() {
+fn configuration_doc_has_the_table_the_key_definitions_make() {
     let path = root().join("docs/configuration.md");
     let text = std::fs::read_to_string(&path).unwrap();
-    let documented = documented_keys(&text);
-    let known: Vec<String> = usf::config::KEYS.map(String::from).to_vec();
-    let missing: Vec<&String> = known.iter().filter(|k| !documented.contains(k)).collect();
-    let unknown: Vec<&String> = documented.iter().filter(|k| !known.contains(k)).collect();
-    println!("{} keys documented", documented.len());
+    let documented = documented_table(&text);
+    let defined = usf::config::keys::markdown_table();
+    println!(
+        "{} keys documented, {} defined",
+        documented.lines().count().saturating_sub(2),
+        usf::config::keys::names().len()
+    );
     assert!(
-        missing.is_empty(),
-        "keys not documented in {}: {missing:?}",
+        documented == defined,
+        "{}'s table of keys is not the one src/config/keys.rs defines; it should read:\n{defined}",
         path.display()
     );
-    assert!(
-        unknown.is_empty(),
-        "documented keys the parser refuses: {unknown:?}"
-    );
-    assert_eq!(documented.len(), known.len(), "a key is documented twice");
 }
 
 #[test]
