@@ -552,6 +552,16 @@ impl<const D: usize> Model for DsmcState<D> {
         0.5 * (p[0] + p[1] + p[2])
     }
 
+    fn peculiar_energies(&self) -> Option<Vec<f64>> {
+        // The stored velocities are those of t_ref; `velocity` streams each to now (the
+        // shear's −a τ V_y along x and the anti-drag's growth), exactly as the sums are.
+        Some(
+            (0..self.v.len())
+                .map(|i| 0.5 * norm2(&self.velocity(i)))
+                .collect(),
+        )
+    }
+
     fn diagnostics(&self) -> Diagnostics {
         Diagnostics {
             collisions: self.collisions,
@@ -611,6 +621,9 @@ impl Model for Dsmc {
     }
     fn diagnostics(&self) -> Diagnostics {
         dispatch!(self, s => s.diagnostics())
+    }
+    fn peculiar_energies(&self) -> Option<Vec<f64>> {
+        dispatch!(self, s => s.peculiar_energies())
     }
 }
 

@@ -6,7 +6,8 @@
 //! - [`config`] → [`scene`]: a TOML run configuration expanded into resolved scenes.
 //! - [`model`]: the trait of [`md`], [`dsmc`] and [`langevin`], seeded by [`rng`].
 //! - [`trajectory`]: one trajectory from seed to energy samples.
-//! - [`stats`]: mergeable per-trajectory statistics, jackknife errors, decay fits.
+//! - [`stats`]: mergeable per-trajectory statistics, jackknife errors, decay fits; [`parts`]:
+//!   N⟨ε²⟩ split into one particle's part and the correlations between particles.
 //! - [`results`]: partials, summary.json and CSVs.
 //! - [`ipc`]: the iceoryx2 transport (knows nothing of physics); [`runner`]: coordinator,
 //!   workers and aggregator on top of it (knows nothing of any one model).
@@ -28,6 +29,7 @@ pub mod ipc;
 pub mod langevin;
 pub mod md;
 pub mod model;
+pub mod parts;
 pub mod planner;
 pub mod plot;
 pub mod results;

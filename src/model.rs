@@ -75,6 +75,12 @@ pub trait Model {
     fn configuration(&self) -> Option<Configuration> {
         None
     }
+    /// The peculiar kinetic energy ½|V_i|² of every particle now (V = v − a y x̂, the
+    /// Lagrangian frame), if the model has particles (MD, DSMC): what splits N⟨ε²⟩ into one
+    /// particle's energy variance and the correlations between particles ([`crate::parts`]).
+    fn peculiar_energies(&self) -> Option<Vec<f64>> {
+        None
+    }
     /// The model's whole state now, as bytes ([`crate::state`]): restored by
     /// [`crate::scene::Scene::restore`], it continues bit for bit as this one does.
     fn save(&self) -> Vec<u8>;

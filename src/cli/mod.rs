@@ -9,6 +9,7 @@
 //! - [`man`]: `usf man`, the man pages.
 //! - [`merge`]: `usf merge`, shards (or sittings) of a run combined exactly.
 //! - [`monitor`]: `usf monitor`, live view of running runs.
+//! - [`parts`]: `usf parts`, N⟨ε²⟩ split into one particle's part and the correlations.
 //! - [`plan`]: `usf plan`, each model's cost and systematic at every scene, and the choice.
 //! - [`plot`]: `usf plot`, the study's figures from results folders.
 //! - [`refit`]: `usf refit`, decay rates refitted on other windows.
@@ -23,6 +24,7 @@ pub mod dry_run;
 pub mod man;
 pub mod merge;
 pub mod monitor;
+pub mod parts;
 pub mod plan;
 pub mod plot;
 pub mod range;
@@ -65,6 +67,8 @@ pub enum Command {
     Compare(compare::CompareArgs),
     /// The decay rate of each scene refitted on other windows (from partial.postcard).
     Refit(refit::RefitArgs),
+    /// N⟨ε²⟩ of each scene split into one particle's part and the correlations (a TSV).
+    Parts(parts::PartsArgs),
     /// A shell completion script (bash, zsh, fish, elvish, powershell) on standard output.
     Completions(completions::CompletionsArgs),
     /// The man pages (usf.1 and one per subcommand) into a folder.
@@ -122,6 +126,7 @@ where
         Command::Plot(args) => plot::run(&args, &mut out)?,
         Command::Compare(args) => compare::run(&args, &mut out)?,
         Command::Refit(args) => refit::run(&args, &mut out)?,
+        Command::Parts(args) => parts::run(&args, &mut out)?,
         Command::Completions(args) => completions::run(&args, &mut out)?,
         Command::Man(args) => man::run(&args, &mut out)?,
         Command::Worker(args) => run::worker(&args)?,

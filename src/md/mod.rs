@@ -258,6 +258,16 @@ impl Model for Md {
     fn configuration(&self) -> Option<Configuration> {
         Some(Md::configuration(self))
     }
+
+    fn peculiar_energies(&self) -> Option<Vec<f64>> {
+        let c = Md::configuration(self);
+        Some(
+            c.particles
+                .iter()
+                .map(|(_, v)| 0.5 * v.iter().map(|x| x * x).sum::<f64>())
+                .collect(),
+        )
+    }
 }
 
 crate::state_struct!(Md { engine, clock });
