@@ -10,6 +10,7 @@
 //! - [`map`]: `usf map`, the model map the planner reads: refit and shown.
 //! - [`merge`]: `usf merge`, shards (or sittings) of a run combined exactly.
 //! - [`monitor`]: `usf monitor`, live view of running runs.
+//! - [`parts`]: `usf parts`, N⟨ε²⟩ split into one particle's part and the correlations.
 //! - [`plan`]: `usf plan`, each model's cost and systematic at every scene, and the choice.
 //! - [`plot`]: `usf plot`, the study's figures from results folders.
 //! - [`refit`]: `usf refit`, decay rates refitted on other windows.
@@ -25,6 +26,7 @@ pub mod man;
 pub mod map;
 pub mod merge;
 pub mod monitor;
+pub mod parts;
 pub mod plan;
 pub mod plot;
 pub mod range;
@@ -69,6 +71,8 @@ pub enum Command {
     Compare(compare::CompareArgs),
     /// The decay rate of each scene refitted on other windows (from partial.postcard).
     Refit(refit::RefitArgs),
+    /// N⟨ε²⟩ of each scene split into one particle's part and the correlations (a TSV).
+    Parts(parts::PartsArgs),
     /// A shell completion script (bash, zsh, fish, elvish, powershell) on standard output.
     Completions(completions::CompletionsArgs),
     /// The man pages (usf.1 and one per subcommand) into a folder.
@@ -132,6 +136,7 @@ where
         Command::Plot(args) => plot::run(&args, &mut out)?,
         Command::Compare(args) => compare::run(&args, &mut out)?,
         Command::Refit(args) => refit::run(&args, &mut out)?,
+        Command::Parts(args) => parts::run(&args, &mut out)?,
         Command::Completions(args) => completions::run(&args, &mut out)?,
         Command::Man(args) => man::run(&args, &mut out)?,
         Command::Worker(args) => run::worker(&args)?,
