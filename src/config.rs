@@ -312,7 +312,7 @@ pub fn choose(spec: &SceneSpec, alpha: f64) -> Result<crate::planner::Plan> {
     let mut input = crate::planner::PlanInput::of_scene(&md);
     input.target = target;
     input.target_given = true;
-    Ok(crate::planner::plan(&input))
+    crate::planner::try_plan(&input).map_err(|e| ConfigError::AutoWithoutMap(format!("{e:#}")))
 }
 
 /// Every model's scene for one α of `spec`, as `usf plan` compares them: the resolved scene,

@@ -158,6 +158,10 @@ pub enum ConfigError {
         "snapshots need particle positions, which only MD has: write model = \"md\" rather than \"auto\""
     )]
     AutoWithSnapshots,
+    /// `model = "auto"` needs the model map (`usf plan` refuses the same way): never a
+    /// silent fall-back to MD.
+    #[error("model = \"auto\" cannot choose: {0}")]
+    AutoWithoutMap(String),
     #[error("snapshot_trajectories names whose snapshots are taken: give snapshots too")]
     SnapshotTrajectoriesAlone,
     #[error("snapshots need particle positions: model = \"{}\" has none (MD only)", .0.name())]
