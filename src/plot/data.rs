@@ -11,7 +11,13 @@ use std::path::{Path, PathBuf};
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
 pub struct Est {
     pub value: f64,
+    /// NaN where the summary gives none (null: a mode from too few degrees of freedom).
+    #[serde(deserialize_with = "null_as_nan")]
     pub error: f64,
+}
+
+fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 impl Est {

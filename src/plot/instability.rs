@@ -142,8 +142,9 @@ impl Instability<'_> {
                     Some((*x, m.value, m.error))
                 })
                 .collect();
+            // A mode without an error bar (too few degrees of freedom) is drawn without one.
             chart
-                .draw_series(pts.iter().map(|&(x, y, e)| {
+                .draw_series(pts.iter().filter(|p| p.2.is_finite()).map(|&(x, y, e)| {
                     ErrorBar::new_vertical(x, (y - e).max(y0), y, y + e, color.stroke_width(1), 5)
                 }))
                 .drawn()?;

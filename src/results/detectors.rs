@@ -2,9 +2,9 @@
 //! modes of an inhomogeneous flow, collapsed trajectories, the halves of the measurement.
 
 use super::SceneRecord;
-use super::est;
 use crate::scene::Scene;
 use crate::stats::Estimate;
+use crate::trajectory::ModeBin;
 use serde_json::{Value, json};
 
 /// The detectors a running scene can already show (`usf monitor`), from its finished
@@ -13,9 +13,13 @@ use serde_json::{Value, json};
 /// marked with "!" where the summary would flag it.
 pub fn live_detectors(scene: &Scene, rec: &SceneRecord) -> Vec<String> {
     let mut out = Vec::new();
-    if let Some(s) = structure(rec, scene.dim.get()) {
+    if let Some(s) = structure(rec, scene.dim.get(), scene.shear_rate != 0.0) {
         let mark = if s.max.value > INHOMOGENEOUS { "!" } else { "" };
-        out.push(format!("{mark}modes {:.1}×", s.max.value));
+        out.push(if s.max.error.is_finite() && !s.max.thin() {
+            format!("{mark}modes {:.1} ± {:.1}×", s.max.value, s.max.error)
+        } else {
+            format!("{mark}modes {:.1}× (±: {:.0} dof)", s.max.value, s.max.dof)
+        });
     }
     let collapsed = collapsed(rec);
     if collapsed > 0 {
@@ -67,32 +71,241 @@ pub(super) const COLLAPSE: &str = "inelastic collapse";
 /// gives tens to hundreds.
 pub(super) const INHOMOGENEOUS: f64 = 3.0;
 
+/// Fewer degrees of freedom than this behind a mode's error bar and the summary says so
+/// (`few_mode_error_units`): a standard error from 7 spreads is itself uncertain by ±27%.
+pub(super) const MIN_MODE_DOF: f64 = 7.0;
+
+/// Where a mode's error bar comes from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) enum ErrorFrom {
+    /// The spread of the trajectories' means: independent by construction.
+    Trajectories,
+    /// Batch means over each trajectory's looks (its mode history), their lag-1
+    /// correlation carried.
+    Batches,
+    /// Neither gives two degrees of freedom: no error bar.
+    Nothing,
+}
+
+impl ErrorFrom {
+    pub(super) fn name(self) -> &'static str {
+        match self {
+            ErrorFrom::Trajectories => "trajectories",
+            ErrorFrom::Batches => "batches of looks",
+            ErrorFrom::Nothing => "none",
+        }
+    }
+}
+
+/// A mode's mean over the ensemble with its standard error (NaN where there is none) and
+/// the degrees of freedom behind that error.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct ModeEstimate {
+    pub(super) value: f64,
+    pub(super) error: f64,
+    pub(super) dof: f64,
+    pub(super) from: ErrorFrom,
+    /// Trajectories behind it: one alone rests on its looks decorrelating within a batch.
+    pub(super) trajectories: usize,
+}
+
+impl ModeEstimate {
+    fn json(&self) -> Value {
+        json!({
+            "value": self.value,
+            "error": self.error.is_finite().then_some(self.error),
+            "dof": self.dof,
+            "from": self.from.name(),
+            "trajectories": self.trajectories,
+        })
+    }
+
+    /// Whether the summary flags its error bar: too few degrees of freedom, or one
+    /// trajectory's looks alone.
+    pub(super) fn thin(&self) -> bool {
+        self.dof < MIN_MODE_DOF || self.trajectories < 2
+    }
+
+    /// "102.7 ± 6.2" with an error bar of enough degrees of freedom, else the value and
+    /// what its error rests on.
+    pub(super) fn text(&self) -> String {
+        if self.trajectories < 2 && self.error.is_finite() {
+            format!(
+                "{:.1} ± {:.1} (one trajectory's looks, {:.1} degrees of freedom)",
+                self.value, self.error, self.dof
+            )
+        } else if !self.error.is_finite() {
+            format!(
+                "{:.1} (no error bar: {:.0} degrees of freedom)",
+                self.value, self.dof
+            )
+        } else if self.dof < MIN_MODE_DOF {
+            format!(
+                "{:.1} ± {:.1} (from {:.1} degrees of freedom only)",
+                self.value, self.error, self.dof
+            )
+        } else {
+            format!("{:.1} ± {:.1}", self.value, self.error)
+        }
+    }
+}
+
 /// The ensemble's Fourier modes: per axis and kind, the mean over trajectories with its
 /// standard error, and the largest.
 pub(super) struct Structure {
-    density: Vec<Estimate>,
-    velocity: Vec<Estimate>,
+    density: Vec<ModeEstimate>,
+    velocity: Vec<ModeEstimate>,
     looks: u64,
-    pub(super) max: Estimate,
+    pub(super) max: ModeEstimate,
     pub(super) max_name: String,
 }
 
 impl Structure {
     pub(super) fn json(&self) -> Value {
         json!({
-            "density": self.density.iter().map(|e| est(*e)).collect::<Vec<_>>(),
-            "velocity": self.velocity.iter().map(|e| est(*e)).collect::<Vec<_>>(),
+            "density": self.density.iter().map(ModeEstimate::json).collect::<Vec<_>>(),
+            "velocity": self.velocity.iter().map(ModeEstimate::json).collect::<Vec<_>>(),
             "looks": self.looks,
-            "max_ratio": est(self.max),
+            "max_ratio": self.max.json(),
             "max_mode": self.max_name,
             "threshold": INHOMOGENEOUS,
         })
     }
 }
 
+/// Batches a trajectory's looks are cut into, at most: as many as keep each batch long
+/// against the looks' correlation in a trajectory of a few hundred looks.
+const BATCHES: u64 = 16;
+
+/// Consecutive stretches of a trajectory's mode history joined into batches of about the
+/// longest stretch's looks (the history keeps its first looks one by one and the later ones
+/// in stretches of equal length), and of at least 1/[`BATCHES`] of them, as (looks, mean). A
+/// last batch shorter than half the others joins the one before it.
+fn batches(history: &[ModeBin], of: &dyn Fn(&ModeBin) -> f64) -> Vec<(f64, f64)> {
+    let looks: u64 = history.iter().map(|b| b.looks as u64).sum();
+    let longest = history.iter().map(|b| b.looks as u64).max().unwrap_or(0);
+    let size = longest.max(looks.div_ceil(BATCHES)).max(1) as f64;
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    let mut open = (0.0, 0.0);
+    for b in history.iter().filter(|b| b.looks > 0) {
+        let n = b.looks as f64;
+        open = (open.0 + n, open.1 + n * of(b));
+        if open.0 >= size {
+            out.push(open);
+            open = (0.0, 0.0);
+        }
+    }
+    if open.0 > 0.0 {
+        match out.last_mut() {
+            Some(last) if open.0 < 0.5 * size => *last = (last.0 + open.0, last.1 + open.1),
+            _ => out.push(open),
+        }
+    }
+    out.into_iter().map(|(n, s)| (n, s / n)).collect()
+}
+
+/// The error of the mean of trajectory means from batch means within each trajectory: the
+/// batches' looks-weighted spread about their trajectory's mean, pooled, estimates the
+/// looks' variance times their correlation time; a positive lag-1 correlation of
+/// successive batches (batches not much longer than that time) widens it by (1 + r)/(1 − r)
+/// and shrinks the degrees of freedom as much; r is first freed of its bias from the
+/// subtracted means, −(1 + 4r)/B in B batches (on a synthetic series of looks correlated at
+/// 0.33 the one-σ coverage is 0.63 without it and 0.70 with it). `None` where a trajectory kept no history
+/// (partials of format 4) or the batches give no degree of freedom. Returns (standard
+/// error, degrees of freedom).
+pub(super) fn batch_error(
+    histories: &[&[ModeBin]],
+    of: &dyn Fn(&ModeBin) -> f64,
+) -> Option<(f64, f64)> {
+    if histories.is_empty() || histories.iter().any(|h| h.is_empty()) {
+        return None;
+    }
+    let (mut ss, mut lag1, mut dof, mut inverse_looks, mut count) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for h in histories {
+        let b = batches(h, of);
+        count += b.len() as f64;
+        let looks: f64 = b.iter().map(|x| x.0).sum();
+        let mean = b.iter().map(|x| x.0 * x.1).sum::<f64>() / looks;
+        let d: Vec<(f64, f64)> = b.iter().map(|&(n, m)| (n, m - mean)).collect();
+        ss += d.iter().map(|&(n, x)| n * x * x).sum::<f64>();
+        lag1 += d
+            .windows(2)
+            .map(|w| (w[0].0 * w[1].0).sqrt() * w[0].1 * w[1].1)
+            .sum::<f64>();
+        dof += (b.len() - 1) as f64;
+        inverse_looks += 1.0 / looks;
+    }
+    if dof < 1.0 || ss.is_nan() || ss <= 0.0 {
+        return None;
+    }
+    let per_trajectory = count / histories.len() as f64;
+    let r = lag1 / ss;
+    let r = if per_trajectory > 8.0 {
+        (r * per_trajectory + 1.0) / (per_trajectory - 4.0)
+    } else {
+        r
+    };
+    let r = r.clamp(0.0, 0.9);
+    let widen = (1.0 + r) / (1.0 - r);
+    let m = histories.len() as f64;
+    let error = (ss / dof * widen * inverse_looks).sqrt() / m;
+    Some((error, dof / widen))
+}
+
+/// Beyond this ratio of the trajectories' variance of the mean to the one their looks
+/// predict, the trajectories differ by more than their own noise (a growing instability
+/// that settles differently in each) and only their spread measures the error. On
+/// stationary synthetic looks (the coverage test's) it is crossed in 1–4% of ensembles.
+const TRAJECTORIES_DIFFER: f64 = 4.0;
+
+/// One mode over the ensemble: the mean of the trajectories' means, its error from the
+/// trajectories where there are enough of them ([`MIN_MODE_DOF`]) or where they differ
+/// beyond their looks' noise ([`TRAJECTORIES_DIFFER`]), else from whichever of the
+/// trajectories and the batches of looks gives more degrees of freedom; no error at all
+/// below two.
+fn mode_estimate(
+    rows: &[&crate::trajectory::Structure],
+    mean: &dyn Fn(&crate::trajectory::Structure) -> f64,
+    bin: &dyn Fn(&ModeBin) -> f64,
+) -> ModeEstimate {
+    let m = rows.len() as f64;
+    let value = rows.iter().map(|r| mean(r)).sum::<f64>() / m;
+    let between = (rows.len() > 1).then(|| {
+        let var = rows.iter().map(|r| (mean(r) - value).powi(2)).sum::<f64>() / (m - 1.0);
+        ((var / m).sqrt(), m - 1.0)
+    });
+    let histories: Vec<&[ModeBin]> = rows.iter().map(|r| r.history.as_slice()).collect();
+    let within = batch_error(&histories, bin);
+    let chosen = match (between, within) {
+        (Some(b), _) if b.1 >= MIN_MODE_DOF => Some((b, ErrorFrom::Trajectories)),
+        (Some(b), Some(w)) if b.1 >= w.1 || b.0 * b.0 > TRAJECTORIES_DIFFER * w.0 * w.0 => {
+            Some((b, ErrorFrom::Trajectories))
+        }
+        (_, Some(w)) => Some((w, ErrorFrom::Batches)),
+        (Some(b), None) => Some((b, ErrorFrom::Trajectories)),
+        (None, None) => None,
+    };
+    match chosen {
+        Some(((error, dof), from)) if dof >= 2.0 => ModeEstimate {
+            value,
+            error,
+            dof,
+            from,
+            trajectories: rows.len(),
+        },
+        other => ModeEstimate {
+            value,
+            error: f64::NAN,
+            dof: other.map_or(0.0, |((_, dof), _)| dof),
+            from: ErrorFrom::Nothing,
+            trajectories: rows.len(),
+        },
+    }
+}
+
 /// The Fourier modes over the finished trajectories that measured them; `None` for models
-/// without positions.
-pub(super) fn structure(rec: &SceneRecord, dims: usize) -> Option<Structure> {
+/// without positions. `sheared`: whether x is the sheared axis (the mode's name says so).
+pub(super) fn structure(rec: &SceneRecord, dims: usize, sheared: bool) -> Option<Structure> {
     let rows: Vec<&crate::trajectory::Structure> = rec
         .done
         .values()
@@ -101,31 +314,22 @@ pub(super) fn structure(rec: &SceneRecord, dims: usize) -> Option<Structure> {
     if rows.is_empty() {
         return None;
     }
-    let m = rows.len() as f64;
-    let of = |x: &dyn Fn(&crate::trajectory::Structure) -> f64| {
-        let mean = rows.iter().map(|r| x(r)).sum::<f64>() / m;
-        let var = if rows.len() > 1 {
-            rows.iter().map(|r| (x(r) - mean).powi(2)).sum::<f64>() / (m - 1.0)
-        } else {
-            f64::NAN
-        };
-        Estimate {
-            value: mean,
-            error: (var / m).sqrt(),
-        }
-    };
-    let density: Vec<Estimate> = (0..dims).map(|a| of(&|r| r.mean.density[a])).collect();
-    let velocity: Vec<Estimate> = (0..dims).map(|a| of(&|r| r.mean.velocity[a])).collect();
-    const AXES: [&str; 3] = ["x (sheared)", "y", "z"];
+    let density: Vec<ModeEstimate> = (0..dims)
+        .map(|a| mode_estimate(&rows, &|r| r.mean.density[a], &|b| b.density[a] as f64))
+        .collect();
+    let velocity: Vec<ModeEstimate> = (0..dims)
+        .map(|a| mode_estimate(&rows, &|r| r.mean.velocity[a], &|b| b.velocity[a] as f64))
+        .collect();
+    let axes: [&str; 3] = [if sheared { "x (sheared)" } else { "x" }, "y", "z"];
     let (max_name, max) = density
         .iter()
         .enumerate()
-        .map(|(a, e)| (format!("density along {}", AXES[a]), *e))
+        .map(|(a, e)| (format!("density along {}", axes[a]), *e))
         .chain(
             velocity
                 .iter()
                 .enumerate()
-                .map(|(a, e)| (format!("velocity along {}", AXES[a]), *e)),
+                .map(|(a, e)| (format!("velocity along {}", axes[a]), *e)),
         )
         .max_by(|a, b| a.1.value.total_cmp(&b.1.value))
         .expect("at least two modes");
@@ -191,4 +395,191 @@ pub(super) fn modes_csv(rec: &SceneRecord) -> Option<String> {
         ));
     }
     Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::seeded;
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// A mode's looks as the MD measures them: |z|² of a complex amplitude z that renews as
+    /// an AR(1) process, so that successive looks correlate at `c` and spread as much as
+    /// their mean (a Gaussian mode's), scaled to a mean of 100.
+    fn looks(rng: &mut crate::rng::TrajectoryRng, n: usize, c: f64) -> Vec<f64> {
+        let rho = c.sqrt();
+        let mut draw = || {
+            let re: f64 = StandardNormal.sample(rng);
+            let im: f64 = StandardNormal.sample(rng);
+            [re / 2f64.sqrt(), im / 2f64.sqrt()]
+        };
+        let mut z = draw();
+        (0..n)
+            .map(|_| {
+                let e = draw();
+                let s = (1.0 - rho * rho).sqrt();
+                z = [rho * z[0] + s * e[0], rho * z[1] + s * e[1]];
+                100.0 * (z[0] * z[0] + z[1] * z[1])
+            })
+            .collect()
+    }
+
+    /// The history a trajectory keeps of them (`trajectory::ModeSums`): the first 16 looks
+    /// one by one, the rest in at most 16 stretches of a power of two.
+    fn history(x: &[f64]) -> Vec<ModeBin> {
+        let bin = |c: &[f64]| ModeBin {
+            looks: c.len() as u32,
+            velocity: [0.0, (c.iter().sum::<f64>() / c.len() as f64) as f32, 0.0],
+            ..ModeBin::default()
+        };
+        let (early, rest) = x.split_at(x.len().min(16));
+        let mut per = 1;
+        while rest.len().div_ceil(per) > 16 {
+            per *= 2;
+        }
+        let mut out: Vec<ModeBin> = early.chunks(1).map(bin).collect();
+        out.extend(rest.chunks(per).map(bin));
+        out
+    }
+
+    /// (share within one error bar, within two, mean degrees of freedom) of the batch
+    /// error over `replicas` ensembles of `trajectories` × `n` looks.
+    fn coverage(
+        seed: u64,
+        replicas: usize,
+        trajectories: usize,
+        n: usize,
+        c: f64,
+    ) -> (f64, f64, f64) {
+        let mut rng = seeded(seed);
+        let (mut one, mut two, mut dofs) = (0, 0, 0.0);
+        for _ in 0..replicas {
+            let xs: Vec<Vec<f64>> = (0..trajectories).map(|_| looks(&mut rng, n, c)).collect();
+            let value = xs
+                .iter()
+                .map(|x| x.iter().sum::<f64>() / n as f64)
+                .sum::<f64>()
+                / trajectories as f64;
+            let hs: Vec<Vec<ModeBin>> = xs.iter().map(|x| history(x)).collect();
+            let refs: Vec<&[ModeBin]> = hs.iter().map(|h| h.as_slice()).collect();
+            let (error, dof) = batch_error(&refs, &|b| b.velocity[1] as f64).unwrap();
+            one += ((value - 100.0).abs() < error) as usize;
+            two += ((value - 100.0).abs() < 2.0 * error) as usize;
+            dofs += dof;
+        }
+        let r = replicas as f64;
+        (one as f64 / r, two as f64 / r, dofs / r)
+    }
+
+    /// The batch error covers the true mean as often as a standard error should: two
+    /// trajectories of 148 looks (results/shear-band's), the looks correlated at 0.33 and
+    /// at 0.7, and four of 30 (results/stability/size's largest box). Tolerances: 3σ of the
+    /// binomial share over 400 replicas (±0.07 at one σ, ±0.03 at two), about the t
+    /// distribution's coverage at the dof the batches give (0.67 and 0.93 at 12).
+    #[test]
+    fn batch_errors_cover_a_correlated_mode() {
+        for (seed, trajectories, n, c) in [(1, 2, 148, 0.33), (2, 2, 148, 0.7), (3, 4, 30, 0.33)] {
+            let (one, two, dof) = coverage(seed, 400, trajectories, n, c);
+            println!(
+                "{trajectories} × {n} looks, c = {c}: {one:.3} within 1σ, {two:.3} within 2σ, {dof:.1} dof"
+            );
+            assert!((0.60..=0.76).contains(&one), "1σ coverage {one}");
+            assert!((0.89..=0.98).contains(&two), "2σ coverage {two}");
+            assert!(dof >= MIN_MODE_DOF, "dof {dof}");
+        }
+    }
+
+    /// The spread of two trajectory means alone (one degree of freedom, the former error)
+    /// covers far less often than a standard error should: what the batches replace.
+    #[test]
+    fn two_trajectory_means_alone_are_no_error_bar() {
+        let mut rng = seeded(4);
+        let mut hits = 0;
+        for _ in 0..400 {
+            let m: Vec<f64> = (0..2)
+                .map(|_| looks(&mut rng, 148, 0.33).iter().sum::<f64>() / 148.0)
+                .collect();
+            let (v, e) = (0.5 * (m[0] + m[1]), 0.5 * (m[0] - m[1]).abs());
+            hits += ((v - 100.0).abs() < e) as usize;
+        }
+        // 1σ of one degree of freedom covers 50%, not 68%.
+        println!("two trajectory means: {hits}/400 within one error");
+        assert!(hits < 240, "{hits}/400");
+    }
+
+    /// A single look gives no error bar; a single trajectory's error is flagged by its
+    /// dof; a scene of old partials without histories falls back on the trajectories.
+    #[test]
+    fn too_few_looks_or_trajectories_give_no_number() {
+        let one = crate::trajectory::Structure {
+            samples: 1,
+            mean: crate::model::Modes {
+                density: [1.0; 3],
+                velocity: [1.0, 50.0, 1.0],
+            },
+            history: history(&[50.0]),
+        };
+        let e = mode_estimate(&[&one], &|r| r.mean.velocity[1], &|b| b.velocity[1] as f64);
+        assert!(e.error.is_nan() && e.from == ErrorFrom::Nothing, "{e:?}");
+        assert!(e.text().contains("no error bar"));
+
+        let mut rng = seeded(5);
+        let x = looks(&mut rng, 148, 0.33);
+        let long = crate::trajectory::Structure {
+            samples: 148,
+            mean: crate::model::Modes {
+                density: [1.0; 3],
+                velocity: [1.0, x.iter().sum::<f64>() / 148.0, 1.0],
+            },
+            history: history(&x),
+        };
+        let e = mode_estimate(&[&long], &|r| r.mean.velocity[1], &|b| b.velocity[1] as f64);
+        assert_eq!(e.from, ErrorFrom::Batches);
+        assert!(e.error.is_finite() && e.thin(), "{e:?}");
+        assert!(e.text().contains("one trajectory"));
+
+        let old = |v: f64| crate::trajectory::Structure {
+            samples: 30,
+            mean: crate::model::Modes {
+                density: [1.0; 3],
+                velocity: [1.0, v, 1.0],
+            },
+            history: Vec::new(),
+        };
+        let rows = [old(100.0), old(120.0), old(90.0), old(130.0)];
+        let refs: Vec<&crate::trajectory::Structure> = rows.iter().collect();
+        let e = mode_estimate(&refs, &|r| r.mean.velocity[1], &|b| b.velocity[1] as f64);
+        assert_eq!((e.from, e.dof), (ErrorFrom::Trajectories, 3.0));
+        // Four trajectories each steady in its looks but at its own level (an instability
+        // settled differently): their spread, not their looks, is the error.
+        let mut steady = |v: f64| crate::trajectory::Structure {
+            samples: 160,
+            mean: crate::model::Modes {
+                density: [1.0; 3],
+                velocity: [1.0, v, 1.0],
+            },
+            history: history(
+                &looks(&mut rng, 160, 0.33)
+                    .iter()
+                    .map(|x| v + 0.01 * x)
+                    .collect::<Vec<_>>(),
+            ),
+        };
+        let rows = [
+            steady(1000.0),
+            steady(2000.0),
+            steady(3000.0),
+            steady(1500.0),
+        ];
+        let refs: Vec<&crate::trajectory::Structure> = rows.iter().collect();
+        let e = mode_estimate(&refs, &|r| r.mean.velocity[1], &|b| b.velocity[1] as f64);
+        assert_eq!((e.from, e.dof), (ErrorFrom::Trajectories, 3.0), "{e:?}");
+        let two = [old(100.0), old(120.0)];
+        let refs: Vec<&crate::trajectory::Structure> = two.iter().collect();
+        let e = mode_estimate(&refs, &|r| r.mean.velocity[1], &|b| b.velocity[1] as f64);
+        assert!(
+            e.error.is_nan(),
+            "one degree of freedom gives no error: {e:?}"
+        );
+    }
 }

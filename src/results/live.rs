@@ -128,8 +128,19 @@ impl SceneEstimates {
         let mut detectors = Vec::new();
         if let Some(v) = s["structure"]["max_ratio"]["value"].as_f64() {
             let threshold = s["structure"]["threshold"].as_f64().unwrap_or(f64::NAN);
+            // The error bar beside the value where it rests on enough degrees of freedom,
+            // else what it rests on: a mode from one or two trajectories scatters by ±100%.
+            let m = &s["structure"]["max_ratio"];
+            let dof = m["dof"].as_f64().unwrap_or(0.0);
+            let several = m["trajectories"].as_u64().unwrap_or(0) > 1;
+            let name = match m["error"].as_f64() {
+                Some(e) if several && dof >= super::detectors::MIN_MODE_DOF => {
+                    format!("modes (± {e:.2})")
+                }
+                _ => format!("modes (±: {dof:.0} dof)"),
+            };
             detectors.push(Detector {
-                name: "modes".into(),
+                name,
                 value: v,
                 threshold,
                 flagged: v > threshold,

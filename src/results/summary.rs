@@ -2,7 +2,8 @@
 //! with their error bars, the theory beside them, the detectors and every flag.
 
 use super::detectors::{
-    INHOMOGENEOUS, STATIONARITY_SIGMAS, Structure, collapsed, half_difference, structure,
+    INHOMOGENEOUS, MIN_MODE_DOF, STATIONARITY_SIGMAS, Structure, collapsed, half_difference,
+    structure,
 };
 use super::est;
 use super::partial::{BINS, Histogram, SceneRecord, Z_MAX};
@@ -184,13 +185,26 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             ));
         }
     }
-    let structure = structure(rec, scene.dim.get());
+    let structure = structure(rec, scene.dim.get(), scene.shear_rate != 0.0);
     if let Some(s) = &structure
         && s.max.value > INHOMOGENEOUS
     {
         flags.push(format!(
-            "inhomogeneous: the {} Fourier mode is {:.1} ± {:.1} times its value in a homogeneous gas (the flow layers, clusters or bands; the theory and the dilute models assume it does not)",
-            s.max_name, s.max.value, s.max.error
+            "inhomogeneous: the {} Fourier mode is {} times its value in a homogeneous gas (the flow layers, clusters or bands; the theory and the dilute models assume it does not)",
+            s.max_name,
+            s.max.text()
+        ));
+    }
+    if let Some(s) = &structure
+        && s.max.thin()
+    {
+        flags.push(format!(
+            "few_mode_error_units: the largest mode's error bar rests on {:.1} degrees of freedom (from {}, {} trajectories; {} wanted){}",
+            s.max.dof,
+            s.max.from.name(),
+            s.max.trajectories,
+            MIN_MODE_DOF,
+            if s.max.error.is_finite() { "" } else { ": none is given" }
         ));
     }
     // The cooling state has its own theory (4 a₃₃, ζ̄0/2): the sheared lines would mislead a
