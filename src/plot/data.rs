@@ -113,6 +113,9 @@ pub struct PlanSummary {
 #[derive(Clone, Debug, Deserialize)]
 pub struct SteadySummary {
     pub a_s: Option<Est>,
+    /// P_xx/p: the x share of the temperature (fig13's noise level).
+    #[serde(rename = "P_xx", default)]
+    pub p_xx: Option<Est>,
     #[serde(rename = "P_xy")]
     pub p_xy: Option<Est>,
 }

@@ -424,15 +424,18 @@ fn snapshot_figures(set: &ResultsSet, out: &Path) -> Result<Vec<PathBuf>> {
         let scenes = profiles
             .iter()
             .map(|p| {
-                let short = set
-                    .scenes
-                    .iter()
-                    .find(|q| q.summary.index == p.scene)
-                    .map_or_else(
-                        || format!("scene {}", p.scene),
-                        |q| format!("α = {}, N = {}", q.summary.alpha, q.summary.particles),
-                    );
-                (short, p)
+                let summary = set.scenes.iter().find(|q| q.summary.index == p.scene);
+                let short = summary.map_or_else(
+                    || format!("scene {}", p.scene),
+                    |q| format!("α = {}, N = {}", q.summary.alpha, q.summary.particles),
+                );
+                // What the same alignment makes of pure noise: the crest of an ideal gas'
+                // uₓ wave, √(π T_x/(N T)) (|mode|² exponential of mean 1).
+                let noise = summary.and_then(|q| {
+                    let tx = q.summary.steady.as_ref()?.p_xx?.value;
+                    Some((std::f64::consts::PI * tx / q.summary.particles as f64).sqrt())
+                });
+                (short, p, noise)
             })
             .collect();
         files.extend(render(&profiles::ProfilesFigure { scenes }, out)?);

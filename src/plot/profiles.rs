@@ -1,7 +1,9 @@
 //! fig13: the sheared gas' profiles along the velocity gradient, time-averaged over the
 //! snapshots of one trajectory of each scene (`crate::fields::average`): density,
 //! temperature and u_x − a y, each snapshot moved so that the crest of its strongest lowest
-//! mode lies at the box's middle. What the Fourier-mode detector measures, as a shape.
+//! mode lies at the box's middle. What the Fourier-mode detector measures, as a shape,
+//! beside what the same alignment makes of pure noise (an aligned crest is never zero) and
+//! the pressure nT (whether the layers balance at a uniform pressure).
 //!
 //! As for fig12, the snapshots' digests (`crate::snapshot::Digest`) keep what the figure
 //! shows once the XYZ files are gone.
@@ -21,8 +23,9 @@ pub struct SceneProfiles {
 }
 
 pub struct ProfilesFigure<'a> {
-    /// (what the scene is, its profiles).
-    pub scenes: Vec<(String, &'a SceneProfiles)>,
+    /// (what the scene is, its profiles, the uₓ crest an ideal gas of its N and T_x/T would
+    /// show after the same alignment).
+    pub scenes: Vec<(String, &'a SceneProfiles, Option<f64>)>,
 }
 
 impl Figure for ProfilesFigure<'_> {
@@ -46,7 +49,11 @@ impl Figure for ProfilesFigure<'_> {
             .drawn()?;
         let panels = root.split_evenly((1, 3));
         // Every scene aligned on the same mode names it on the axis; else each its own.
-        let crests: Vec<Crest> = self.scenes.iter().map(|(_, s)| s.profiles.crest).collect();
+        let crests: Vec<Crest> = self
+            .scenes
+            .iter()
+            .map(|(_, s, _)| s.profiles.crest)
+            .collect();
         let x_desc = if crests.iter().all(|c| *c == crests[0]) {
             format!("y / L ({} crest at ½)", crests[0].name())
         } else {
@@ -54,16 +61,27 @@ impl Figure for ProfilesFigure<'_> {
         };
         let descs = [
             "density / mean density",
-            "temperature / mean temperature",
+            "temperature (solid), pressure nT (dashed) / mean",
             "(uₓ − a y) / √(mean temperature)",
         ];
         for (f, panel) in panels.iter().enumerate() {
-            let values = self.scenes.iter().flat_map(|(_, s)| {
+            let values = self.scenes.iter().flat_map(|(_, s, _)| {
                 s.profiles.fields[f]
                     .iter()
                     .filter(|v| v.0.is_finite())
                     .flat_map(|v| [v.0 - v.1, v.0 + v.1])
             });
+            // The temperature panel carries the pressure nT too: its range holds both.
+            let pressures = self.scenes.iter().flat_map(|(_, s, _)| {
+                let p = &s.profiles;
+                p.fields[0]
+                    .iter()
+                    .zip(&p.fields[1])
+                    .filter(|_| f == 1)
+                    .map(|(n, t)| n.0 * t.0)
+                    .filter(|v| v.is_finite())
+            });
+            let values = values.chain(pressures);
             let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
                 (a.min(v), b.max(v))
             });
@@ -85,7 +103,7 @@ impl Figure for ProfilesFigure<'_> {
                 .drawn()?
                 .label("homogeneous")
                 .legend(legend_line(BLACK.mix(0.5).stroke_width(1)));
-            for (k, (label, s)) in self.scenes.iter().enumerate() {
+            for (k, (label, s, noise)) in self.scenes.iter().enumerate() {
                 let color = PALETTE[k % PALETTE.len()];
                 let p = &s.profiles;
                 let pts: Vec<(f64, (f64, f64))> =
@@ -112,6 +130,37 @@ impl Figure for ProfilesFigure<'_> {
                     series
                         .label(format!("{label} ({} snapshots)", p.snapshots))
                         .legend(legend_line(color.stroke_width(2)));
+                }
+                if f == 1 {
+                    let pressure = p.y.iter().zip(p.fields[0].iter().zip(&p.fields[1]));
+                    chart
+                        .draw_series(DashedLineSeries::new(
+                            pressure
+                                .filter(|(_, (n, t))| n.0.is_finite() && t.0.is_finite())
+                                .map(|(&y, (n, t))| (y, n.0 * t.0)),
+                            6,
+                            4,
+                            color.stroke_width(2),
+                        ))
+                        .drawn()?;
+                }
+                if f == 2
+                    && let Some(a) = noise
+                    && p.crest == Crest::Velocity
+                {
+                    chart
+                        .draw_series(DashedLineSeries::new(
+                            (0..=100).map(|j| {
+                                let y = j as f64 / 100.0;
+                                (y, a * (std::f64::consts::TAU * (y - 0.5)).cos())
+                            }),
+                            6,
+                            4,
+                            color.mix(0.7).stroke_width(1),
+                        ))
+                        .drawn()?
+                        .label(format!("noise so aligned, √(πTₓ/(NT)) = {a:.4}"))
+                        .legend(legend_line(color.mix(0.7).stroke_width(1)));
                 }
             }
             // The velocity wave leaves the middle of its panel's foot empty.

@@ -43,6 +43,22 @@ pub fn hcs_critical_side(alpha: f64, d: Dim, density: f64) -> Option<f64> {
         .then(|| 2.0 * PI * eta0(d) / density * (2.0 * viscosity_star(alpha, d) / zeta).sqrt())
 }
 
+/// Collisions per particle (each collision counting for both) per unit time σ√(m/T) of the
+/// dilute gas: 2π^{(d−1)/2}/Γ(d/2) · nσ^{d−1}; what turns the rates below into collision
+/// counts, the unit the runs keep their time in.
+pub fn collision_frequency(d: Dim, density: f64) -> f64 {
+    2.0 * d.pi_power() / d.gamma_half() * density
+}
+
+/// The decay time, in collisions per particle, of the uniform shear flow's slowest layer
+/// of a box of side `side` (k = 2π/L along the gradient): 1/|λ| of [`usf_growth_rate`]
+/// times [`collision_frequency`]. How long the linear theory says the band's amplitude
+/// remembers itself.
+pub fn usf_slowest_decay_collisions(alpha: f64, d: Dim, density: f64, side: f64) -> f64 {
+    let rate = usf_growth_rate(alpha, d, density, 2.0 * PI / side);
+    collision_frequency(d, density) / rate.abs()
+}
+
 /// Enhancement of the cooling state's shear-mode fluctuations, 1/(1 − (L/L_c)²), beyond
 /// which a box counts as near the critical side (L > 0.58 L_c): results/hcs-md measured MD's
 /// N⟨ε²⟩ +3.7% above DSMC at 0.61 L_c (α = 0.7) and +6.5% at 0.77 (α = 0.9).
@@ -170,6 +186,26 @@ mod tests {
         // Lengths scale with the mean free path, 1/n.
         let half = hcs_critical_side(0.9, Dim::Two, 0.01).unwrap();
         assert!((half / l9 - 2.0).abs() < 1e-12);
+    }
+
+    /// The collision frequency is the dilute gas' nσ^{d−1}√(πT/m)·(2 in d = 2, 4 in d = 3),
+    /// and the sheared box of results/shear-band has its slowest layer's decay time.
+    #[test]
+    fn the_slowest_layers_decay_time_in_collisions() {
+        assert!((collision_frequency(Dim::Two, 0.02) - 2.0 * 0.02 * PI.sqrt()).abs() < 1e-15);
+        assert!((collision_frequency(Dim::Three, 0.1) - 4.0 * 0.1 * PI.sqrt()).abs() < 1e-15);
+        let side = (32000.0f64 / 0.02).sqrt();
+        for alpha in [0.7, 0.9] {
+            let t = usf_slowest_decay_collisions(alpha, Dim::Two, 0.02, side);
+            let half = usf_slowest_decay_collisions(alpha, Dim::Two, 0.02, side / 2.0);
+            println!(
+                "USF α = {alpha}, L = {side:.0}σ: slowest layer decays in {t:.0} collisions per particle ({half:.0} at L/2)"
+            );
+            // Towards k⁴ (16 times as fast in a box half as wide) and past the k² of a
+            // diffusive mode (4 times), at 12–25 mean free paths.
+            assert!(t / half > 8.0 && t / half < 16.5, "{t} / {half}");
+            assert!(t > 1000.0, "{t}");
+        }
     }
 
     /// The sheared gas's layers at the Navier–Stokes level: short waves decay at the rate
