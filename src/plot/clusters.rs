@@ -106,7 +106,7 @@ impl Figure for Clusters<'_> {
                     chart
                         .draw_series(DashedLineSeries::new(vec![(kc, s0), (kc, s1)], 6, 4, style))
                         .drawn()?
-                        .label("2π / critical side (longer waves unstable)")
+                        .label("2π / critical side of the shear mode (its longer waves grow)")
                         .legend(legend_dashed!(style, 6));
                 }
             }
@@ -163,7 +163,7 @@ impl Figure for Clusters<'_> {
                 )
                 .drawn()?;
             let y_desc = if lc.is_some() {
-                "peak wavelength 2π/k* over the critical side"
+                "peak wavelength 2π/k* over the shear mode's critical side"
             } else {
                 "peak wavelength 2π/k* (σ)"
             };

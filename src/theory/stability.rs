@@ -43,6 +43,36 @@ pub fn hcs_critical_side(alpha: f64, d: Dim, density: f64) -> Option<f64> {
         .then(|| 2.0 * PI * eta0(d) / density * (2.0 * viscosity_star(alpha, d) / zeta).sqrt())
 }
 
+/// The dense gas' (Enskog's) version of [`hcs_critical_side`], with the pair correlation
+/// at contact χ of the scene's packing fraction φ: collisions are χ times as frequent, so
+/// ζ* and the kinetic viscosity's collision rate are χ times the dilute ones, and the
+/// collisional transfer adds to the viscosity (Garzó & Dufty, PRE 59, 5895 (1999), first
+/// Sonine, in d dimensions):
+/// η* = η_k* [1 + 2^{d−1}φχ(1+α)/(d+2)] + d γ*/(d+2),
+/// η_k* = η*_dilute/χ · [1 − 2^{d−2}(1+α)(1−3α)φχ/(d+2)],
+/// γ* = 2^{2d+1}φ²χ(1+α)(1 − a₂/32)/(π(d+2)) (the bulk viscosity).
+/// At φ → 0 it is the dilute side. `None` at α = 1.
+pub fn hcs_critical_side_enskog(alpha: f64, d: Dim, density: f64) -> Option<f64> {
+    let zeta = cooling_rate_star(alpha, d);
+    if zeta <= 0.0 {
+        return None;
+    }
+    let (df, phi) = (d.f(), super::packing_fraction(d, density));
+    let chi = super::contact_value(d, density);
+    let kinetic = viscosity_star(alpha, d) / chi
+        * (1.0
+            - 2f64.powf(df - 2.0) / (df + 2.0) * (1.0 + alpha) * (1.0 - 3.0 * alpha) * phi * chi);
+    let bulk = 2f64.powf(2.0 * df + 1.0) / (PI * (df + 2.0))
+        * phi
+        * phi
+        * chi
+        * (1.0 + alpha)
+        * (1.0 - a2(alpha, d) / 32.0);
+    let eta = kinetic * (1.0 + 2f64.powf(df - 1.0) / (df + 2.0) * phi * chi * (1.0 + alpha))
+        + df / (df + 2.0) * bulk;
+    Some(2.0 * PI * eta0(d) / density * (2.0 * eta / (chi * zeta)).sqrt())
+}
+
 /// Collisions per particle (each collision counting for both) per unit time σ√(m/T) of the
 /// dilute gas: 2π^{(d−1)/2}/Γ(d/2) · nσ^{d−1}; what turns the rates below into collision
 /// counts, the unit the runs keep their time in.
@@ -186,6 +216,39 @@ mod tests {
         // Lengths scale with the mean free path, 1/n.
         let half = hcs_critical_side(0.9, Dim::Two, 0.01).unwrap();
         assert!((half / l9 - 2.0).abs() < 1e-12);
+    }
+
+    /// Enskog's side is the dilute one as φ → 0 (to first order in φ), and shorter at the
+    /// big boxes' spheres (φ = 0.052, χ = 1.14), where collisions are χ times as frequent.
+    #[test]
+    fn the_enskog_critical_side_has_the_dilute_limit() {
+        for d in [Dim::Two, Dim::Three] {
+            for alpha in [0.5, 0.7, 0.9] {
+                let dilute = hcs_critical_side(alpha, d, 1e-6).unwrap();
+                let dense = hcs_critical_side_enskog(alpha, d, 1e-6).unwrap();
+                assert!((dense / dilute - 1.0).abs() < 1e-5, "d = {d} α = {alpha}");
+            }
+        }
+        let n = 0.052 * 6.0 / PI;
+        let (dilute, dense) = (
+            hcs_critical_side(0.7, Dim::Three, n).unwrap(),
+            hcs_critical_side_enskog(0.7, Dim::Three, n).unwrap(),
+        );
+        let chi = crate::theory::contact_value(Dim::Three, n);
+        println!(
+            "spheres φ = 0.052, α = 0.7: χ = {chi:.3}, L_c = {dilute:.2}σ dilute, {dense:.2}σ Enskog ({:.3})",
+            dense / dilute
+        );
+        // Shorter than the dilute side, but not by the 1/χ of a viscosity χ times smaller:
+        // the collisional transfer gives back what the more frequent collisions take.
+        assert!(dense / dilute < 0.97 && dense / dilute > 1.0 / chi);
+        assert!(hcs_critical_side_enskog(1.0, Dim::Two, 0.02).is_none());
+        let (d9, e9) = (
+            hcs_critical_side(0.9, Dim::Two, 0.02).unwrap(),
+            hcs_critical_side_enskog(0.9, Dim::Two, 0.02).unwrap(),
+        );
+        println!("disks n = 0.02, α = 0.9: L_c = {d9:.1}σ dilute, {e9:.1}σ Enskog");
+        assert!(e9 < d9 && e9 > 0.97 * d9);
     }
 
     /// The collision frequency is the dilute gas' nσ^{d−1}√(πT/m)·(2 in d = 2, 4 in d = 3),
