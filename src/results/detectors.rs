@@ -21,6 +21,11 @@ pub fn live_detectors(scene: &Scene, rec: &SceneRecord) -> Vec<String> {
             format!("{mark}modes {:.1}× (±: {:.0} dof)", s.max.value, s.max.dof)
         });
     }
+    if let Some(rates) = collision_rates(scene, rec) {
+        let max = rates.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let mark = if max > COLLISION_RUNAWAY { "!" } else { "" };
+        out.push(format!("{mark}collisions {max:.1}× the grid's"));
+    }
     let collapsed = collapsed(rec);
     if collapsed > 0 {
         out.push(format!("!collapsed {collapsed}"));
@@ -52,6 +57,47 @@ pub fn live_detectors(scene: &Scene, rec: &SceneRecord) -> Vec<String> {
         out.push(format!("{mark}halves {sigmas:+.1}σ"));
     }
     out
+}
+
+/// Beyond this many counted collisions per particle per collision per particle of the
+/// sampling grid (the homogeneous gas at the reference temperature), a trajectory's gas
+/// collides so much more often than the gas the grid assumes that its dense regions are
+/// approaching inelastic collapse (or the flow has heated it far past T_ref). A homogeneous
+/// gas gives about 1; results/hcs-clusters-long 6.7 and 8.8 over 300 grid units, and the
+/// trial past it 22–102 per grid unit.
+pub(super) const COLLISION_RUNAWAY: f64 = 3.0;
+
+/// Per finished MD trajectory, its measured collisions per particle (each collision
+/// counting for both) over the grid's over the measurement, over the Enskog χ of the
+/// scene's density: the collision rate against the homogeneous gas' at T_ref (a gas
+/// heated to T collides √(T/T_ref) times as often), from a count the trajectory already
+/// keeps — nothing is added to MD's hot path. `None` for models that count no
+/// collisions of their own or a measurement of no length.
+pub(super) fn collision_rates(scene: &Scene, rec: &SceneRecord) -> Option<Vec<f64>> {
+    if scene.model != crate::scene::ModelKind::Md || scene.measure <= 0.0 {
+        return None;
+    }
+    // The grid counts the dilute gas' collisions: the dense gas' χ is not a cluster.
+    let chi = crate::theory::contact_value(scene.dim, scene.density);
+    let rates: Vec<f64> = rec
+        .done
+        .values()
+        .map(|t| {
+            2.0 * t.end.measured_collisions as f64 / (scene.particles as f64 * scene.measure * chi)
+        })
+        .collect();
+    (!rates.is_empty()).then_some(rates)
+}
+
+/// The summary's `collision_rate`: the rates of [`collision_rates`], their mean and largest.
+pub(super) fn collision_rate_json(rates: &[f64]) -> Value {
+    let max = rates.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    json!({
+        "mean": rates.iter().sum::<f64>() / rates.len() as f64,
+        "max": max,
+        "per_trajectory": rates,
+        "threshold": COLLISION_RUNAWAY,
+    })
 }
 
 /// Trajectories that stopped in an inelastic collapse.

@@ -146,6 +146,15 @@ impl SceneEstimates {
                 flagged: v > threshold,
             });
         }
+        if let Some(max) = s["collision_rate"]["max"].as_f64() {
+            let threshold = super::detectors::COLLISION_RUNAWAY;
+            detectors.push(Detector {
+                name: "collisions × grid".into(),
+                value: max,
+                threshold,
+                flagged: max > threshold,
+            });
+        }
         if let Some(sig) = s["stationarity"]["sigmas"].as_f64() {
             let threshold = super::detectors::STATIONARITY_SIGMAS;
             detectors.push(Detector {

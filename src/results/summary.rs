@@ -207,6 +207,16 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             if s.max.error.is_finite() { "" } else { ": none is given" }
         ));
     }
+    let collision_rates = super::detectors::collision_rates(scene, rec);
+    if let Some(rates) = &collision_rates {
+        let max = rates.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if max > super::detectors::COLLISION_RUNAWAY {
+            flags.push(format!(
+                "collisions_run_away: a trajectory collided {max:.1} times per collision of the sampling grid's homogeneous gas (threshold {}): dense clusters (or a flow heated past T_ref) on the way to inelastic collapse; a run past this point wants tc_guard",
+                super::detectors::COLLISION_RUNAWAY
+            ));
+        }
+    }
     // The cooling state has its own theory (4 a₃₃, ζ̄0/2): the sheared lines would mislead a
     // reader comparing against them (N⟨ε²⟩_moments = 2.21 at α = 0.7, where the HCS gives 0.99).
     let theory = if scene.is_unsheared_gas() {
@@ -263,6 +273,7 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         "theory": theory,
         "plan": plan,
         "structure": structure.as_ref().map(Structure::json),
+        "collision_rate": collision_rates.as_deref().map(super::detectors::collision_rate_json),
         "tc_guard": {"t_c": scene.tc_guard,
                      "fired": guards.get("tc_elastic").copied().unwrap_or(0),
                      "per_collision": guards.get("tc_elastic").copied().unwrap_or(0) as f64
