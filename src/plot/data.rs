@@ -11,7 +11,13 @@ use std::path::{Path, PathBuf};
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
 pub struct Est {
     pub value: f64,
+    /// NaN where the summary gives none (null: a mode from too few degrees of freedom).
+    #[serde(deserialize_with = "null_as_nan")]
     pub error: f64,
+}
+
+fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 impl Est {
@@ -107,6 +113,9 @@ pub struct PlanSummary {
 #[derive(Clone, Debug, Deserialize)]
 pub struct SteadySummary {
     pub a_s: Option<Est>,
+    /// P_xx/p: the x share of the temperature (fig13's noise level).
+    #[serde(rename = "P_xx", default)]
+    pub p_xx: Option<Est>,
     #[serde(rename = "P_xy")]
     pub p_xy: Option<Est>,
 }

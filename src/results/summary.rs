@@ -2,7 +2,8 @@
 //! with their error bars, the theory beside them, the detectors and every flag.
 
 use super::detectors::{
-    INHOMOGENEOUS, STATIONARITY_SIGMAS, Structure, collapsed, half_difference, structure,
+    INHOMOGENEOUS, MIN_MODE_DOF, STATIONARITY_SIGMAS, Structure, collapsed, half_difference,
+    structure,
 };
 use super::est;
 use super::partial::{BINS, Histogram, SceneRecord, Z_MAX};
@@ -198,14 +199,37 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             ));
         }
     }
-    let structure = structure(rec, scene.dim.get());
+    let structure = structure(rec, scene.dim.get(), scene.shear_rate != 0.0);
     if let Some(s) = &structure
         && s.max.value > INHOMOGENEOUS
     {
         flags.push(format!(
-            "inhomogeneous: the {} Fourier mode is {:.1} ± {:.1} times its value in a homogeneous gas (the flow layers, clusters or bands; the theory and the dilute models assume it does not)",
-            s.max_name, s.max.value, s.max.error
+            "inhomogeneous: the {} Fourier mode is {} times its value in a homogeneous gas (the flow layers, clusters or bands; the theory and the dilute models assume it does not)",
+            s.max_name,
+            s.max.text()
         ));
+    }
+    if let Some(s) = &structure
+        && s.max.thin()
+    {
+        flags.push(format!(
+            "few_mode_error_units: the largest mode's error bar rests on {:.1} degrees of freedom (from {}, {} trajectories; {} wanted){}",
+            s.max.dof,
+            s.max.from.name(),
+            s.max.trajectories,
+            MIN_MODE_DOF,
+            if s.max.error.is_finite() { "" } else { ": none is given" }
+        ));
+    }
+    let collision_rates = super::detectors::collision_rates(scene, rec);
+    if let Some(rates) = &collision_rates {
+        let max = rates.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if max > super::detectors::COLLISION_RUNAWAY {
+            flags.push(format!(
+                "collisions_run_away: a trajectory collided {max:.1} times per collision of the sampling grid's homogeneous gas (threshold {}): dense clusters (or a flow heated past T_ref) on the way to inelastic collapse; a run past this point wants tc_guard",
+                super::detectors::COLLISION_RUNAWAY
+            ));
+        }
     }
     // The cooling state has its own theory (4 a₃₃, ζ̄0/2): the sheared lines would mislead a
     // reader comparing against them (N⟨ε²⟩_moments = 2.21 at α = 0.7, where the HCS gives 0.99).
@@ -263,6 +287,7 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         "theory": theory,
         "plan": plan,
         "structure": structure.as_ref().map(Structure::json),
+        "collision_rate": collision_rates.as_deref().map(super::detectors::collision_rate_json),
         "tc_guard": {"t_c": scene.tc_guard,
                      "fired": guards.get("tc_elastic").copied().unwrap_or(0),
                      "per_collision": guards.get("tc_elastic").copied().unwrap_or(0) as f64
