@@ -266,12 +266,18 @@ impl RunConfig {
             for alpha in alphas(&spec, k)? {
                 let index = out.len() as u32;
                 let in_scene = |e: ConfigError| e.in_scene(k + 1, alpha);
-                let model = match spec.model {
-                    Some(ModelChoice::Auto) => choose(&spec, alpha).map_err(in_scene)?.choice,
-                    Some(m) => m.fixed().unwrap_or(ModelKind::Md),
-                    None => ModelKind::Md,
+                let scene = match spec.model {
+                    Some(ModelChoice::Auto) => {
+                        let plan = choose(&spec, alpha).map_err(in_scene)?;
+                        let mut scene =
+                            resolve(&spec, alpha, index, plan.choice).map_err(in_scene)?;
+                        split_total(&mut scene, &plan);
+                        scene
+                    }
+                    Some(m) => resolve(&spec, alpha, index, m.fixed().unwrap_or(ModelKind::Md))
+                        .map_err(in_scene)?,
+                    None => resolve(&spec, alpha, index, ModelKind::Md).map_err(in_scene)?,
                 };
-                let scene = resolve(&spec, alpha, index, model).map_err(in_scene)?;
                 shots.push(resolve_snapshots(&spec, &scene).map_err(in_scene)?);
                 out.push(scene);
             }
@@ -313,6 +319,20 @@ pub fn choose(spec: &SceneSpec, alpha: f64) -> Result<crate::planner::Plan> {
     input.target = target;
     input.target_given = true;
     crate::planner::try_plan(&input).map_err(|e| ConfigError::AutoWithoutMap(format!("{e:#}")))
+}
+
+/// A cheaper model the planner chose runs to the statistical share of the total error asked
+/// (the rest is its systematic's bound); the scene keeps the total, which its plan is of.
+fn split_total(scene: &mut Scene, plan: &crate::planner::Plan) {
+    let (Some(share), Some(target)) = (plan.chosen_share(), scene.target.as_mut()) else {
+        return;
+    };
+    target.total = Some(crate::scene::TotalError {
+        n_eps2: plan.input.target,
+        rate: plan.input.rate_target,
+    });
+    target.n_eps2 = Some(share.n_eps2);
+    target.rate = share.rate.or(target.rate);
 }
 
 /// Every model's scene for one α of `spec`, as `usf plan` compares them: the resolved scene,
@@ -626,14 +646,29 @@ fn resolve_target(spec: &SceneSpec, trajectories: u64) -> Result<Option<crate::s
         n_eps2,
         rate,
         max_trajectories,
+        total: None,
     }))
 }
 
 /// FNV-1a over the postcard bytes of (seed, scenes): names a run's physics, so partials
 /// of different configurations are never merged. Binary, so that two scenes whose floats
 /// differ in the last bit hash apart and a scene read back from a partial hashes the same.
+///
+/// The scenes hash in partial format 6's layout, and a planner's totals (format 7) only where
+/// some scene has one: a config without `model = "auto"` hashes as it did before them, so
+/// that its checkpoints resume.
 pub fn config_hash(seed: u64, scenes: &[Scene]) -> u64 {
-    fnv1a(&postcard::to_stdvec(&(seed, scenes)).expect("scenes serialize"))
+    use crate::results::partial::v6::SceneV6;
+    let layout: Vec<SceneV6> = scenes.iter().map(SceneV6::from).collect();
+    let mut bytes = postcard::to_stdvec(&(seed, layout)).expect("scenes serialize");
+    let totals: Vec<_> = scenes
+        .iter()
+        .map(|s| s.target.and_then(|t| t.total))
+        .collect();
+    if totals.iter().any(Option::is_some) {
+        bytes.extend(postcard::to_stdvec(&totals).expect("totals serialize"));
+    }
+    fnv1a(&bytes)
 }
 
 /// FNV-1a, 64 bits: the config hash, and the checksum of partial files.

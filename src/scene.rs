@@ -107,6 +107,17 @@ pub struct Target {
     pub rate: Option<f64>,
     /// Never more trajectories than this (a whole number of rounds or fewer).
     pub max_trajectories: u64,
+    /// Where the planner chose the model (`model = "auto"`) and it is not MD: the total
+    /// errors the config asked, of which `n_eps2` and `rate` are the statistical shares
+    /// left beside the model's systematic ([`crate::planner`]).
+    pub total: Option<TotalError>,
+}
+
+/// The total relative errors a config asked of a scene whose model the planner chose.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TotalError {
+    pub n_eps2: f64,
+    pub rate: Option<f64>,
 }
 
 /// Sampling times of a trajectory, in model time.

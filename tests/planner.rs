@@ -44,14 +44,22 @@ fn bias_of(scene: &Value, model: &str) -> f64 {
 }
 
 #[test]
-fn the_paper_gas_at_two_percent() {
+fn the_paper_gas_at_two_and_five_percent() {
     let v = plan(
         "paper",
-        "name = \"p\"\nseed = 1\n[defaults]\nmodel = \"auto\"\ntarget_error = 0.02\n[[scene]]\nalpha = [0.99, 0.9, 0.7]\n",
+        "name = \"p\"\nseed = 1\n[defaults]\nmodel = \"auto\"\ntarget_error = 0.02\n[[scene]]\nalpha = [0.99, 0.9, 0.7]\n[[scene]]\nalpha = 0.9\ntarget_error = 0.05\n",
     );
     // α = 0.9: the map puts DSMC within 1% of MD (paper-fig1, models, density, auto-sweep,
-    // md-coverage beside the DSMC runs); the Langevin equation, cheaper, is 24% off.
-    assert_eq!(v[1]["choice"], "dsmc");
+    // md-coverage beside the DSMC runs), but its bound |bias| + error is close to 2%: the
+    // statistics left to it would cost more than MD to 2%, so MD runs; at 5% DSMC runs. The
+    // Langevin equation, cheaper, is 24% off.
+    assert_eq!(v[1]["choice"], "md");
+    let reason = v[1]["reason"].as_str().unwrap();
+    assert!(
+        reason.contains("dsmc's systematic") && reason.contains("× MD's CPU"),
+        "{reason}"
+    );
+    assert_eq!(v[3]["choice"], "dsmc");
     assert!(bias_of(&v[1], "langevin") < -0.2);
     assert!(source(&v[1], "dsmc").contains("map fit of dsmc's N⟨ε²⟩ (d = 2, sheared"));
     assert!(source(&v[1], "dsmc").contains("results/paper-fig1"));
@@ -64,9 +72,11 @@ fn the_paper_gas_at_two_percent() {
         "{}",
         source(&v[0], "langevin")
     );
-    // Every candidate has a cost, MD's the largest.
+    // Every candidate has a cost, MD's the largest; DSMC's at 5% is to its statistical share.
     let cpu = |s: &Value, m: &str| candidate(s, m)["cpu_seconds"].as_f64().unwrap();
-    assert!(cpu(&v[1], "md") > 5.0 * cpu(&v[1], "dsmc"));
+    let traj = |s: &Value, m: &str| candidate(s, m)["trajectories"].as_u64().unwrap();
+    assert!(cpu(&v[3], "md") > 2.0 * cpu(&v[3], "dsmc"));
+    assert!(traj(&v[3], "dsmc") >= traj(&v[3], "md"));
 }
 
 #[test]
@@ -224,19 +234,18 @@ fn auto_refuses_what_it_cannot_choose_for_and_tc_guard_restricts_it() {
 
 #[test]
 fn auto_runs_its_choice_byte_for_byte() {
-    // The same scene named "auto" and named by the model the planner picks (DSMC at α = 0.9,
-    // 5%): one scene, one config hash, identical results.
+    // The scene named "auto" at a total error of 5% runs the model the planner picks (DSMC
+    // at α = 0.9) to its statistical share of that total: the same trajectories, numbers
+    // and files as the scene named "dsmc" run to that share.
     let dir = scratch("auto-run");
-    let body = "seed = 7\n[[scene]]\nalpha = 0.9\ntarget_error = 0.05\ntrajectories = 4\nmeasure = 400\nmax_trajectories = 8\n";
-    let mut summaries = Vec::new();
-    for model in ["auto", "dsmc"] {
-        let cfg = dir.join(format!("{model}.toml"));
-        std::fs::write(
-            &cfg,
-            format!("name = \"x\"\n{body}")
-                .replace("[[scene]]\n", &format!("[[scene]]\nmodel = \"{model}\"\n")),
+    let body = |model: &str, target: f64| {
+        format!(
+            "name = \"x\"\nseed = 7\n[[scene]]\nmodel = \"{model}\"\nalpha = 0.9\ntarget_error = {target}\ntrajectories = 4\nmeasure = 400\nmax_trajectories = 8\n"
         )
-        .unwrap();
+    };
+    let run = |model: &str, target: f64| {
+        let cfg = dir.join(format!("{model}.toml"));
+        std::fs::write(&cfg, body(model, target)).unwrap();
         let out = dir.join(model);
         let (code, stdout, err) = usf(&[
             "run",
@@ -248,14 +257,50 @@ fn auto_runs_its_choice_byte_for_byte() {
             "--quiet",
         ]);
         assert_eq!(code, 0, "{err}");
-        assert!(stdout.contains("plan: dsmc:"), "{stdout}");
-        summaries.push(std::fs::read_to_string(out.join("x/summary.json")).unwrap());
-    }
-    assert_eq!(summaries[0], summaries[1]);
-    let s: Value = serde_json::from_str(&summaries[0]).unwrap();
+        (stdout, out.join("x"))
+    };
+    let (stdout, auto) = run("auto", 0.05);
+    assert!(stdout.contains("plan: dsmc:"), "{stdout}");
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(auto.join("summary.json")).unwrap()).unwrap();
     let scene = &s["scenes"][0];
     assert_eq!(scene["model"], "dsmc");
     assert_eq!(scene["plan"]["choice"], "dsmc");
+    assert_eq!(scene["plan"]["target"], 0.05);
     assert_eq!(scene["plan"]["candidates"].as_array().unwrap().len(), 4);
     println!("{}", scene["plan"]["reason"]);
+    // The run's own target is the share the plan left DSMC's statistics.
+    let share = candidate_of(&scene["plan"], "dsmc")["statistical_target"]
+        .as_f64()
+        .unwrap();
+    let ran = scene["target"]["N_eps2_relative_error"].as_f64().unwrap();
+    assert_eq!(ran, share);
+    assert!(share < 0.05, "{share}");
+    let (_, dsmc) = run("dsmc", share);
+    let mut compared = 0;
+    for entry in std::fs::read_dir(&auto).unwrap() {
+        let name = entry.unwrap().file_name();
+        if name.to_string_lossy().ends_with(".csv") {
+            assert_eq!(
+                std::fs::read(auto.join(&name)).unwrap(),
+                std::fs::read(dsmc.join(&name)).unwrap(),
+                "{name:?}"
+            );
+            compared += 1;
+        }
+    }
+    assert!(compared >= 2, "{compared} CSVs");
+    let d: Value =
+        serde_json::from_str(&std::fs::read_to_string(dsmc.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(scene["N_eps2"], d["scenes"][0]["N_eps2"]);
+    assert_eq!(scene["trajectories"], d["scenes"][0]["trajectories"]);
+}
+
+fn candidate_of<'a>(plan: &'a Value, model: &str) -> &'a Value {
+    plan["candidates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["model"] == model)
+        .unwrap()
 }

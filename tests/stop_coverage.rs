@@ -175,6 +175,7 @@ fn md_study(rule: Rule, target: f64, round: u64) -> Tally {
         n_eps2: Some(target),
         rate: None,
         max_trajectories: 8 * round,
+        total: None,
     });
     let all: Vec<_> = pool.records[0].done.iter().collect();
     let mut tally = Tally::default();

@@ -90,7 +90,8 @@ pub fn run(args: &PlanArgs, out: &mut dyn Write) -> Result<()> {
             let (trajectories, cpu, why_not) = match (scene, &c.systematic) {
                 (_, Systematic::CannotRun(_)) => (None, None, None),
                 (Some(Ok(s)), _) => {
-                    let t = trajectories_to(s, target);
+                    // A cheaper model runs to its statistical share of the target.
+                    let t = trajectories_to(s, c.share(&p.input).map_or(target, |sh| sh.n_eps2));
                     (
                         Some(t),
                         Some(t as f64 * per_trajectory(s, cfg.seed, args.nominal)?),

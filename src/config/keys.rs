@@ -231,7 +231,7 @@ scene_keys! {
         unit: "—",
         default_doc: "`\"md\"`",
         allowed: "`\"md\"`, `\"dsmc\"`, `\"langevin\"`, `\"enskog\"`, `\"auto\"`",
-        meaning: "event-driven MD with Lees–Edwards boundaries; homogeneous DSMC of the Boltzmann equation; the paper's Langevin equation (Eq. 3.2); homogeneous DSMC of the Enskog equation (χ times the collision rate, the partner a diameter away across the shear, the collisional transfer in the stress: the dense rung between DSMC and MD); `auto`: the cheapest of them whose expected systematic on N⟨ε²⟩ at the scene is within its `target_error` (needed), MD where none is known to be (docs/planner.md; `usf plan` shows the choice)",
+        meaning: "event-driven MD with Lees–Edwards boundaries; homogeneous DSMC of the Boltzmann equation; the paper's Langevin equation (Eq. 3.2); homogeneous DSMC of the Enskog equation (χ times the collision rate, the partner a diameter away across the shear, the collisional transfer in the stress: the dense rung between DSMC and MD); `auto`: the cheapest of them whose result's total error on N⟨ε²⟩ (its systematic's bound and its statistics in quadrature) is within the scene's `target_error` (needed) at less CPU than MD, run to the statistical share that leaves; MD where none is (docs/planner.md; `usf plan` shows the choice)",
     }
     dim: u32 {
         merge: inherit,
@@ -350,7 +350,7 @@ scene_keys! {
         unit: "relative",
         default_doc: "none",
         allowed: "in (0, 1)",
-        meaning: "run rounds of `trajectories` until N⟨ε²⟩'s error bar is this (0.02 for 2%); the decision looks only at finished rounds in trajectory order, so results do not depend on the number of workers",
+        meaning: "run rounds of `trajectories` until N⟨ε²⟩'s error bar is this (0.02 for 2%; with `model = \"auto\"` the total error, of which the chosen model's statistics get the share its systematic leaves); the decision looks only at finished rounds in trajectory order, so results do not depend on the number of workers",
     }
     target_rate_error: f64 {
         merge: inherit,

@@ -17,9 +17,14 @@
 //! model map where it cannot ([`map`]: each model's systematic fitted over (d, α, φ, box)
 //! to the committed studies, [`evidence`]), inside the ranges it measured only.
 //!
-//! The rule: a model qualifies where |bias| + error ≤ target (its systematic is below the
-//! target even at one predictive error of the map); the cheapest that qualifies runs.
-//! Where none does, or none is known, MD runs, and the plan says why.
+//! The rule is on the total error of the result against the target δ. A cheaper model's
+//! result carries its systematic, bounded by b = |bias| + error (the bias even at one
+//! predictive error of the map), and its own statistical error s, added in quadrature; so
+//! it qualifies where b < δ, runs to the statistical share s = √(δ² − b²), and is chosen
+//! only if that costs less than MD to δ: its nominal CPU per trajectory times (δ/s)² below
+//! MD's. A model whose systematic takes most of the target thus needs so many trajectories
+//! that MD is cheaper. The cheapest that qualifies runs; where none does, or none is known,
+//! MD runs, and the plan says why.
 
 pub mod evidence;
 pub mod map;
@@ -68,6 +73,10 @@ pub struct PlanInput {
     pub rate_target: Option<f64>,
     /// A key only MD takes, which restricts the choice to it.
     pub md_only: Option<&'static str>,
+    /// Collisions per particle of one trajectory (warm-up and measure) and the sample
+    /// interval in s: what the models' relative costs per trajectory depend on.
+    pub collisions_per_particle: f64,
+    pub sample_every: f64,
 }
 
 /// A model's expected systematic on N⟨ε²⟩ at one scene.
@@ -86,11 +95,19 @@ pub enum Systematic {
 }
 
 impl Systematic {
-    fn qualifies(&self, target: f64) -> bool {
+    /// The bound on the systematic, |bias| + error, where known.
+    pub fn bound(&self) -> Option<f64> {
         match self {
-            Systematic::Known { bias, error, .. } => bias.abs() + error <= target,
-            _ => false,
+            Systematic::Known { bias, error, .. } => Some(bias.abs() + error),
+            _ => None,
         }
+    }
+
+    /// The statistical error left to a run of this model for a total error `target`:
+    /// √(target² − bound²), where the bound is below the target.
+    pub fn statistical_share(&self, target: f64) -> Option<f64> {
+        let b = self.bound()?;
+        (b < target).then(|| (target * target - b * b).sqrt())
     }
 
     /// One phrase for tables: "+0.4% ± 0.8%", "reference", "unknown", "cannot run".
@@ -138,13 +155,44 @@ pub struct Candidate {
     pub rate: Option<Systematic>,
 }
 
+/// What a cheaper model must run to for the total errors asked: its statistical shares
+/// and its nominal CPU against MD's at the targets themselves.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Share {
+    /// The statistical error of N⟨ε²⟩ to run to.
+    pub n_eps2: f64,
+    /// The decay rate's, where the config asks the decay rate to an accuracy.
+    pub rate: Option<f64>,
+    /// Nominal CPU to the shares over MD's to the targets (below 1: the model is cheaper).
+    pub cost_over_md: f64,
+}
+
 impl Candidate {
-    fn qualifies(&self, target: f64, rate_target: Option<f64>) -> bool {
-        self.systematic.qualifies(target)
-            && match (&self.rate, rate_target) {
-                (Some(r), Some(t)) => r.qualifies(t),
-                _ => true,
+    /// The shares of `target` (and `rate_target`) left to this model's statistics, and
+    /// their cost against MD's; `None` where a systematic is unknown or not below its target.
+    pub fn share(&self, input: &PlanInput) -> Option<Share> {
+        if self.model == ModelKind::Md {
+            return None;
+        }
+        let n_eps2 = self.systematic.statistical_share(input.target)?;
+        let mut effort = (input.target / n_eps2).powi(2);
+        let rate = match (&self.rate, input.rate_target) {
+            (Some(r), Some(t)) => {
+                let s = r.statistical_share(t)?;
+                effort = effort.max((t / s).powi(2));
+                Some(s)
             }
+            _ => None,
+        };
+        Some(Share {
+            n_eps2,
+            rate,
+            cost_over_md: effort * relative_cost(input, self.model),
+        })
+    }
+
+    fn qualifies(&self, input: &PlanInput) -> bool {
+        self.share(input).is_some_and(|s| s.cost_over_md < 1.0)
     }
 }
 
@@ -161,7 +209,12 @@ impl PlanInput {
     /// The plan's view of a resolved scene (its target, or the error its planned
     /// trajectories would give).
     pub fn of_scene(scene: &Scene) -> PlanInput {
-        let given = scene.target.and_then(|t| t.n_eps2);
+        // A scene the planner chose for runs to the statistical share of the total error the
+        // config asked: the plan is of that total.
+        let total = scene.target.and_then(|t| t.total);
+        let given = total
+            .map(|t| t.n_eps2)
+            .or_else(|| scene.target.and_then(|t| t.n_eps2));
         PlanInput {
             dim: scene.dim,
             particles: scene.particles,
@@ -170,8 +223,13 @@ impl PlanInput {
             sheared: scene.shear_rate > 0.0,
             target: given.unwrap_or_else(|| expected_error(scene, scene.trajectories)),
             target_given: given.is_some(),
-            rate_target: scene.target.and_then(|t| t.rate),
+            rate_target: match total {
+                Some(t) => t.rate,
+                None => scene.target.and_then(|t| t.rate),
+            },
             md_only: (scene.tc_guard > 0.0).then_some("tc_guard"),
+            collisions_per_particle: scene.warmup + scene.measure,
+            sample_every: scene.sample_every,
         }
     }
 
@@ -221,18 +279,50 @@ pub fn trajectories_to(scene: &Scene, target: f64) -> u64 {
 /// Nominal CPU seconds of one trajectory of `scene` run by `model` (the nominal
 /// throughputs above; `usf plan` measures instead).
 pub fn nominal_cpu_per_trajectory(scene: &Scene, model: ModelKind) -> f64 {
-    let cpp = scene.warmup + scene.measure;
-    let chi = crate::theory::contact_value(scene.dim, scene.density);
-    let collisions = 0.5 * scene.particles as f64 * cpp;
+    nominal_cpu(
+        scene.dim,
+        scene.particles,
+        scene.density,
+        scene.warmup + scene.measure,
+        scene.sample_every,
+        model,
+    )
+}
+
+fn nominal_cpu(
+    dim: Dim,
+    particles: u64,
+    density: f64,
+    cpp: f64,
+    sample_every: f64,
+    model: ModelKind,
+) -> f64 {
+    let chi = crate::theory::contact_value(dim, density);
+    let collisions = 0.5 * particles as f64 * cpp;
     match model {
-        ModelKind::Md => chi * collisions / MD_RATE[if scene.dim == Dim::Two { 0 } else { 1 }],
+        ModelKind::Md => chi * collisions / MD_RATE[if dim == Dim::Two { 0 } else { 1 }],
         ModelKind::Enskog => chi * collisions / ENSKOG_RATE,
         ModelKind::Dsmc => collisions / DSMC_RATE,
         ModelKind::Langevin => {
-            let s = cpp / crate::scene::collisions_per_unit_s(scene.dim);
-            s / scene.sample_every / LANGEVIN_SAMPLES
+            let s = cpp / crate::scene::collisions_per_unit_s(dim);
+            s / sample_every / LANGEVIN_SAMPLES
         }
     }
+}
+
+/// A trajectory of `model` over one of MD, by the nominal throughputs.
+fn relative_cost(input: &PlanInput, model: ModelKind) -> f64 {
+    let cpu = |m| {
+        nominal_cpu(
+            input.dim,
+            input.particles,
+            input.density,
+            input.collisions_per_particle,
+            input.sample_every,
+            m,
+        )
+    };
+    cpu(model) / cpu(ModelKind::Md)
 }
 
 /// The homogeneous cooling state's box against its critical side: `Some(why)` where a
@@ -421,9 +511,7 @@ fn plan_with_theory(
         .collect();
     let target = input.target;
     let pct = |x: f64| format!("{:.1}%", 100.0 * x);
-    let chosen = candidates
-        .iter()
-        .find(|c| c.model != ModelKind::Md && c.qualifies(target, input.rate_target));
+    let chosen = candidates.iter().find(|c| c.qualifies(input));
     let others = |upto: ModelKind| -> String {
         let v: Vec<String> = candidates
             .iter()
@@ -443,13 +531,16 @@ fn plan_with_theory(
     let (choice, reason) = match chosen {
         Some(c) => {
             let cheaper = others(c.model);
+            let share = c.share(input).expect("a qualified model has its share");
             (
                 c.model,
                 format!(
-                    "{}: its systematic {} is within the {} target{}",
+                    "{}: its systematic {} leaves {} of the {} target to its statistics, at {:.2}× MD's CPU{}",
                     c.model.name(),
                     c.systematic.short(),
+                    pct(share.n_eps2),
                     pct(target),
+                    share.cost_over_md,
                     if cheaper.is_empty() {
                         String::new()
                     } else {
@@ -469,8 +560,23 @@ fn plan_with_theory(
                     _ => None,
                 })
                 .fold(f64::INFINITY, f64::min);
+            // The cheapest model whose systematic is below the target but whose statistics
+            // would then cost more than MD.
+            let dearer = candidates
+                .iter()
+                .find_map(|c| c.share(input).map(|s| (c, s)));
             let why = if let Some(key) = input.md_only {
                 format!("{key} restricts the choice to md")
+            } else if let Some((c, s)) = dearer {
+                format!(
+                    "{}'s systematic {} leaves {} of the {} target to its statistics, which costs {:.1}× MD's CPU ({})",
+                    c.model.name(),
+                    c.systematic.short(),
+                    pct(s.n_eps2),
+                    pct(target),
+                    s.cost_over_md,
+                    others(ModelKind::Md)
+                )
             } else if sharpest > target && sharpest.is_finite() {
                 format!(
                     "no model cheaper than MD is certified at {} here: the map's error is {} ({})",
@@ -497,8 +603,17 @@ fn plan_with_theory(
 }
 
 impl Plan {
+    /// The statistical shares the chosen model runs to: `None` for MD, whose error is all
+    /// statistical.
+    pub fn chosen_share(&self) -> Option<Share> {
+        self.candidates
+            .iter()
+            .find(|c| c.model == self.choice)
+            .and_then(|c| c.share(&self.input))
+    }
+
     /// The plan as a summary records it, with the nominal cost of each rung to the target
-    /// for the durations of `scene`.
+    /// (a cheaper model's to its statistical share) for the durations of `scene`.
     pub fn json(&self, scene: &Scene) -> Value {
         let trajectories = trajectories_to(scene, self.input.target);
         let candidates: Vec<Value> = self
@@ -512,9 +627,18 @@ impl Plan {
                 if let Some(r) = &c.rate {
                     v["rate_systematic"] = r.json();
                 }
+                let share = c.share(&self.input);
+                if let Some(s) = share {
+                    v["statistical_target"] = json!(s.n_eps2);
+                    if let Some(r) = s.rate {
+                        v["rate_statistical_target"] = json!(r);
+                    }
+                    v["cost_over_md"] = json!(s.cost_over_md);
+                }
                 if !matches!(c.systematic, Systematic::CannotRun(_)) {
+                    let n = share.map_or(trajectories, |s| trajectories_to(scene, s.n_eps2));
                     v["nominal_cpu_seconds"] =
-                        json!(trajectories as f64 * nominal_cpu_per_trajectory(scene, c.model));
+                        json!(n as f64 * nominal_cpu_per_trajectory(scene, c.model));
                 }
                 v
             })
@@ -545,6 +669,8 @@ mod tests {
             target_given: true,
             rate_target: None,
             md_only: None,
+            collisions_per_particle: 4000.0,
+            sample_every: 0.05,
         }
     }
 
@@ -561,17 +687,56 @@ mod tests {
     }
 
     #[test]
-    fn the_paper_gas_at_two_percent() {
-        // α = 0.9: DSMC is within 1% of MD (results/models, paper-fig1, density), the
-        // Langevin equation 24% off.
+    fn the_paper_gas_at_two_and_five_percent() {
+        // α = 0.9: DSMC's bound (|bias| + error, about 1.9%) is below 2%, but it leaves
+        // DSMC's statistics 0.4%, which costs more than MD to 2%: MD.
         let p = plan(&paper(0.9, 0.02));
         show(&p);
+        assert_eq!(p.choice, ModelKind::Md);
+        assert!(p.reason.contains("dsmc's systematic"), "{}", p.reason);
+        let dsmc = p.candidates[1].share(&p.input).expect("below the target");
+        assert!(dsmc.cost_over_md > 1.0, "{dsmc:?}");
+        // At 5% the same bound leaves DSMC most of the target: DSMC runs, to its share.
+        let p = plan(&paper(0.9, 0.05));
+        show(&p);
         assert_eq!(p.choice, ModelKind::Dsmc);
+        let share = p.chosen_share().expect("a cheaper model's share");
+        let bound = p.candidates[1].systematic.bound().unwrap();
+        // The total error, bound and statistics in quadrature, is the target.
+        let total = (bound * bound + share.n_eps2 * share.n_eps2).sqrt();
+        assert!((total - 0.05).abs() < 1e-12, "{total}");
+        assert!(share.n_eps2 < 0.05 && share.cost_over_md < 1.0, "{share:?}");
         // α = 0.7: the dilute gas is 4.7% below MD (MD's excess over the dilute gas, unexplained): MD.
         let p = plan(&paper(0.7, 0.02));
         show(&p);
         assert_eq!(p.choice, ModelKind::Md);
         assert!(p.reason.contains("dsmc -"), "{}", p.reason);
+    }
+
+    #[test]
+    fn a_bound_near_the_target_costs_more_than_md() {
+        // A systematic whose bound takes nearly all of the target leaves almost nothing to
+        // the statistics: the trajectories it needs grow as 1/(δ² − b²).
+        let c = |bias: f64| Candidate {
+            model: ModelKind::Dsmc,
+            systematic: Systematic::Known {
+                bias,
+                error: 0.01,
+                source: String::new(),
+            },
+            rate: None,
+        };
+        let input = paper(0.9, 0.05);
+        let far = c(0.01).share(&input).unwrap();
+        let near = c(0.0399).share(&input).unwrap();
+        assert!(
+            near.cost_over_md > 1.0 && far.cost_over_md < 1.0,
+            "{far:?} {near:?}"
+        );
+        assert!(
+            c(0.04).share(&input).is_none(),
+            "a bound at the target leaves nothing"
+        );
     }
 
     #[test]

@@ -23,6 +23,9 @@ const TARGETS: [f64; 3] = [0.01, 0.02, 0.05];
 const ALPHA: (f64, f64) = (0.6, 1.0);
 const PHI: (f64, f64) = (0.0, 0.2);
 const CELLS: (usize, usize) = (40, 40);
+/// The durations the cells' costs assume (collisions per particle, the sample interval in
+/// s): those of the paper's scene, of which only the Langevin equation's cost depends.
+const DURATION: (f64, f64) = (4000.0, 0.05);
 /// The contours of DSMC's systematic, in %.
 const LEVELS: [f64; 4] = [-5.0, -2.0, 2.0, 5.0];
 
@@ -53,11 +56,9 @@ fn density_of(dim: Dim, phi: f64) -> f64 {
     }
 }
 
-/// Per cell: the candidates' (model, |bias| + error) where known, whether any was known
-/// at all, and DSMC's bias.
+/// Per cell: what runs at each of the targets, and DSMC's bias.
 struct Cell {
-    totals: Vec<(ModelKind, f64)>,
-    known: bool,
+    regions: [Region; TARGETS.len()],
     dsmc: Option<f64>,
 }
 
@@ -84,16 +85,30 @@ impl MapFigure<'_> {
                             target_given: true,
                             rate_target: None,
                             md_only: None,
+                            collisions_per_particle: DURATION.0,
+                            sample_every: DURATION.1,
                         };
-                        let p = plan_by(&input, self.map, &theory[i]);
-                        let mut totals = Vec::new();
-                        let mut known = false;
-                        for c in &p.candidates {
-                            if let Systematic::Known { bias, error, .. } = c.systematic {
-                                known = true;
-                                totals.push((c.model, bias.abs() + error));
+                        // The planner's own rule at each target: a model's systematic and the
+                        // statistics left to it, against MD's cost.
+                        let regions = TARGETS.map(|target| {
+                            let p = plan_by(
+                                &PlanInput {
+                                    target,
+                                    ..input.clone()
+                                },
+                                self.map,
+                                &theory[i],
+                            );
+                            let known = p
+                                .candidates
+                                .iter()
+                                .any(|c| matches!(c.systematic, Systematic::Known { .. }));
+                            match p.choice {
+                                ModelKind::Md if known => Region::Md,
+                                ModelKind::Md => Region::Outside,
+                                m => Region::Model(m),
                             }
-                        }
+                        });
                         let gas = Gas {
                             dim: dim.get() as u32,
                             sheared: true,
@@ -112,24 +127,11 @@ impl MapFigure<'_> {
                             Answer::Known { bias, .. } => Some(100.0 * bias),
                             Answer::Unknown(_) => None,
                         };
-                        Cell {
-                            totals,
-                            known,
-                            dsmc,
-                        }
+                        Cell { regions, dsmc }
                     })
                     .collect()
             })
             .collect()
-    }
-}
-
-fn region(cell: &Cell, target: f64) -> Region {
-    // The ladder's order: the candidates come cheapest first.
-    match cell.totals.iter().find(|(_, t)| *t <= target) {
-        Some((m, _)) => Region::Model(*m),
-        None if cell.known => Region::Md,
-        None => Region::Outside,
     }
 }
 
@@ -220,7 +222,7 @@ impl Figure for MapFigure<'_> {
                         chart
                             .draw_series(std::iter::once(Rectangle::new(
                                 [(x0, y0), (x0 + da, y0 + dp)],
-                                colour(region(cell, target)).filled(),
+                                colour(cell.regions[c]).filled(),
                             )))
                             .drawn()?;
                     }

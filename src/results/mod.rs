@@ -18,7 +18,7 @@
 mod accumulator;
 mod detectors;
 pub mod live;
-mod partial;
+pub(crate) mod partial;
 mod summary;
 pub mod target;
 mod transverse;

@@ -1,6 +1,6 @@
 //! The mergeable record of a run: every finished trajectory's sufficient statistics, its
 //! histogram and its end record, keyed by (scene, trajectory), with the config hash.
-//! Versioned postcard, checksummed; formats 3, 4 and 5 still read (`v3`, `v4`, `v5`).
+//! Versioned postcard, checksummed; formats 3 to 6 still read (`v3` to `v6`).
 
 use crate::scene::Scene;
 use crate::stats::SeriesStats;
@@ -12,8 +12,9 @@ use std::path::Path;
 
 /// 4: the trajectories' Fourier modes (`TrajectoryEnd::structure`); 5: their history over
 /// the trajectory (`Structure::history`); 6: the transverse velocity mode's correlation
-/// (`TrajectoryEnd::transverse`). Formats 3, 4 and 5 still read.
-pub const PARTIAL_VERSION: u32 = 6;
+/// (`TrajectoryEnd::transverse`); 7: a scene's target may carry the total error the planner
+/// split (`Target::total`). Formats 3 to 6 still read.
+pub const PARTIAL_VERSION: u32 = 7;
 /// Histogram of z = √N (E/E_ref − 1): bins of 0.2 over ±12, wide enough for the few-percent
 /// offset between the predicted and the measured steady energy.
 pub(super) const BINS: usize = 120;
@@ -254,10 +255,11 @@ impl Partial {
         let (version, _) = postcard::take_from_bytes::<u32>(body).map_err(not_ours)?;
         let p: Partial = match version {
             PARTIAL_VERSION => postcard::from_bytes(body).map_err(not_ours)?,
+            6 => v6::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
             5 => v5::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
             4 => v4::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
             3 => v3::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
-            v => bail!("partial format {v}, this usf reads {PARTIAL_VERSION}, 5, 4 and 3"),
+            v => bail!("partial format {v}, this usf reads {PARTIAL_VERSION}, 6, 5, 4 and 3"),
         };
         p.validate()
             .map_err(|e| anyhow::anyhow!("inconsistent: {e}"))?;
@@ -324,8 +326,122 @@ impl Partial {
 /// The first bytes of a partial file.
 pub(super) const PARTIAL_MAGIC: &[u8] = b"usf-partial\n";
 
-/// The layout formats 3, 4 and 5 share: the records of today with an older end record `E`.
+/// Format 6, read and upgraded: today's records, its scenes' targets without a total (the
+/// planner's split of a total error came with format 7).
+pub(crate) mod v6 {
+    use super::{Partial, SceneRecord};
+    use crate::scene::{ModelKind, Scene, Target};
+    use crate::theory::Dim;
+    use serde::{Deserialize, Serialize};
+
+    #[derive(Serialize, Deserialize)]
+    pub struct SceneV6 {
+        index: u32,
+        model: ModelKind,
+        dim: Dim,
+        particles: u64,
+        density: f64,
+        alpha: f64,
+        shear_rate: f64,
+        initial_temperature: f64,
+        reference_temperature: f64,
+        trajectories: u64,
+        warmup: f64,
+        measure: f64,
+        sample_every: f64,
+        lags: usize,
+        tc_guard: f64,
+        target: Option<TargetV6>,
+    }
+
+    #[derive(Serialize, Deserialize)]
+    struct TargetV6 {
+        n_eps2: Option<f64>,
+        rate: Option<f64>,
+        max_trajectories: u64,
+    }
+
+    impl From<SceneV6> for Scene {
+        fn from(s: SceneV6) -> Scene {
+            Scene {
+                index: s.index,
+                model: s.model,
+                dim: s.dim,
+                particles: s.particles,
+                density: s.density,
+                alpha: s.alpha,
+                shear_rate: s.shear_rate,
+                initial_temperature: s.initial_temperature,
+                reference_temperature: s.reference_temperature,
+                trajectories: s.trajectories,
+                warmup: s.warmup,
+                measure: s.measure,
+                sample_every: s.sample_every,
+                lags: s.lags,
+                tc_guard: s.tc_guard,
+                target: s.target.map(|t| Target {
+                    n_eps2: t.n_eps2,
+                    rate: t.rate,
+                    max_trajectories: t.max_trajectories,
+                    total: None,
+                }),
+            }
+        }
+    }
+
+    /// A scene in format 6's layout, its target's total left out: the bytes the config
+    /// hash is taken over (so that a run begun before format 7 resumes).
+    impl From<&Scene> for SceneV6 {
+        fn from(s: &Scene) -> SceneV6 {
+            SceneV6 {
+                index: s.index,
+                model: s.model,
+                dim: s.dim,
+                particles: s.particles,
+                density: s.density,
+                alpha: s.alpha,
+                shear_rate: s.shear_rate,
+                initial_temperature: s.initial_temperature,
+                reference_temperature: s.reference_temperature,
+                trajectories: s.trajectories,
+                warmup: s.warmup,
+                measure: s.measure,
+                sample_every: s.sample_every,
+                lags: s.lags,
+                tc_guard: s.tc_guard,
+                target: s.target.map(|t| TargetV6 {
+                    n_eps2: t.n_eps2,
+                    rate: t.rate,
+                    max_trajectories: t.max_trajectories,
+                }),
+            }
+        }
+    }
+
+    #[derive(Deserialize)]
+    pub struct PartialV6 {
+        version: u32,
+        code: String,
+        name: String,
+        seed: u64,
+        config_hash: u64,
+        scenes: Vec<SceneV6>,
+        records: Vec<SceneRecord>,
+    }
+
+    pub fn upgrade(p: PartialV6) -> Partial {
+        debug_assert_eq!(p.version, 6);
+        let scenes = p.scenes.into_iter().map(Scene::from).collect();
+        let mut out = Partial::new(&p.name, p.seed, p.config_hash, scenes, p.records);
+        out.code = p.code;
+        out
+    }
+}
+
+/// The layout formats 3, 4 and 5 share: the records of today with an older end record `E`,
+/// the scenes of format 6.
 mod old {
+    use super::v6::SceneV6;
     use super::{Histogram, Partial, SceneRecord, TrajectoryRecord};
     use crate::scene::Scene;
     use crate::stats::SeriesStats;
@@ -340,7 +456,7 @@ mod old {
         name: String,
         seed: u64,
         config_hash: u64,
-        scenes: Vec<Scene>,
+        scenes: Vec<SceneV6>,
         records: Vec<OldSceneRecord<E>>,
     }
 
@@ -380,7 +496,8 @@ mod old {
                 failed: r.failed.into_iter().map(|(k, e)| (k, e.into())).collect(),
             })
             .collect();
-        let mut out = Partial::new(&p.name, p.seed, p.config_hash, p.scenes, records);
+        let scenes = p.scenes.into_iter().map(Scene::from).collect();
+        let mut out = Partial::new(&p.name, p.seed, p.config_hash, scenes, records);
         out.code = p.code;
         out
     }

@@ -477,6 +477,11 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
                    "min_units": super::target::MIN_STOP_UNITS,
                    "first_stage": stage, "planned": v.planned, "reached": v.reached}),
         );
+        // A model the planner chose ran to the statistical share of the total error asked.
+        if let (Some(total), Some(target)) = (t.total, obj.get_mut("target")) {
+            target["total"] = json!({"N_eps2_relative_error": total.n_eps2,
+                                     "rate_relative_error": total.rate});
+        }
     }
     let transverse = super::transverse::transverse(scene, rec);
     if let Some((entry, _)) = &transverse {
