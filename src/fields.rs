@@ -45,6 +45,21 @@ impl Shells {
             .max_by(|a, b| a.1.total_cmp(b.1))?;
         Some((self.k[i], *s))
     }
+
+    /// Whether [`Shells::peak`] is a peak the data resolve: above each neighbouring shell by
+    /// more than their joint error, a shell's S/√m over its m wave vectors (a Gaussian
+    /// density field's |ρ_k|²/N is exponential: its spread is its mean). One snapshot's
+    /// shells are all the error there is; a peak not so resolved is only the highest shell.
+    pub fn peak_resolved(&self) -> bool {
+        let Some((i, _)) = self.s.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)) else {
+            return false;
+        };
+        let error = |j: usize| self.s[j] / (self.modes[j].max(1) as f64).sqrt();
+        [i.checked_sub(1), Some(i + 1).filter(|&j| j < self.s.len())]
+            .into_iter()
+            .flatten()
+            .all(|j| self.s[i] - self.s[j] > error(i).hypot(error(j)))
+    }
 }
 
 /// S(k) in the shells 1 … `shells` of `c`: the wave vectors of one half-space (S(−k) =
@@ -300,6 +315,24 @@ pub fn average(samples: &[ProfileSample]) -> Option<Profiles> {
 mod tests {
     use super::*;
     use rand::{RngExt, SeedableRng};
+
+    /// A peak is resolved only above each neighbour by more than their joint error S/√m.
+    #[test]
+    fn a_peak_stands_above_its_neighbours_by_more_than_their_error() {
+        let shells = |s: [f64; 3], modes: [u32; 3]| Shells {
+            side: 1.0,
+            k: vec![1.0, 2.0, 3.0],
+            s: s.to_vec(),
+            modes: modes.to_vec(),
+        };
+        // 10 ± 5 against 3 ± 1.2: 7 above, the joint error 5.1.
+        assert!(shells([10.0, 3.0, 2.0], [4, 6, 8]).peak_resolved());
+        // 10 ± 5 against 6 ± 2.4: 4 above, within 5.5.
+        assert!(!shells([10.0, 6.0, 2.0], [4, 6, 8]).peak_resolved());
+        // In the middle, both neighbours count: 10 ± 2 above 2 ± 0.4 but not above 9 ± 1.8.
+        assert!(!shells([2.0, 10.0, 9.0], [25, 25, 25]).peak_resolved());
+        assert!(shells([2.0, 10.0, 3.0], [25, 25, 25]).peak_resolved());
+    }
 
     fn ideal(dim: usize, n: usize, side: f64, seed: u64) -> Configuration {
         let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);

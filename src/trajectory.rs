@@ -188,6 +188,12 @@ pub struct ModeBin {
     /// Means of [`Modes::density`] and [`Modes::velocity`] over the looks.
     pub density: [f32; 3],
     pub velocity: [f32; 3],
+    /// The sampling grid's collisions per particle (the homogeneous gas' at T_ref, warm-up
+    /// included) at the same two looks: against `from` and `to`, how the gas' own collision
+    /// rate moves within the run, the course a collapse announces itself by. `None` in
+    /// records of partial format 6 and before and in a trajectory resumed from a state
+    /// saved before they were kept.
+    pub grid: Option<[f32; 2]>,
 }
 
 /// At most this many stretches in a trajectory's mode history: the first
@@ -229,29 +235,67 @@ impl InFlight {
     }
 }
 
-crate::state_struct!(InFlight {
-    next,
-    model,
-    pressure,
-    first,
-    modes,
-    transverse,
-    taken,
-    cpu_seconds,
-    wall_seconds
-});
+// By hand rather than by `state_struct!`: the grid's collisions of the mode history
+// (`ModeSums::grid`) go last, and a state saved before they were kept (the map runs'
+// checkpoints) still reads, without them.
+impl crate::state::State for InFlight {
+    fn put(&self, out: &mut Vec<u8>) {
+        crate::state::State::put(&self.next, out);
+        crate::state::State::put(&self.model, out);
+        crate::state::State::put(&self.pressure, out);
+        crate::state::State::put(&self.first, out);
+        crate::state::State::put(&self.modes, out);
+        crate::state::State::put(&self.transverse, out);
+        crate::state::State::put(&self.taken, out);
+        crate::state::State::put(&self.cpu_seconds, out);
+        crate::state::State::put(&self.wall_seconds, out);
+        crate::state::State::put(&self.modes.grid, out);
+    }
+    fn take(input: &mut &[u8]) -> anyhow::Result<Self> {
+        use crate::state::State;
+        let mut f = InFlight {
+            next: State::take(input)?,
+            model: State::take(input)?,
+            pressure: State::take(input)?,
+            first: State::take(input)?,
+            modes: State::take(input)?,
+            transverse: State::take(input)?,
+            taken: State::take(input)?,
+            cpu_seconds: State::take(input)?,
+            wall_seconds: State::take(input)?,
+        };
+        if !input.is_empty() {
+            f.modes.grid = State::take(input)?;
+        }
+        Ok(f)
+    }
+}
 crate::state_struct!(First {
     collisions,
     transfer,
     time
 });
-crate::state_struct!(ModeSums {
-    last,
-    samples,
-    sum,
-    history,
-    per_bin
-});
+// `grid` is saved after the rest of the trajectory's state (`InFlight`).
+impl crate::state::State for ModeSums {
+    fn put(&self, out: &mut Vec<u8>) {
+        crate::state::State::put(&self.last, out);
+        crate::state::State::put(&self.samples, out);
+        crate::state::State::put(&self.sum, out);
+        crate::state::State::put(&self.history, out);
+        crate::state::State::put(&self.per_bin, out);
+    }
+    fn take(input: &mut &[u8]) -> anyhow::Result<Self> {
+        use crate::state::State;
+        Ok(ModeSums {
+            last: State::take(input)?,
+            samples: State::take(input)?,
+            sum: State::take(input)?,
+            history: State::take(input)?,
+            per_bin: State::take(input)?,
+            grid: None,
+        })
+    }
+}
 crate::state_struct!(TransverseSums {
     stride,
     series,
@@ -409,7 +453,10 @@ fn sample(
                     0,
                     [0.0; 6],
                     None,
-                    ModeSums::default(),
+                    ModeSums {
+                        grid: Some(Vec::new()),
+                        ..ModeSums::default()
+                    },
                     scene
                         .transverse_plan()
                         .map(|plan| TransverseSums::new(plan, scene.dim.get())),
@@ -518,7 +565,10 @@ fn sample(
             *p += q;
         }
         if modes.last.is_none_or(|c| d.collisions >= c + modes_every) {
-            modes.add(model.as_ref(), d.collisions, scene.particles);
+            // The grid's collisions per particle at this sample, from its index as `t` is.
+            let grid = scene.warmup
+                + k as f64 * scene.sample_every * crate::scene::collisions_per_unit_s(scene.dim);
+            modes.add(model.as_ref(), d.collisions, scene.particles, grid);
         }
         if let Some(tr) = transverse.as_mut().filter(|tr| k % tr.stride == 0)
             && let Some(a) = model.transverse_mode()
@@ -564,6 +614,9 @@ struct ModeSums {
     /// before the next opens.
     history: Vec<(f64, f64, u64, Modes)>,
     per_bin: u64,
+    /// Per stretch, the grid's collisions per particle at its first and last look
+    /// (`ModeBin::grid`); `None` once resumed from a state that did not keep them.
+    grid: Option<Vec<(f64, f64)>>,
 }
 
 fn add_modes(into: &mut Modes, m: &Modes) {
@@ -574,7 +627,7 @@ fn add_modes(into: &mut Modes, m: &Modes) {
 }
 
 impl ModeSums {
-    fn add(&mut self, model: &dyn Model, collisions: u64, particles: u64) {
+    fn add(&mut self, model: &dyn Model, collisions: u64, particles: u64, grid: f64) {
         self.last = Some(collisions);
         let Some(m) = model.modes() else { return };
         add_modes(&mut self.sum, &m);
@@ -583,6 +636,9 @@ impl ModeSums {
         self.per_bin = self.per_bin.max(1);
         if self.history.len() < HISTORY_EARLY {
             self.history.push((cpp, cpp, 1, m));
+            if let Some(g) = &mut self.grid {
+                g.push((grid, grid));
+            }
             return;
         }
         let full = self.history.last().is_none_or(|b| b.2 >= self.per_bin)
@@ -602,6 +658,10 @@ impl ModeSums {
                 })
                 .collect();
             self.history.extend(joined);
+            if let Some(g) = &mut self.grid {
+                let late = g.split_off(HISTORY_EARLY);
+                g.extend(late.chunks(2).map(|p| (p[0].0, p[p.len() - 1].1)));
+            }
             self.per_bin *= 2;
         }
         let late = self.history.len() > HISTORY_EARLY;
@@ -610,14 +670,23 @@ impl ModeSums {
                 add_modes(&mut b.3, &m);
                 b.1 = cpp;
                 b.2 += 1;
+                if let Some(g) = self.grid.as_mut().and_then(|g| g.last_mut()) {
+                    g.1 = grid;
+                }
             }
-            _ => self.history.push((cpp, cpp, 1, m)),
+            _ => {
+                self.history.push((cpp, cpp, 1, m));
+                if let Some(g) = &mut self.grid {
+                    g.push((grid, grid));
+                }
+            }
         }
     }
 
     fn finish(&self) -> Option<Structure> {
         let n = self.samples as f64;
         let mean = |x: [f64; 3], k: f64| x.map(|v| v / k);
+        let grid = self.grid.as_ref().filter(|g| g.len() == self.history.len());
         (self.samples > 0).then(|| Structure {
             samples: self.samples,
             mean: Modes {
@@ -627,7 +696,8 @@ impl ModeSums {
             history: self
                 .history
                 .iter()
-                .map(|&(from, to, looks, sum)| {
+                .enumerate()
+                .map(|(j, &(from, to, looks, sum))| {
                     let k = looks as f64;
                     ModeBin {
                         from: from as f32,
@@ -635,6 +705,7 @@ impl ModeSums {
                         looks: looks as u32,
                         density: mean(sum.density, k).map(|v| v as f32),
                         velocity: mean(sum.velocity, k).map(|v| v as f32),
+                        grid: grid.map(|g| [g[j].0 as f32, g[j].1 as f32]),
                     }
                 })
                 .collect(),
@@ -696,5 +767,52 @@ impl CpuClock {
 
     pub fn seconds(&self) -> f64 {
         thread_cpu_seconds() - self.start
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A state keeps the mode history's grid collisions, and one saved before they were
+    /// kept (without the trailing field: the map runs' checkpoints) still reads, without.
+    #[test]
+    fn a_state_without_the_grid_collisions_still_reads() {
+        let f = InFlight {
+            next: 7,
+            model: vec![1, 2, 3],
+            pressure: [0.5; 6],
+            first: None,
+            modes: ModeSums {
+                last: Some(40),
+                samples: 2,
+                history: vec![(1.0, 2.0, 2, Modes::default())],
+                per_bin: 1,
+                grid: Some(vec![(0.5, 1.5)]),
+                ..ModeSums::default()
+            },
+            transverse: None,
+            taken: 1,
+            cpu_seconds: 2.5,
+            wall_seconds: 3.5,
+        };
+        let bytes = crate::state::save(&f);
+        assert_eq!(crate::state::restore::<InFlight>(&bytes).unwrap(), f);
+        let grid = crate::state::save(&f.modes.grid);
+        let old = &bytes[..bytes.len() - grid.len()];
+        let read = crate::state::restore::<InFlight>(old).unwrap();
+        assert_eq!(read.modes.grid, None);
+        let mut expected = f.clone();
+        expected.modes.grid = None;
+        assert_eq!(read, expected);
+        // Resumed so, the trajectory's history records no grid: never a misaligned one.
+        assert!(
+            read.modes
+                .finish()
+                .unwrap()
+                .history
+                .iter()
+                .all(|b| b.grid.is_none())
+        );
     }
 }

@@ -133,17 +133,21 @@ impl Figure for Clusters<'_> {
             // The peak's wavelength over time (on a log axis: from the first time after
             // 0), in units of L_c where it is known.
             let scale = lc.unwrap_or(1.0);
-            let peaks: Vec<(f64, f64)> = c
+            let peaks: Vec<((f64, f64), bool)> = c
                 .times
                 .iter()
                 .filter(|(cpp, _)| *cpp > 0.0)
                 .filter_map(|(cpp, sh)| {
                     let (k, _) = sh.peak()?;
-                    Some((*cpp, std::f64::consts::TAU / k / scale))
+                    Some((
+                        (*cpp, std::f64::consts::TAU / k / scale),
+                        sh.peak_resolved(),
+                    ))
                 })
                 .collect();
-            let t0 = peaks.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
-            let t1 = peaks.iter().map(|p| p.0).fold(0.0, f64::max);
+            let points: Vec<(f64, f64)> = peaks.iter().map(|p| p.0).collect();
+            let t0 = points.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
+            let t1 = points.iter().map(|p| p.0).fold(0.0, f64::max);
             let side = c.times.first().map_or(1.0, |t| t.1.side) / scale;
             let (t0, t1) = if peaks.is_empty() {
                 (1.0, 10.0)
@@ -178,13 +182,38 @@ impl Figure for Clusters<'_> {
                 .legend(legend_line(BLACK.mix(0.5).stroke_width(1)));
             let ink = PALETTE[0];
             lower
-                .draw_series(LineSeries::new(peaks.iter().copied(), ink.stroke_width(2)))
+                .draw_series(LineSeries::new(points.iter().copied(), ink.stroke_width(2)))
+                .drawn()?;
+            // A peak is claimed only where the data resolve it (`Shells::peak_resolved`);
+            // elsewhere the point is only the highest shell.
+            lower
+                .draw_series(
+                    peaks
+                        .iter()
+                        .filter(|p| p.1)
+                        .map(|&(p, _)| Circle::new(p, 4, ink.filled())),
+                )
+                .drawn()?
+                .label("peak of S(k), above its neighbours by more than their error")
+                .legend(move |(x, y)| Circle::new((x, y), 4, ink.filled()));
+            lower
+                .draw_series(
+                    peaks
+                        .iter()
+                        .filter(|p| !p.1)
+                        .map(|&(p, _)| Circle::new(p, 4, WHITE.filled())),
+                )
                 .drawn()?;
             lower
-                .draw_series(peaks.iter().map(|&p| Circle::new(p, 4, ink.filled())))
+                .draw_series(
+                    peaks
+                        .iter()
+                        .filter(|p| !p.1)
+                        .map(|&(p, _)| Circle::new(p, 4, ink.stroke_width(2))),
+                )
                 .drawn()?
-                .label("peak of S(k)")
-                .legend(move |(x, y)| Circle::new((x, y), 4, ink.filled()));
+                .label("highest shell, not resolved")
+                .legend(move |(x, y)| Circle::new((x, y), 4, ink.stroke_width(2)));
             finish_legend(&mut lower, SeriesLabelPosition::LowerRight)?;
         }
         Ok(())

@@ -88,11 +88,14 @@ impl Figure for ProfilesFigure<'_> {
             let reference = if f == 2 { 0.0 } else { 1.0 };
             let (lo, hi) = (lo.min(reference), hi.max(reference));
             let pad = 0.08 * (hi - lo).max(1e-3);
+            // The velocity panel's legend goes below its curves, in room of its own: the
+            // waves' ends reach the panel's foot on both sides.
+            let room = if f == 2 { 0.45 * (hi - lo) } else { 0.0 };
             let mut chart = ChartBuilder::on(panel)
                 .margin(14)
                 .x_label_area_size(45)
                 .y_label_area_size(65)
-                .build_cartesian_2d(0.0..1.0, (lo - pad)..(hi + pad))
+                .build_cartesian_2d(0.0..1.0, (lo - pad - room)..(hi + pad))
                 .drawn()?;
             styled_mesh!(chart, &x_desc, descs[f]);
             chart
@@ -163,7 +166,6 @@ impl Figure for ProfilesFigure<'_> {
                         .legend(legend_line(color.mix(0.7).stroke_width(1)));
                 }
             }
-            // The velocity wave leaves the middle of its panel's foot empty.
             if f == 2 {
                 finish_legend(&mut chart, SeriesLabelPosition::LowerMiddle)?;
             }

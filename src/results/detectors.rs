@@ -26,6 +26,12 @@ pub fn live_detectors(scene: &Scene, rec: &SceneRecord) -> Vec<String> {
         let mark = if max > COLLISION_RUNAWAY { "!" } else { "" };
         out.push(format!("{mark}collisions {max:.1}× the grid's"));
     }
+    let courses = collision_courses(scene, rec);
+    if !courses.is_empty() {
+        let growth = max_growth(&courses);
+        let mark = if growth > COLLISION_GROWTH { "!" } else { "" };
+        out.push(format!("{mark}collision rate ×{growth:.1} within"));
+    }
     let collapsed = collapsed(rec);
     if collapsed > 0 {
         out.push(format!("!collapsed {collapsed}"));
@@ -89,15 +95,129 @@ pub(super) fn collision_rates(scene: &Scene, rec: &SceneRecord) -> Option<Vec<f6
     (!rates.is_empty()).then_some(rates)
 }
 
-/// The summary's `collision_rate`: the rates of [`collision_rates`], their mean and largest.
-pub(super) fn collision_rate_json(rates: &[f64]) -> Value {
+/// The summary's `collision_rate`: the rates of [`collision_rates`], their mean and largest,
+/// and where the trajectories' mode histories kept the grid's collisions, their course
+/// within the run (`within`: [`collision_courses`]).
+pub(super) fn collision_rate_json(rates: &[f64], scene: &Scene, rec: &SceneRecord) -> Value {
     let max = rates.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    json!({
+    let mut out = json!({
         "mean": rates.iter().sum::<f64>() / rates.len() as f64,
         "max": max,
         "per_trajectory": rates,
         "threshold": COLLISION_RUNAWAY,
+    });
+    let courses = collision_courses(scene, rec);
+    if !courses.is_empty() {
+        out["within"] = json!({
+            "trajectories": courses.iter().map(|c| c.0).collect::<Vec<_>>(),
+            "early": courses.iter().map(|c| c.1.early).collect::<Vec<_>>(),
+            "late": courses.iter().map(|c| c.1.late).collect::<Vec<_>>(),
+            "early_span": courses.iter().map(|c| c.1.early_span).collect::<Vec<_>>(),
+            "late_span": courses.iter().map(|c| c.1.late_span).collect::<Vec<_>>(),
+            "growth": courses.iter().map(|c| c.1.growth()).collect::<Vec<_>>(),
+            "max_growth": max_growth(&courses),
+            "threshold": COLLISION_GROWTH,
+            "stretches": courses
+                .iter()
+                .take(MODES_CSV_TRAJECTORIES)
+                .map(|c| &c.1.stretches)
+                .collect::<Vec<_>>(),
+        });
+    }
+    out
+}
+
+/// Beyond this ratio of a trajectory's collision rate over the last quarter of its
+/// measurement to its rate over the first quarter, the rate runs away within the run: the
+/// gas collides twice as often as it did, where a steady state (sheared, or the cooling
+/// state held at T_ref) keeps its rate within the few per cent its temperature wanders by
+/// (counted collisions per quarter: millions, their own noise far below). A cooling state
+/// gathering into clusters, on its way to inelastic collapse, crosses it.
+pub(super) const COLLISION_GROWTH: f64 = 2.0;
+
+/// One trajectory's collision rate within its run, from the looks of its mode history
+/// (`ModeBin::grid` beside `from`/`to`): per stretch between successive looks, [grid
+/// collisions per particle at its start, at its end, the counted collisions per particle
+/// over the grid's over χ]; and the rate over the first and the last quarter of the span.
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct CollisionCourse {
+    pub(super) stretches: Vec<[f64; 3]>,
+    pub(super) early: f64,
+    pub(super) late: f64,
+    /// The grid's collisions per particle `early` and `late` were measured between: the
+    /// looks nearest the quarters.
+    pub(super) early_span: [f64; 2],
+    pub(super) late_span: [f64; 2],
+}
+
+impl CollisionCourse {
+    pub(super) fn growth(&self) -> f64 {
+        self.late / self.early
+    }
+}
+
+/// The course of a history's collision rate over `chi` (the dense gas' own factor, not a
+/// cluster's); `None` without the grid's collisions (partials of format 6 and before) or
+/// with fewer than three distinct looks (no first and last quarter to compare).
+pub(super) fn collision_course(history: &[ModeBin], chi: f64) -> Option<CollisionCourse> {
+    let mut points: Vec<(f64, f64)> = Vec::new();
+    for b in history {
+        let g = b.grid?;
+        for p in [(g[0] as f64, b.from as f64), (g[1] as f64, b.to as f64)] {
+            if points.last().is_none_or(|q| p.0 > q.0) {
+                points.push(p);
+            }
+        }
+    }
+    let n = points.len();
+    if n < 3 {
+        return None;
+    }
+    let rate = |a: (f64, f64), b: (f64, f64)| (b.1 - a.1) / (b.0 - a.0) / chi;
+    let (g0, g1) = (points[0].0, points[n - 1].0);
+    let quarter = 0.25 * (g1 - g0);
+    let nearest = |g: f64| {
+        (0..n)
+            .min_by(|&a, &b| (points[a].0 - g).abs().total_cmp(&(points[b].0 - g).abs()))
+            .expect("three points")
+    };
+    let early = nearest(g0 + quarter).clamp(1, n - 1);
+    let late = nearest(g1 - quarter).clamp(0, n - 2);
+    Some(CollisionCourse {
+        stretches: points
+            .windows(2)
+            .map(|w| [w[0].0, w[1].0, rate(w[0], w[1])])
+            .collect(),
+        early: rate(points[0], points[early]),
+        late: rate(points[late], points[n - 1]),
+        early_span: [g0, points[early].0],
+        late_span: [points[late].0, g1],
     })
+}
+
+/// [`collision_course`] of every finished MD trajectory that has one, by trajectory.
+pub(super) fn collision_courses(scene: &Scene, rec: &SceneRecord) -> Vec<(u64, CollisionCourse)> {
+    if scene.model != crate::scene::ModelKind::Md {
+        return Vec::new();
+    }
+    let chi = crate::theory::contact_value(scene.dim, scene.density);
+    rec.done
+        .iter()
+        .filter_map(|(k, t)| {
+            Some((
+                *k,
+                collision_course(&t.end.structure.as_ref()?.history, chi)?,
+            ))
+        })
+        .collect()
+}
+
+/// The largest [`CollisionCourse::growth`] of the courses.
+pub(super) fn max_growth(courses: &[(u64, CollisionCourse)]) -> f64 {
+    courses
+        .iter()
+        .map(|c| c.1.growth())
+        .fold(f64::NEG_INFINITY, f64::max)
 }
 
 /// Trajectories that stopped in an inelastic collapse.
@@ -627,5 +747,85 @@ mod tests {
             e.error.is_nan(),
             "one degree of freedom gives no error: {e:?}"
         );
+    }
+
+    /// A mode history as a trajectory keeps it, looked at every `every` grid collisions per
+    /// particle over `span`, the gas colliding `rate(g)` times as often as the grid's
+    /// (times χ): the first 16 looks one by one, the rest in stretches that double.
+    fn collision_history(
+        span: f64,
+        every: f64,
+        chi: f64,
+        rate: &dyn Fn(f64) -> f64,
+    ) -> Vec<ModeBin> {
+        let looks = (span / every) as usize;
+        let (mut counted, mut points) = (0.0, Vec::new());
+        for j in 0..=looks {
+            let g = j as f64 * every;
+            if j > 0 {
+                // The midpoint rule over the look's interval, in ten steps.
+                counted += (0..10)
+                    .map(|i| rate(g - every + (i as f64 + 0.5) * every / 10.0) * chi * every / 10.0)
+                    .sum::<f64>();
+            }
+            points.push((g, counted));
+        }
+        let bin = |c: &[(f64, f64)]| ModeBin {
+            from: c[0].1 as f32,
+            to: c[c.len() - 1].1 as f32,
+            looks: c.len() as u32,
+            grid: Some([c[0].0 as f32, c[c.len() - 1].0 as f32]),
+            ..ModeBin::default()
+        };
+        let (early, rest) = points.split_at(16);
+        let mut per = 1;
+        while rest.len().div_ceil(per) > 16 {
+            per *= 2;
+        }
+        let mut out: Vec<ModeBin> = early.chunks(1).map(bin).collect();
+        out.extend(rest.chunks(per).map(bin));
+        out
+    }
+
+    #[test]
+    fn a_steady_collision_rate_is_not_flagged_a_run_away_is() {
+        let chi = 1.025;
+        // A homogeneous gas, its rate wandering by ±3% as its temperature does.
+        let steady = collision_history(300.0, 1.5, chi, &|g| 1.0 + 0.03 * (g / 17.0).sin());
+        let c = collision_course(&steady, chi).expect("a course");
+        assert!(
+            (c.early - 1.0).abs() < 0.03 && (c.late - 1.0).abs() < 0.03,
+            "{c:?}"
+        );
+        assert!(c.growth() < COLLISION_GROWTH, "{c:?}");
+        // A sheared gas heated to 16 T_ref collides 4 times as often, steadily: the run
+        // average's detector fires, this one does not.
+        let heated = collision_history(300.0, 1.5, chi, &|_| 4.0);
+        let c = collision_course(&heated, chi).unwrap();
+        assert!((c.growth() - 1.0).abs() < 1e-3, "{c:?}");
+        // Clusters gathering: the rate doubling every 50 grid units (hcs-clusters-long goes
+        // from about 1 to about 20 in 300).
+        let away = collision_history(300.0, 1.5, chi, &|g| (g * 2f64.ln() / 50.0).exp());
+        let c = collision_course(&away, chi).unwrap();
+        // Each quarter's rate is the mean of 2^(g/50) over the looks it spans (about 0–75
+        // and 225–300, to the history's stretches; 1.31 and 23.5 over the exact quarters).
+        let mean = |s: [f64; 2]| {
+            let k = 2f64.ln() / 50.0;
+            ((k * s[1]).exp() - (k * s[0]).exp()) / (k * (s[1] - s[0]))
+        };
+        assert!((c.early_span[1] - 75.0).abs() < 15.0, "{c:?}");
+        assert!((c.late_span[0] - 225.0).abs() < 15.0, "{c:?}");
+        assert!((c.early / mean(c.early_span) - 1.0).abs() < 1e-3, "{c:?}");
+        assert!((c.late / mean(c.late_span) - 1.0).abs() < 1e-3, "{c:?}");
+        assert!(c.growth() > 10.0, "{c:?}");
+        // The stretches follow the rate: the last one is the rate near the end.
+        let last = c.stretches.last().unwrap();
+        assert!(
+            last[1] > 299.0
+                && (last[2] / 2f64.powf(0.5 * (last[0] + last[1]) / 50.0) - 1.0).abs() < 0.05
+        );
+        // Without the grid's collisions (a partial of format 6) there is no course.
+        let old: Vec<ModeBin> = away.iter().map(|b| ModeBin { grid: None, ..*b }).collect();
+        assert!(collision_course(&old, chi).is_none());
     }
 }

@@ -155,6 +155,15 @@ impl SceneEstimates {
                 flagged: max > threshold,
             });
         }
+        if let Some(growth) = s["collision_rate"]["within"]["max_growth"].as_f64() {
+            let threshold = super::detectors::COLLISION_GROWTH;
+            detectors.push(Detector {
+                name: "collision rate growth".into(),
+                value: growth,
+                threshold,
+                flagged: growth > threshold,
+            });
+        }
         if let Some(sig) = s["stationarity"]["sigmas"].as_f64() {
             let threshold = super::detectors::STATIONARITY_SIGMAS;
             detectors.push(Detector {

@@ -1,6 +1,6 @@
 //! The mergeable record of a run: every finished trajectory's sufficient statistics, its
 //! histogram and its end record, keyed by (scene, trajectory), with the config hash.
-//! Versioned postcard, checksummed; formats 3, 4 and 5 still read (`v3`, `v4`, `v5`).
+//! Versioned postcard, checksummed; formats 3 to 6 still read (`v3` … `v6`).
 
 use crate::scene::Scene;
 use crate::stats::SeriesStats;
@@ -12,8 +12,9 @@ use std::path::Path;
 
 /// 4: the trajectories' Fourier modes (`TrajectoryEnd::structure`); 5: their history over
 /// the trajectory (`Structure::history`); 6: the transverse velocity mode's correlation
-/// (`TrajectoryEnd::transverse`). Formats 3, 4 and 5 still read.
-pub const PARTIAL_VERSION: u32 = 6;
+/// (`TrajectoryEnd::transverse`); 7: the grid's collisions per particle beside each stretch
+/// of the mode history (`ModeBin::grid`). Formats 3 to 6 still read.
+pub const PARTIAL_VERSION: u32 = 7;
 /// Histogram of z = √N (E/E_ref − 1): bins of 0.2 over ±12, wide enough for the few-percent
 /// offset between the predicted and the measured steady energy.
 pub(super) const BINS: usize = 120;
@@ -254,10 +255,11 @@ impl Partial {
         let (version, _) = postcard::take_from_bytes::<u32>(body).map_err(not_ours)?;
         let p: Partial = match version {
             PARTIAL_VERSION => postcard::from_bytes(body).map_err(not_ours)?,
+            6 => v6::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
             5 => v5::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
             4 => v4::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
             3 => v3::upgrade(postcard::from_bytes(body).map_err(not_ours)?),
-            v => bail!("partial format {v}, this usf reads {PARTIAL_VERSION}, 5, 4 and 3"),
+            v => bail!("partial format {v}, this usf reads {PARTIAL_VERSION}, 6, 5, 4 and 3"),
         };
         p.validate()
             .map_err(|e| anyhow::anyhow!("inconsistent: {e}"))?;
@@ -499,8 +501,9 @@ mod v4 {
 /// correlation, which was not kept then.
 mod v5 {
     use super::old::OldPartial;
+    use super::v6::StructureV6;
     use crate::model::Sym3;
-    use crate::trajectory::{Structure, TrajectoryEnd};
+    use crate::trajectory::TrajectoryEnd;
     use serde::Deserialize;
 
     #[derive(Deserialize)]
@@ -513,7 +516,7 @@ mod v5 {
         events: u64,
         pressure_over_density: Sym3,
         guards: Vec<(String, u64)>,
-        structure: Option<Structure>,
+        structure: Option<StructureV6>,
         cpu_seconds: f64,
         wall_seconds: f64,
         error: Option<String>,
@@ -530,7 +533,7 @@ mod v5 {
                 events: e.events,
                 pressure_over_density: e.pressure_over_density,
                 guards: e.guards,
-                structure: e.structure,
+                structure: e.structure.map(Into::into),
                 transverse: None,
                 cpu_seconds: e.cpu_seconds,
                 wall_seconds: e.wall_seconds,
@@ -541,6 +544,94 @@ mod v5 {
 
     pub fn upgrade(p: OldPartial<EndV5>) -> super::Partial {
         debug_assert_eq!(p.version, 5);
+        super::old::upgrade(p)
+    }
+}
+
+/// Format 6, read and upgraded: the mode history without the grid's collisions beside it,
+/// which were not kept then (format 5's history is the same).
+mod v6 {
+    use super::old::OldPartial;
+    use crate::model::{Modes, Sym3};
+    use crate::trajectory::{ModeBin, Structure, TrajectoryEnd, TransverseCorrelation};
+    use serde::Deserialize;
+
+    #[derive(Deserialize)]
+    struct ModeBinV6 {
+        from: f32,
+        to: f32,
+        looks: u32,
+        density: [f32; 3],
+        velocity: [f32; 3],
+    }
+
+    #[derive(Deserialize)]
+    pub(super) struct StructureV6 {
+        samples: u64,
+        mean: Modes,
+        history: Vec<ModeBinV6>,
+    }
+
+    impl From<StructureV6> for Structure {
+        fn from(s: StructureV6) -> Structure {
+            Structure {
+                samples: s.samples,
+                mean: s.mean,
+                history: s
+                    .history
+                    .into_iter()
+                    .map(|b| ModeBin {
+                        from: b.from,
+                        to: b.to,
+                        looks: b.looks,
+                        density: b.density,
+                        velocity: b.velocity,
+                        grid: None,
+                    })
+                    .collect(),
+            }
+        }
+    }
+
+    #[derive(Deserialize)]
+    pub struct EndV6 {
+        scene: u32,
+        trajectory: u64,
+        samples: u64,
+        collisions: u64,
+        measured_collisions: u64,
+        events: u64,
+        pressure_over_density: Sym3,
+        guards: Vec<(String, u64)>,
+        structure: Option<StructureV6>,
+        transverse: Option<TransverseCorrelation>,
+        cpu_seconds: f64,
+        wall_seconds: f64,
+        error: Option<String>,
+    }
+
+    impl From<EndV6> for TrajectoryEnd {
+        fn from(e: EndV6) -> TrajectoryEnd {
+            TrajectoryEnd {
+                scene: e.scene,
+                trajectory: e.trajectory,
+                samples: e.samples,
+                collisions: e.collisions,
+                measured_collisions: e.measured_collisions,
+                events: e.events,
+                pressure_over_density: e.pressure_over_density,
+                guards: e.guards,
+                structure: e.structure.map(Into::into),
+                transverse: e.transverse,
+                cpu_seconds: e.cpu_seconds,
+                wall_seconds: e.wall_seconds,
+                error: e.error,
+            }
+        }
+    }
+
+    pub fn upgrade(p: OldPartial<EndV6>) -> super::Partial {
+        debug_assert_eq!(p.version, 6);
         super::old::upgrade(p)
     }
 }

@@ -231,6 +231,14 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             ));
         }
     }
+    let courses = super::detectors::collision_courses(scene, rec);
+    let growth = super::detectors::max_growth(&courses);
+    if growth > super::detectors::COLLISION_GROWTH {
+        flags.push(format!(
+            "collisions_accelerating: a trajectory's collision rate grew {growth:.1}-fold from the first to the last quarter of its measurement (threshold {}): the gas gathering towards inelastic collapse; a run past this point wants tc_guard",
+            super::detectors::COLLISION_GROWTH
+        ));
+    }
     // The cooling state has its own theory (4 a₃₃, ζ̄0/2): the sheared lines would mislead a
     // reader comparing against them (N⟨ε²⟩_moments = 2.21 at α = 0.7, where the HCS gives 0.99).
     let theory = if scene.is_unsheared_gas() {
@@ -287,7 +295,9 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         "theory": theory,
         "plan": plan,
         "structure": structure.as_ref().map(Structure::json),
-        "collision_rate": collision_rates.as_deref().map(super::detectors::collision_rate_json),
+        "collision_rate": collision_rates
+            .as_deref()
+            .map(|r| super::detectors::collision_rate_json(r, scene, rec)),
         "tc_guard": {"t_c": scene.tc_guard,
                      "fired": guards.get("tc_elastic").copied().unwrap_or(0),
                      "per_collision": guards.get("tc_elastic").copied().unwrap_or(0) as f64

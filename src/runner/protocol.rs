@@ -7,8 +7,8 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Bumped whenever the layout or meaning of [`Block`] changes (2: the run's token; 3: the
 /// Fourier modes in the end record; 4: their history; 5: the transverse mode's correlation;
-/// 6: the state records of a checkpoint).
-pub const FORMAT_VERSION: u32 = 6;
+/// 6: the state records of a checkpoint; 7: the grid's collisions in the mode history).
+pub const FORMAT_VERSION: u32 = 7;
 /// Samples per block: 2 KiB of payload, well inside what the transport moves fastest.
 pub const BLOCK_SAMPLES: usize = 256;
 /// Room for the largest end record (a full mode history, the transverse mode's lags and a
@@ -144,6 +144,7 @@ mod tests {
             looks: u32::MAX,
             density: [1.5; 3],
             velocity: [2.5; 3],
+            grid: Some([1.0e6, 2.0e6]),
         };
         let end = TrajectoryEnd {
             scene: u32::MAX,
