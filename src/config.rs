@@ -658,7 +658,7 @@ fn resolve_target(spec: &SceneSpec, trajectories: u64) -> Result<Option<crate::s
 /// some scene has one: a config without `model = "auto"` hashes as it did before them, so
 /// that its checkpoints resume.
 pub fn config_hash(seed: u64, scenes: &[Scene]) -> u64 {
-    use crate::results::partial::v6::SceneV6;
+    use crate::results::partial::scene_v6::SceneV6;
     let layout: Vec<SceneV6> = scenes.iter().map(SceneV6::from).collect();
     let mut bytes = postcard::to_stdvec(&(seed, layout)).expect("scenes serialize");
     let totals: Vec<_> = scenes

@@ -1,6 +1,6 @@
 //! The mergeable record of a run: every finished trajectory's sufficient statistics, its
 //! histogram and its end record, keyed by (scene, trajectory), with the config hash.
-//! Versioned postcard, checksummed; formats 3 to 6 still read (`v3` to `v6`).
+//! Versioned postcard, checksummed; formats 3 to 6 still read (`v3` … `v6`).
 
 use crate::scene::Scene;
 use crate::stats::SeriesStats;
@@ -13,7 +13,8 @@ use std::path::Path;
 /// 4: the trajectories' Fourier modes (`TrajectoryEnd::structure`); 5: their history over
 /// the trajectory (`Structure::history`); 6: the transverse velocity mode's correlation
 /// (`TrajectoryEnd::transverse`); 7: a scene's target may carry the total error the planner
-/// split (`Target::total`). Formats 3 to 6 still read.
+/// split (`Target::total`), and the grid's collisions per particle sit beside each stretch
+/// of the mode history (`ModeBin::grid`). Formats 3 to 6 still read.
 pub const PARTIAL_VERSION: u32 = 7;
 /// Histogram of z = √N (E/E_ref − 1): bins of 0.2 over ±12, wide enough for the few-percent
 /// offset between the predicted and the measured steady energy.
@@ -326,10 +327,9 @@ impl Partial {
 /// The first bytes of a partial file.
 pub(super) const PARTIAL_MAGIC: &[u8] = b"usf-partial\n";
 
-/// Format 6, read and upgraded: today's records, its scenes' targets without a total (the
-/// planner's split of a total error came with format 7).
-pub(crate) mod v6 {
-    use super::{Partial, SceneRecord};
+/// The scenes of formats 3 to 6: their targets without a total (the planner's split of a
+/// total error came with format 7).
+pub(crate) mod scene_v6 {
     use crate::scene::{ModelKind, Scene, Target};
     use crate::theory::Dim;
     use serde::{Deserialize, Serialize};
@@ -417,31 +417,12 @@ pub(crate) mod v6 {
             }
         }
     }
-
-    #[derive(Deserialize)]
-    pub struct PartialV6 {
-        version: u32,
-        code: String,
-        name: String,
-        seed: u64,
-        config_hash: u64,
-        scenes: Vec<SceneV6>,
-        records: Vec<SceneRecord>,
-    }
-
-    pub fn upgrade(p: PartialV6) -> Partial {
-        debug_assert_eq!(p.version, 6);
-        let scenes = p.scenes.into_iter().map(Scene::from).collect();
-        let mut out = Partial::new(&p.name, p.seed, p.config_hash, scenes, p.records);
-        out.code = p.code;
-        out
-    }
 }
 
-/// The layout formats 3, 4 and 5 share: the records of today with an older end record `E`,
+/// The layout formats 3 to 6 share: the records of today with an older end record `E`,
 /// the scenes of format 6.
 mod old {
-    use super::v6::SceneV6;
+    use super::scene_v6::SceneV6;
     use super::{Histogram, Partial, SceneRecord, TrajectoryRecord};
     use crate::scene::Scene;
     use crate::stats::SeriesStats;
@@ -616,8 +597,9 @@ mod v4 {
 /// correlation, which was not kept then.
 mod v5 {
     use super::old::OldPartial;
+    use super::v6::StructureV6;
     use crate::model::Sym3;
-    use crate::trajectory::{Structure, TrajectoryEnd};
+    use crate::trajectory::TrajectoryEnd;
     use serde::Deserialize;
 
     #[derive(Deserialize)]
@@ -630,7 +612,7 @@ mod v5 {
         events: u64,
         pressure_over_density: Sym3,
         guards: Vec<(String, u64)>,
-        structure: Option<Structure>,
+        structure: Option<StructureV6>,
         cpu_seconds: f64,
         wall_seconds: f64,
         error: Option<String>,
@@ -647,7 +629,7 @@ mod v5 {
                 events: e.events,
                 pressure_over_density: e.pressure_over_density,
                 guards: e.guards,
-                structure: e.structure,
+                structure: e.structure.map(Into::into),
                 transverse: None,
                 cpu_seconds: e.cpu_seconds,
                 wall_seconds: e.wall_seconds,
@@ -658,6 +640,94 @@ mod v5 {
 
     pub fn upgrade(p: OldPartial<EndV5>) -> super::Partial {
         debug_assert_eq!(p.version, 5);
+        super::old::upgrade(p)
+    }
+}
+
+/// Format 6, read and upgraded: the mode history without the grid's collisions beside it,
+/// which were not kept then (format 5's history is the same).
+mod v6 {
+    use super::old::OldPartial;
+    use crate::model::{Modes, Sym3};
+    use crate::trajectory::{ModeBin, Structure, TrajectoryEnd, TransverseCorrelation};
+    use serde::Deserialize;
+
+    #[derive(Deserialize)]
+    struct ModeBinV6 {
+        from: f32,
+        to: f32,
+        looks: u32,
+        density: [f32; 3],
+        velocity: [f32; 3],
+    }
+
+    #[derive(Deserialize)]
+    pub(super) struct StructureV6 {
+        samples: u64,
+        mean: Modes,
+        history: Vec<ModeBinV6>,
+    }
+
+    impl From<StructureV6> for Structure {
+        fn from(s: StructureV6) -> Structure {
+            Structure {
+                samples: s.samples,
+                mean: s.mean,
+                history: s
+                    .history
+                    .into_iter()
+                    .map(|b| ModeBin {
+                        from: b.from,
+                        to: b.to,
+                        looks: b.looks,
+                        density: b.density,
+                        velocity: b.velocity,
+                        grid: None,
+                    })
+                    .collect(),
+            }
+        }
+    }
+
+    #[derive(Deserialize)]
+    pub struct EndV6 {
+        scene: u32,
+        trajectory: u64,
+        samples: u64,
+        collisions: u64,
+        measured_collisions: u64,
+        events: u64,
+        pressure_over_density: Sym3,
+        guards: Vec<(String, u64)>,
+        structure: Option<StructureV6>,
+        transverse: Option<TransverseCorrelation>,
+        cpu_seconds: f64,
+        wall_seconds: f64,
+        error: Option<String>,
+    }
+
+    impl From<EndV6> for TrajectoryEnd {
+        fn from(e: EndV6) -> TrajectoryEnd {
+            TrajectoryEnd {
+                scene: e.scene,
+                trajectory: e.trajectory,
+                samples: e.samples,
+                collisions: e.collisions,
+                measured_collisions: e.measured_collisions,
+                events: e.events,
+                pressure_over_density: e.pressure_over_density,
+                guards: e.guards,
+                structure: e.structure.map(Into::into),
+                transverse: e.transverse,
+                cpu_seconds: e.cpu_seconds,
+                wall_seconds: e.wall_seconds,
+                error: e.error,
+            }
+        }
+    }
+
+    pub fn upgrade(p: OldPartial<EndV6>) -> super::Partial {
+        debug_assert_eq!(p.version, 6);
         super::old::upgrade(p)
     }
 }
