@@ -22,6 +22,7 @@
 //! the collisional share of the viscous heating. Without shear it is the Boltzmann gas with
 //! every rate times χ.
 
+use crate::md::energy::{EnergySums, energy_of};
 use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward, check_scene};
 use crate::rng::TrajectoryRng;
 use crate::theory::Dim;
@@ -75,7 +76,7 @@ pub struct DsmcState<const D: usize> {
     /// The strain a (window_end − t_ref) of the window.
     window_shear: f64,
     /// Σ V_x², Σ V_x V_y, Σ V_y², Σ V_z² at the reference time.
-    sums: [f64; 4],
+    sums: EnergySums,
     /// Bound on |V_i(t)| over the window without the anti-drag factor: the weights of the
     /// pair selection. |V(t)|² = (V_x − a(t − t_ref)V_y)² + V_y² (+ V_z²) is convex in t, so
     /// its largest value is at one end of the window.
@@ -151,7 +152,7 @@ impl<const D: usize> DsmcState<D> {
             t_ref: 0.0,
             window_end: 0.0,
             window_shear: 0.0,
-            sums: [0.0; 4],
+            sums: EnergySums::ZERO,
             w: vec![0.0; n],
             wsum: 0.0,
             vmax: 0.0,
@@ -187,13 +188,14 @@ impl<const D: usize> DsmcState<D> {
         // would amplify that round-off as e^{bt} until the gas moves as a block. Project it out.
         let n = self.v.len() as f64;
         mean.iter_mut().for_each(|m| *m /= n);
-        let mut sums = [0.0; 4];
+        let mut sums = EnergySums::ZERO;
         for vi in self.v.iter_mut() {
             (0..D).for_each(|k| vi[k] -= mean[k]);
-            add_sums(&mut sums, vi, 1.0);
+            sums.add(vi[0], vi, 1.0);
         }
         self.sums = sums;
         self.t_ref = self.t;
+        let sums = sums.0;
         // Window: short enough that streaming grows speeds by at most 10%, and about one
         // mean free time long so that a rebase (O(N)) costs about as much as N/2 collisions.
         let temperature = (sums[0] + sums[2] + sums[3]) / (D as f64 * self.v.len() as f64);
@@ -269,7 +271,7 @@ impl<const D: usize> DsmcState<D> {
             r.iter_mut().for_each(|c| *c *= ginv);
         }
         r[0] += self.p.shear_rate * tau * r[1];
-        update_sums(&mut self.sums, &self.v[i], &r);
+        self.sums.replace(&self.v[i], &r);
         self.v[i] = r;
         let w = self.weight(&r);
         self.wsum += w - self.w[i];
@@ -405,16 +407,7 @@ impl<const D: usize> DsmcState<D> {
         let tau = self.t - self.t_ref;
         let a = self.p.shear_rate;
         let g2 = (2.0 * self.p.anti_drag * tau).exp();
-        let n = self.v.len() as f64;
-        let [sxx, sxy, syy, szz] = self.sums;
-        [
-            g2 * (sxx - 2.0 * a * tau * sxy + a * a * tau * tau * syy) / n,
-            g2 * syy / n,
-            g2 * szz / n,
-            g2 * (sxy - a * tau * syy) / n,
-            0.0,
-            0.0,
-        ]
+        self.sums.stress(a, tau, self.v.len() as f64, g2)
     }
 
     pub fn candidates(&self) -> u64 {
@@ -425,27 +418,6 @@ impl<const D: usize> DsmcState<D> {
 #[inline]
 fn norm2<const D: usize>(v: &[f64; D]) -> f64 {
     v.iter().map(|c| c * c).sum()
-}
-
-/// The sums with the velocity `old` replaced by `new`.
-#[inline]
-fn update_sums<const D: usize>(s: &mut [f64; 4], old: &[f64; D], new: &[f64; D]) {
-    s[0] += new[0] * new[0] - old[0] * old[0];
-    s[1] += new[0] * new[1] - old[0] * old[1];
-    s[2] += new[1] * new[1] - old[1] * old[1];
-    if D == 3 {
-        s[3] += new[2] * new[2] - old[2] * old[2];
-    }
-}
-
-#[inline]
-fn add_sums<const D: usize>(s: &mut [f64; 4], v: &[f64; D], sign: f64) {
-    s[0] += sign * v[0] * v[0];
-    s[1] += sign * v[0] * v[1];
-    s[2] += sign * v[1] * v[1];
-    if D == 3 {
-        s[3] += sign * v[2] * v[2];
-    }
 }
 
 /// The normal impulse (g·σ̂) σ̂ of a collision (`speed2` = |g|²), with σ̂ on the hemisphere
@@ -548,8 +520,7 @@ impl<const D: usize> Model for DsmcState<D> {
     }
 
     fn energy_per_particle(&self) -> f64 {
-        let p = self.pressure();
-        0.5 * (p[0] + p[1] + p[2])
+        energy_of(&self.pressure())
     }
 
     fn peculiar_energies(&self) -> Option<Vec<f64>> {

@@ -37,6 +37,7 @@
 
 use super::calendar::Calendar;
 use super::contact::{TcModel, contact_time, impact, norm2};
+use super::energy::{EnergySums, energy_of, flight_constant, remove_drift_and_scale};
 use super::params::MdParams;
 use super::setup::initial_state;
 use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward};
@@ -145,7 +146,7 @@ pub struct CellMd<const D: usize> {
     joint: Vec<Joint>,
     /// Items 0..N are the particles, item N the re-binning.
     queue: Calendar,
-    sums: [f64; 4],
+    sums: EnergySums,
     collisions: u64,
     events: u64,
     crossings: u64,
@@ -281,7 +282,7 @@ impl<const D: usize> CellMd<D> {
             joint: Vec::new(),
             layer_offsets: std::array::from_fn(|_| [Vec::new(), Vec::new()]),
             queue: Calendar::new(n + 1),
-            sums: [0.0; 4],
+            sums: EnergySums::ZERO,
             collisions: 0,
             events: 0,
             crossings: 0,
@@ -436,7 +437,7 @@ impl<const D: usize> CellMd<D> {
     fn pending_work(&self, t: f64) -> f64 {
         let a = self.p.shear_rate;
         let (t1, t2) = (self.work_time - self.t0, t - self.t0);
-        -a * (self.sums[1] * (t2 - t1) - 0.5 * a * self.sums[2] * (t2 * t2 - t1 * t1))
+        -a * (self.sums.0[1] * (t2 - t1) - 0.5 * a * self.sums.0[2] * (t2 * t2 - t1 * t1))
     }
 
     fn settle_work(&mut self, t: f64) {
@@ -444,21 +445,10 @@ impl<const D: usize> CellMd<D> {
         self.work_time = t;
     }
 
-    fn c_of(&self, i: usize) -> f64 {
-        let (v, r) = (&self.body[i].v, &self.body[i].r);
-        let a = self.p.shear_rate;
-        v[0] - a * r[1] + a * v[1] * (self.body[i].clock - self.t0)
-    }
-
     fn add_sums(&mut self, i: usize, sign: f64) {
-        let c = self.c_of(i);
-        let v = self.body[i].v;
-        self.sums[0] += sign * c * c;
-        self.sums[1] += sign * c * v[1];
-        self.sums[2] += sign * v[1] * v[1];
-        if D == 3 {
-            self.sums[3] += sign * v[2] * v[2];
-        }
+        let b = &self.body[i];
+        let c = flight_constant(&b.r, &b.v, self.p.shear_rate, b.clock - self.t0);
+        self.sums.add(c, &b.v, sign);
     }
 
     /// Free flight of i to time t; the crossings keep the coordinates in their cells' images.
@@ -843,7 +833,7 @@ impl<const D: usize> CellMd<D> {
         }
         self.settle_work(t);
         self.t0 = t;
-        self.sums = [0.0; 4];
+        self.sums = EnergySums::ZERO;
         for i in 0..self.body.len() {
             self.add_sums(i, 1.0);
         }
@@ -1071,7 +1061,7 @@ impl<const D: usize> CellMd<D> {
     /// Kinetic stress over density from the running sums (their origin is t0).
     fn kinetic_stress(&self) -> [f64; 6] {
         let (a, tau, n) = (self.p.shear_rate, self.t - self.t0, self.body.len() as f64);
-        super::peculiar::kinetic_stress(self.sums, a, tau, n)
+        self.sums.stress(a, tau, n, 1.0)
     }
 
     /// E/N recomputed from every particle (O(N)): the oracle of the O(1) sums.
@@ -1159,14 +1149,7 @@ impl<const D: usize> CellMd<D> {
         for i in 0..self.body.len() {
             self.bring(i, t);
         }
-        let n = self.body.len() as f64;
-        let mean: [f64; D] =
-            std::array::from_fn(|k| self.body.iter().map(|b| b.v[k]).sum::<f64>() / n);
-        for b in &mut self.body {
-            for (v, m) in b.v.iter_mut().zip(&mean) {
-                *v = (*v - m) * factor;
-            }
-        }
+        remove_drift_and_scale(&mut self.body, |b: &mut Body<D>| &mut b.v, factor);
         self.rebin();
         self.queue.rebuild(self.t);
     }
@@ -1368,8 +1351,7 @@ impl<const D: usize> Model for CellMd<D> {
     }
 
     fn energy_per_particle(&self) -> f64 {
-        let p = self.kinetic_stress();
-        0.5 * (p[0] + p[1] + p[2])
+        energy_of(&self.kinetic_stress())
     }
 
     fn diagnostics(&self) -> Diagnostics {

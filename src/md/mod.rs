@@ -19,6 +19,7 @@
 mod calendar;
 pub mod cells;
 mod contact;
+pub(crate) mod energy;
 mod params;
 mod peculiar;
 pub mod reference;

@@ -1,22 +1,6 @@
-//! Peculiar quantities for both MD engines: the kinetic stress from their O(1) running sums,
-//! and its oracles recomputed from every particle (O(N)). Particles come as (position,
+//! Peculiar quantities for both MD engines recomputed from every particle (O(N)): the
+//! oracles of the running sums (`md::energy`), the configuration and the Fourier modes. Particles come as (position,
 //! velocity, local clock) in the lab frame.
-
-/// Kinetic stress over density (xx, yy, zz, xy, xz, yz) of n particles from the running sums
-/// [Σ C², Σ C v_y, Σ v_y², Σ v_z²] with C = V_x + a v_y τ_i, τ counted from the sums' origin:
-/// Σ V_x² = Σ C² − 2aτ Σ C v_y + a²τ² Σ v_y² and Σ V_x v_y = Σ C v_y − aτ Σ v_y².
-#[inline]
-pub fn kinetic_stress(sums: [f64; 4], a: f64, tau: f64, n: f64) -> [f64; 6] {
-    let [cc, cv, vv, zz] = sums;
-    [
-        (cc - 2.0 * a * tau * cv + a * a * tau * tau * vv) / n,
-        vv / n,
-        zz / n,
-        (cv - a * tau * vv) / n,
-        0.0,
-        0.0,
-    ]
-}
 
 /// Peculiar velocity V = v − a y x̂ of a particle at time t (y may have left [0, L): V is
 /// the same for every Lees–Edwards image).

@@ -6,6 +6,7 @@
 //! everything at the horizon, or at once when a collision produces a speed above v_max.
 
 use super::contact::{TcModel, contact_time, impact, norm2};
+use super::energy::{EnergySums, energy_of, flight_constant, remove_drift_and_scale};
 use super::params::MdParams;
 use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward};
 use crate::rng::TrajectoryRng;
@@ -61,7 +62,7 @@ pub struct ReferenceMd<const D: usize> {
     heap: BinaryHeap<Event>,
     next_id: u64,
     /// Σ C², Σ C v_y, Σ v_y², Σ v_z² (see the module doc of `md`).
-    sums: [f64; 4],
+    sums: EnergySums,
     vmax_bound: f64,
     horizon_end: f64,
     collisions: u64,
@@ -92,7 +93,7 @@ impl<const D: usize> ReferenceMd<D> {
             scheduled: vec![u64::MAX; n],
             heap: BinaryHeap::new(),
             next_id: 0,
-            sums: [0.0; 4],
+            sums: EnergySums::ZERO,
             vmax_bound: 0.0,
             horizon_end: 0.0,
             collisions: 0,
@@ -110,24 +111,14 @@ impl<const D: usize> ReferenceMd<D> {
         (self.p.shear_rate * self.l * t).rem_euclid(self.l)
     }
 
-    fn c_of(&self, i: usize) -> f64 {
-        let (v, r) = (&self.vel[i], &self.pos[i]);
-        v[0] - self.p.shear_rate * r[1] + self.p.shear_rate * v[1] * self.clock[i]
-    }
-
     fn add_sums(&mut self, i: usize, sign: f64) {
-        let c = self.c_of(i);
-        let v = self.vel[i];
-        self.sums[0] += sign * c * c;
-        self.sums[1] += sign * c * v[1];
-        self.sums[2] += sign * v[1] * v[1];
-        if D == 3 {
-            self.sums[3] += sign * v[2] * v[2];
-        }
+        let (r, v) = (&self.pos[i], &self.vel[i]);
+        let c = flight_constant(r, v, self.p.shear_rate, self.clock[i]);
+        self.sums.add(c, v, sign);
     }
 
     fn recompute_sums(&mut self) {
-        self.sums = [0.0; 4];
+        self.sums = EnergySums::ZERO;
         for i in 0..self.pos.len() {
             self.add_sums(i, 1.0);
         }
@@ -341,7 +332,8 @@ impl<const D: usize> ReferenceMd<D> {
 
     /// Kinetic stress over density from the running sums (their origin is t = 0 here).
     fn kinetic_stress(&self) -> [f64; 6] {
-        super::peculiar::kinetic_stress(self.sums, self.p.shear_rate, self.t, self.pos.len() as f64)
+        self.sums
+            .stress(self.p.shear_rate, self.t, self.pos.len() as f64, 1.0)
     }
 
     /// (position, velocity, clock) of every particle, as `md::peculiar` takes them.
@@ -397,14 +389,7 @@ impl<const D: usize> ReferenceMd<D> {
         for i in 0..self.pos.len() {
             self.bring(i, t);
         }
-        let n = self.pos.len() as f64;
-        let mean: [f64; D] =
-            std::array::from_fn(|k| self.vel.iter().map(|v| v[k]).sum::<f64>() / n);
-        for v in &mut self.vel {
-            for (x, m) in v.iter_mut().zip(&mean) {
-                *x = (*x - m) * factor;
-            }
-        }
+        remove_drift_and_scale(&mut self.vel, |v: &mut [f64; D]| v, factor);
         self.recompute_sums();
         self.rescan();
     }
@@ -442,8 +427,7 @@ impl<const D: usize> Model for ReferenceMd<D> {
     }
 
     fn energy_per_particle(&self) -> f64 {
-        let p = self.kinetic_stress();
-        0.5 * (p[0] + p[1] + p[2])
+        energy_of(&self.kinetic_stress())
     }
 
     fn diagnostics(&self) -> Diagnostics {
