@@ -32,50 +32,28 @@
 //! REFIT_FACTOR (`refit_grid`). The rule reads the state only, so a trajectory is the same
 //! whoever runs it; a homogeneous gas never meets the threshold and keeps its grid.
 //!
-//! Energy: as in the reference engine, but with the time origin t0 of C_i = V_x + a v_y (t_i − t0)
-//! moved to each re-binning, so that a(t − t0) ≤ 1 and nothing cancels in 10⁹-collision runs.
+//! The parts, each in its own module: the boundary (`md::lees_edwards`, which owns the
+//! strain's integer part), the grid (`md::grid`), the schedule (`md::schedule`: each
+//! particle's one event, the events as the loop executes them), the collision rule
+//! (`md::contact`), the observers (`md::observe`: energy sums, dissipation, transfer,
+//! shear work, collapse watch) and the time origin they all count from (`md::epoch`). This
+//! file holds the particles' records and the loop: pop, validate, execute, re-predict.
+
+pub use super::grid::{CELL_OCCUPANCY, MAX_CELLS_PER_PARTICLE, cells_per_side, refit_grid};
 
 use super::calendar::Calendar;
-use super::contact::{TcModel, contact_time, impact, norm2};
-use super::energy::{EnergySums, energy_of, flight_constant, remove_drift_and_scale};
+use super::contact::{CollisionRule, contact_time, norm2};
+use super::energy::{energy_of, remove_drift_and_scale};
+use super::epoch::Shift;
+use super::grid::{Grid, NONE, home_code};
+use super::lees_edwards::LeesEdwards;
+use super::observe::Observers;
 use super::params::MdParams;
+use super::schedule::{Candidate, Event, NO_CANDIDATE, Next};
 use super::setup::initial_state;
 use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward};
 use crate::rng::TrajectoryRng;
 use std::mem::MaybeUninit;
-
-/// Mean occupancy the cell size aims at, for d = 2 and 3. Small cells mean cheap
-/// neighbourhood scans but many crossings; measured on the `usf bench md` scenes (BENCHMARKS.md):
-/// in d = 2 0.8 (cells of 6.3σ in the paper's gas, 8.1 events per collision; 0.6 and 1.0 are
-/// 2–4% slower), 0.2–0.3 in d = 3 (cells of ≈ 2σ in the dilute gas, 17 events per collision),
-/// and the dense gas is held at cells of σ anyway.
-pub const CELL_OCCUPANCY: [f64; 2] = [0.8, 0.2];
-
-/// The grid is refitted (at a re-binning) when the rule's cells per side differ from the
-/// present ones by more than this factor: a homogeneous gas, whose measured occupancy only
-/// scatters about its target, keeps its grid (and its trajectory) as it always had.
-const REFIT_FACTOR: f64 = 1.25;
-/// At most this many cells a particle (4 bytes each in `head`), however tight the clusters.
-pub const MAX_CELLS_PER_PARTICLE: usize = 16;
-const NONE: u32 = u32::MAX;
-
-/// `Plan::next` of a particle whose next event is its candidate collision; otherwise the
-/// crossing along axis k, upwards or not: 2k + up.
-const PAIR: u8 = u8::MAX;
-
-/// The earliest collision a particle found among its neighbours.
-#[derive(Clone, Copy, Debug)]
-struct Candidate {
-    time: f64,
-    j: u32,
-    sj: u32,
-}
-
-const NO_CANDIDATE: Candidate = Candidate {
-    time: f64::INFINITY,
-    j: NONE,
-    sj: 0,
-};
 
 /// What a neighbourhood scan reads of each neighbour: position and velocity (lab frame) at
 /// the local clock, the cell-list link, and the stamp that dates a prediction. One cache
@@ -107,47 +85,26 @@ struct Plan<const D: usize> {
     cell: [u32; D],
     prev: u32,
     up: u8,
-    /// The scheduled event: `PAIR` (the candidate) or a crossing, 2 axis + up.
-    next: u8,
+    /// The scheduled event: the candidate or a crossing.
+    next: Next,
 }
 
-/// One MD trajectory with cell lists, in dimension `D`.
+/// One MD trajectory with cell lists, in dimension `D`: the dynamics (the particles'
+/// records and the collision rule), the Lees–Edwards boundary, the grid, the schedule
+/// (the plans and the calendar) and the observers, each a part of its own.
 #[derive(Clone, Debug)]
 pub struct CellMd<const D: usize> {
     p: MdParams,
-    l: f64,
     /// Time since `base`: every stored time (clocks, events, origins) counts from `base`,
-    /// which moves forward every few collisions per particle (see `rebase_time`), so that
-    /// time differences keep full precision in runs of 10⁹ collisions and more.
+    /// which moves forward every few collisions per particle (`rebase_time`, `md::epoch`).
     t: f64,
     base: f64,
-    /// Integer part of the strain: s(t) = a t − m ∈ [−½, ½).
-    m: f64,
-    /// Time origin of the energy sums.
-    t0: f64,
+    boundary: LeesEdwards,
     body: Vec<Body<D>>,
     plan: Vec<Plan<D>>,
-    head: Vec<u32>,
-    nc: [usize; D],
-    width: [f64; D],
-    /// Per axis, for a neighbour coordinate c + o (stored at c + o + 1, o ∈ {−1, 0, 1}):
-    /// its wrapped value times the axis' stride in the cell index, and the image it lies in
-    /// along that axis (k + 1 for k ∈ {−1, 0, 1}, in bits 2·axis of an image code).
-    /// Lookups instead of wrap arithmetic.
-    axis_cells: [Vec<(u32, u8)>; D],
-    /// For a cell away from every boundary: its neighbours' index offsets, all in the home
-    /// image; the whole neighbourhood, and per axis the layers at offset −1 and +1.
-    near_offsets: Vec<i32>,
-    layer_offsets: [[Vec<i32>; 2]; D],
-    /// For two particles in interior cells at neighbour offset number q (in `near_offsets`
-    /// order) from each other: which of the first one's neighbour cells the second shares,
-    /// and the offsets (from the first one's cell) of the second one's other neighbours
-    /// (used in d = 2, see `predict_both`).
-    joint: Vec<Joint>,
+    grid: Grid<D>,
     /// Items 0..N are the particles, item N the re-binning.
     queue: Calendar,
-    sums: EnergySums,
-    collisions: u64,
     events: u64,
     crossings: u64,
     rebins: u64,
@@ -155,84 +112,15 @@ pub struct CellMd<const D: usize> {
     /// measure what the refit saves.
     refit: bool,
     refits: u64,
-    overlaps: u64,
-    dissipated: f64,
-    /// The TC model's clocks and count.
-    tc: TcModel,
-    /// Σ −k n⊗n over collisions (xx, yy, zz, xy, xz, yz): the collisional transfer.
-    transfer: [f64; 6],
-    /// (b, u_r): each kick enters the transfer times 1 + b (u − u_r), u the engine's time:
-    /// the real kick of the scaled-time cooling state (`md::scaled`); (0, 0) otherwise.
-    kick_frame: (f64, f64),
-    /// −a ∫ Σ V_x v_y dt up to `work_time`: the streaming part of the shear work.
-    streaming_work: f64,
-    work_time: f64,
-    /// Start (time, collisions) of the current collapse-watch window.
-    watch: (f64, u64),
+    rule: CollisionRule,
+    observers: Observers,
     failure: Option<ModelError>,
 }
 
-/// Collisions per particle per watch window, and how many times the Boltzmann collision
-/// rate at the current temperature the rate in a window may reach before the trajectory
-/// is declared collapsed (clusters raise it by the contact value, a few at most; inelastic
-/// collapse makes it diverge).
-const WATCH_COLLISIONS_PER_PARTICLE: u64 = 10;
-const COLLAPSE_RATE_FACTOR: f64 = 1000.0;
-
-/// Cells per side for box side `l` and density `n`; `None` if fewer than 4 fit (the
-/// neighbourhood would then wrap onto itself: use the reference engine).
-pub fn cells_per_side(d: usize, l: f64, density: f64, sheared: bool) -> Option<[usize; 3]> {
-    let occupancy = CELL_OCCUPANCY[if d == 2 { 0 } else { 1 }];
-    let target = (occupancy / density).powf(1.0 / d as f64);
-    let mut nc = [1usize; 3];
-    for (k, slot) in nc.iter_mut().enumerate().take(d) {
-        let min = if k == 0 && sheared { 1.125 } else { 1.0 };
-        let w = target.max(min);
-        // At most 2^10 per side in d = 3 (2^15 in d = 2): indices fit in a u32 with room.
-        let n = ((l / w).floor() as usize).min(1 << (30 / d));
-        if n < 4 {
-            return None;
-        }
-        *slot = n;
-    }
-    Some(nc)
-}
-
-/// The grid a clustered gas needs: cells shrunk until a particle shares its cell with as
-/// many others on average as the design grid offers a homogeneous gas (its occupancy), so
-/// that a scan reads about as many particles as there. `seen` is that mean number of others
-/// now (Σ n_c² / N − 1, which a homogeneous gas holds at the mean occupancy), `nc` the
-/// present cells per side, `design` the homogeneous grid's (`cells_per_side`), `min_width`
-/// per axis the contact reach. Cells never grow past the design's; the seen occupancy is
-/// taken to scale as the cell volume (clusters larger than cells). `None`: keep `nc`.
-pub fn refit_grid<const D: usize>(
-    seen: f64,
-    nc: [usize; D],
-    design: [usize; D],
-    l: f64,
-    min_width: [f64; D],
-    particles: usize,
-) -> Option<[usize; D]> {
-    let occupancy = CELL_OCCUPANCY[if D == 2 { 0 } else { 1 }];
-    if !seen.is_finite() {
-        return None;
-    }
-    // Nobody shares a cell (seen = 0): the design grid, the widest allowed.
-    let scale = (seen.max(0.0) / occupancy).powf(1.0 / D as f64);
-    let mut want: [usize; D] = std::array::from_fn(|k| {
-        let most = ((l / min_width[k]).floor() as usize).min(1 << (30 / D));
-        ((nc[k] as f64 * scale).round() as usize).clamp(design[k], most.max(design[k]))
-    });
-    // The memory bound, applied evenly to every axis.
-    let cap = MAX_CELLS_PER_PARTICLE * particles;
-    while want.iter().product::<usize>() > cap && want.iter().zip(&design).any(|(w, d)| w > d) {
-        for (w, d) in want.iter_mut().zip(&design) {
-            *w = ((*w as f64 / 1.05) as usize).max(*d);
-        }
-    }
-    let ratio = want[0] as f64 / nc[0] as f64;
-    (!(1.0 / REFIT_FACTOR..=REFIT_FACTOR).contains(&ratio) && want != nc).then_some(want)
-}
+// The particle records are one cache line each (a neighbour read is one miss in a big
+// box), and the calendar's entries did not grow with the events' enum.
+const _: () = assert!(std::mem::size_of::<Body<2>>() == 64 && std::mem::size_of::<Body<3>>() == 64);
+const _: () = assert!(std::mem::size_of::<Plan<2>>() == 64 && std::mem::size_of::<Plan<3>>() == 64);
 
 impl<const D: usize> CellMd<D> {
     pub fn new(p: MdParams, mut rng: TrajectoryRng) -> Result<Self, ModelError> {
@@ -247,11 +135,9 @@ impl<const D: usize> CellMd<D> {
         let n = pos.len();
         let mut md = CellMd {
             p,
-            l,
             t: 0.0,
             base: 0.0,
-            m: 0.0,
-            t0: 0.0,
+            boundary: LeesEdwards::new(p.shear_rate, l),
             body: pos
                 .into_iter()
                 .zip(vel)
@@ -270,33 +156,19 @@ impl<const D: usize> CellMd<D> {
                     cell: [0; D],
                     prev: NONE,
                     up: 0,
-                    next: 0,
+                    next: Next::Cross { axis: 0, up: false },
                 };
                 n
             ],
-            head: Vec::new(),
-            nc,
-            width: [0.0; D],
-            axis_cells: std::array::from_fn(|_| Vec::new()),
-            near_offsets: Vec::new(),
-            joint: Vec::new(),
-            layer_offsets: std::array::from_fn(|_| [Vec::new(), Vec::new()]),
+            grid: Grid::new(nc, l),
             queue: Calendar::new(n + 1),
-            sums: EnergySums::ZERO,
-            collisions: 0,
             events: 0,
             crossings: 0,
             rebins: 0,
             refit: true,
             refits: 0,
-            overlaps: 0,
-            dissipated: 0.0,
-            tc: TcModel::new(p.restitution, p.tc, n),
-            transfer: [0.0; 6],
-            kick_frame: (0.0, 0.0),
-            streaming_work: 0.0,
-            work_time: 0.0,
-            watch: (0.0, 0),
+            rule: CollisionRule::new(p.restitution, p.tc, n),
+            observers: Observers::new(),
             failure: None,
         };
         md.set_grid(nc);
@@ -308,23 +180,12 @@ impl<const D: usize> CellMd<D> {
     /// Lays out a grid of `nc` cells per side (the cells' lists are left empty: `rebin`
     /// fills them).
     fn set_grid(&mut self, nc: [usize; D]) {
-        self.nc = nc;
-        self.width = std::array::from_fn(|k| self.l / nc[k] as f64);
-        self.head = vec![NONE; nc.iter().product()];
-        self.axis_cells = axis_cells(nc);
-        self.near_offsets = neighbour_offsets(nc, None);
-        self.joint = joint_neighbourhoods(nc);
-        self.layer_offsets = std::array::from_fn(|k| {
-            [
-                neighbour_offsets(nc, Some((k, -1))),
-                neighbour_offsets(nc, Some((k, 1))),
-            ]
-        });
+        self.grid = Grid::new(nc, self.boundary.side());
     }
 
     /// Cells per side now.
     pub fn grid(&self) -> [usize; D] {
-        self.nc
+        self.grid.nc
     }
 
     /// Times the grid was refitted to the clusters.
@@ -337,15 +198,20 @@ impl<const D: usize> CellMd<D> {
     pub fn fix_grid(&mut self) {
         self.refit = false;
         let design = self.design_grid();
-        if design != self.nc {
+        if design != self.grid.nc {
             self.regrid(design);
         }
     }
 
     /// The homogeneous gas' grid (`cells_per_side`), which `new` checked the box holds.
     fn design_grid(&self) -> [usize; D] {
-        let nc = cells_per_side(D, self.l, self.p.density, self.p.shear_rate > 0.0)
-            .expect("a cell engine's box holds its design grid");
+        let nc = cells_per_side(
+            D,
+            self.boundary.side(),
+            self.p.density,
+            self.p.shear_rate > 0.0,
+        )
+        .expect("a cell engine's box holds its design grid");
         std::array::from_fn(|k| nc[k])
     }
 
@@ -353,11 +219,11 @@ impl<const D: usize> CellMd<D> {
     /// re-binning clears them); `None` to keep the present one.
     fn grid_for_clusters(&self) -> Option<[usize; D]> {
         let n = self.body.len();
-        if n == 0 || self.head.is_empty() {
+        if n == 0 || self.grid.head.is_empty() {
             return None;
         }
         let mut squares = 0u64;
-        for &first in &self.head {
+        for &first in &self.grid.head {
             let mut count = 0u64;
             let mut j = first;
             while j != NONE {
@@ -373,7 +239,14 @@ impl<const D: usize> CellMd<D> {
         let seen = squares as f64 / n as f64 - 1.0;
         let sheared = self.p.shear_rate > 0.0;
         let min_width = std::array::from_fn(|k| if k == 0 && sheared { 1.125 } else { 1.0 });
-        refit_grid(seen, self.nc, self.design_grid(), self.l, min_width, n)
+        refit_grid(
+            seen,
+            self.grid.nc,
+            self.design_grid(),
+            self.boundary.side(),
+            min_width,
+            n,
+        )
     }
 
     /// Re-bins every particle into a grid of `nc` cells per side and re-predicts every
@@ -385,38 +258,22 @@ impl<const D: usize> CellMd<D> {
     }
 
     fn strain(&self, t: f64) -> f64 {
-        self.p.shear_rate * t - self.m
+        self.boundary.strain(t)
     }
 
-    /// Image offset Δ(t) = aLt mod L, from the reduced strain (no large products).
     fn offset(&self, t: f64) -> f64 {
-        let s = self.strain(t);
-        // s ∈ [−½, ½] but for round-off: comparisons, not f64::floor (a libm call).
-        let frac = if (0.0..1.0).contains(&s) {
-            s
-        } else if (-1.0..0.0).contains(&s) {
-            s + 1.0
-        } else {
-            s - s.floor()
-        };
-        self.l * frac
-    }
-
-    fn index(&self, c: &[u32; D]) -> usize {
-        c.iter()
-            .zip(&self.nc)
-            .fold(0usize, |acc, (&ck, &n)| acc * n + ck as usize)
+        self.boundary.offset(t)
     }
 
     fn link(&mut self, i: usize) {
-        let c = self.index(&self.plan[i].cell);
-        let h = self.head[c];
+        let c = self.grid.index(&self.plan[i].cell);
+        let h = self.grid.head[c];
         self.body[i].next = h;
         self.plan[i].prev = NONE;
         if h != NONE {
             self.plan[h as usize].prev = i as u32;
         }
-        self.head[c] = i as u32;
+        self.grid.head[c] = i as u32;
     }
 
     fn unlink(&mut self, i: usize) {
@@ -424,31 +281,22 @@ impl<const D: usize> CellMd<D> {
         if p != NONE {
             self.body[p as usize].next = n;
         } else {
-            let c = self.index(&self.plan[i].cell);
-            self.head[c] = n;
+            let c = self.grid.index(&self.plan[i].cell);
+            self.grid.head[c] = n;
         }
         if n != NONE {
             self.plan[n as usize].prev = p;
         }
     }
 
-    /// −a ∫ Σ V_x v_y dt from `work_time` to t, with the sums as they stand: between
-    /// collisions Σ V_x v_y = Σ C v_y − a (t − t0) Σ v_y² is linear in t.
-    fn pending_work(&self, t: f64) -> f64 {
-        let a = self.p.shear_rate;
-        let (t1, t2) = (self.work_time - self.t0, t - self.t0);
-        -a * (self.sums.0[1] * (t2 - t1) - 0.5 * a * self.sums.0[2] * (t2 * t2 - t1 * t1))
-    }
-
     fn settle_work(&mut self, t: f64) {
-        self.streaming_work += self.pending_work(t);
-        self.work_time = t;
+        self.observers.settle_work(t, self.p.shear_rate);
     }
 
     fn add_sums(&mut self, i: usize, sign: f64) {
         let b = &self.body[i];
-        let c = flight_constant(&b.r, &b.v, self.p.shear_rate, b.clock - self.t0);
-        self.sums.add(c, &b.v, sign);
+        self.observers
+            .count(&b.r, &b.v, b.clock, self.p.shear_rate, sign);
     }
 
     /// Free flight of i to time t; the crossings keep the coordinates in their cells' images.
@@ -462,22 +310,16 @@ impl<const D: usize> CellMd<D> {
         b.clock = t;
     }
 
-    /// The Lees–Edwards wrap of i across y = L (up) or y = 0 (down), at time t: x moves by
-    /// s L, which is the offset Δ = aLt mod L up to a multiple of L and keeps ξ as it was.
+    /// The Lees–Edwards wrap of i across y = L (up) or y = 0 (down), at time t.
     fn wrap_y(&mut self, i: usize, up: bool, t: f64) {
-        let (l, a, s) = (self.l, self.p.shear_rate, self.strain(t));
         let b = &mut self.body[i];
-        let (r, v) = (&mut b.r, &mut b.v);
-        let sign = if up { 1.0 } else { -1.0 };
-        r[1] -= sign * l;
-        r[0] -= sign * s * l;
-        v[0] -= sign * a * l;
+        self.boundary.wrap_y(&mut b.r, &mut b.v, up, t);
     }
 
     /// Position and velocity of j's image ky (in y) relative to i, at time t.
     #[inline]
     fn relative(&self, i: usize, j: usize, t: f64, ky: f64) -> ([f64; D], [f64; D]) {
-        let l = self.l;
+        let l = self.boundary.side();
         let (ri, rj) = (&self.body[i].r, &self.body[j].r);
         let (vi, vj) = (&self.body[i].v, &self.body[j].v);
         let (di, dj) = (t - self.body[i].clock, t - self.body[j].clock);
@@ -487,11 +329,7 @@ impl<const D: usize> CellMd<D> {
             r[k] = (ri[k] + vi[k] * di) - (rj[k] + vj[k] * dj);
             g[k] = vi[k] - vj[k];
         }
-        if ky != 0.0 {
-            r[1] -= ky * l;
-            r[0] -= ky * self.offset(t);
-            g[0] -= ky * self.p.shear_rate * l;
-        }
+        self.boundary.to_image(&mut r, &mut g, ky, t);
         r[0] = nearest(r[0], l, 0.5 * l);
         if D == 3 {
             r[2] = nearest(r[2], l, 0.5 * l);
@@ -504,7 +342,7 @@ impl<const D: usize> CellMd<D> {
     fn axis_exit(&self, i: usize, k: usize) -> (f64, bool) {
         let (r, v) = (&self.body[i].r, &self.body[i].v);
         let c = self.plan[i].cell[k];
-        let w = self.width[k];
+        let w = self.grid.width[k];
         let (tau, up) = if k == 0 {
             // ξ(τ) = ξ0 + B τ + A τ², the sheared coordinate under free flight.
             let a = self.p.shear_rate;
@@ -561,9 +399,9 @@ impl<const D: usize> CellMd<D> {
             match layer {
                 Some((axis, side)) if axis == d => {
                     let k = (at as isize + 1 + side as isize) as usize;
-                    &self.axis_cells[d][k..k + 1]
+                    &self.grid.axis_cells[d][k..k + 1]
                 }
-                _ => &self.axis_cells[d][at..at + 3],
+                _ => &self.grid.axis_cells[d][at..at + 3],
             }
         };
         // The occupied cells first (no floating point; most cells of a dilute gas are empty,
@@ -575,8 +413,8 @@ impl<const D: usize> CellMd<D> {
         let mut len = 0;
         let home = home_code::<D>();
         // In d = 2 the lookups are as cheap as the test (three cells a layer).
-        let interior = D == 3 && self.interior(&c);
-        let head = &self.head[..];
+        let interior = D == 3 && self.grid.interior(&c);
+        let head = &self.grid.head[..];
         let mut note = |cell: u32, code: u8| {
             debug_assert!((cell as usize) < head.len() && len < 27);
             // SAFETY: the lookups hold wrapped coordinates times strides, so every cell
@@ -591,10 +429,10 @@ impl<const D: usize> CellMd<D> {
         };
         if interior {
             // No wraps anywhere in the neighbourhood: fixed offsets, the home image.
-            let base = self.index(&c) as i32;
+            let base = self.grid.index(&c) as i32;
             let offsets = match layer {
-                None => &self.near_offsets,
-                Some((axis, side)) => &self.layer_offsets[axis][(side > 0) as usize],
+                None => &self.grid.near_offsets,
+                Some((axis, side)) => &self.grid.layer_offsets[axis][(side > 0) as usize],
             };
             for &o in offsets {
                 note((base + o) as u32, home);
@@ -649,7 +487,7 @@ impl<const D: usize> CellMd<D> {
     #[inline(always)]
     fn scan_cell(&self, near: &Near<D>, first: u32, code: u8, best: &mut Candidate) {
         const UNIT: [f64; 4] = [-1.0, 0.0, 1.0, 0.0];
-        let l = self.l;
+        let l = self.boundary.side();
         // i seen from the image: shifted by minus the image's shift, once per cell.
         let mut ri = near.r;
         let mut vi = near.v;
@@ -695,12 +533,6 @@ impl<const D: usize> CellMd<D> {
         }
     }
 
-    /// Whether a cell is away from every boundary (its whole neighbourhood in the home image).
-    #[inline(always)]
-    fn interior(&self, c: &[u32; D]) -> bool {
-        (0..D).all(|d| c[d].wrapping_sub(1) < self.nc[d] as u32 - 2)
-    }
-
     /// The full predictions of i and j, which just collided: in d = 2, one pass over the
     /// union of their neighbourhoods when both cells are interior (they are neighbours: in
     /// contact), so the cells they share are visited and their particles read once for both.
@@ -710,7 +542,7 @@ impl<const D: usize> CellMd<D> {
         let (ci, cj) = (self.plan[i].cell, self.plan[j].cell);
         let step = |d: usize| cj[d] as i64 - ci[d] as i64;
         if D == 3
-            || !(self.interior(&ci) && self.interior(&cj))
+            || !(self.grid.interior(&ci) && self.grid.interior(&cj))
             || (0..D).any(|d| step(d).abs() > 1)
         {
             self.predict(i);
@@ -721,12 +553,12 @@ impl<const D: usize> CellMd<D> {
         self.bring(i, t);
         self.bring(j, t);
         let q = (0..D).fold(0, |q, d| 3 * q + (step(d) + 1) as usize);
-        let joint = &self.joint[q];
-        let base = self.index(&ci) as i32;
+        let joint = &self.grid.joint[q];
+        let base = self.grid.index(&ci) as i32;
         let (ni, nj) = (Near::new(self, i), Near::new(self, j));
         let (mut best_i, mut best_j) = (NO_CANDIDATE, NO_CANDIDATE);
-        for (p, &o) in self.near_offsets.iter().enumerate() {
-            let mut k = self.head[(base + o) as usize];
+        for (p, &o) in self.grid.near_offsets.iter().enumerate() {
+            let mut k = self.grid.head[(base + o) as usize];
             let both = joint.shared >> p & 1 != 0;
             while k != NONE {
                 let ku = k as usize;
@@ -741,7 +573,7 @@ impl<const D: usize> CellMd<D> {
             }
         }
         for &o in &joint.extra {
-            let mut k = self.head[(base + o) as usize];
+            let mut k = self.grid.head[(base + o) as usize];
             while k != NONE {
                 let ku = k as usize;
                 let bk = self.body_at(ku);
@@ -759,13 +591,10 @@ impl<const D: usize> CellMd<D> {
         let (cross, axis, up) = self.update_exits(i, axes);
         let plan = &mut self.plan[i];
         plan.candidate = candidate;
-        if candidate.time < cross {
-            plan.next = PAIR;
-            self.queue.set(i, candidate.time);
-        } else {
-            plan.next = 2 * axis + up as u8;
-            self.queue.set(i, cross);
-        }
+        let (next, time) = Next::earlier(candidate.time, cross, axis, up);
+        debug_assert!(!time.is_nan(), "particle {i} scheduled at NaN");
+        plan.next = next;
+        self.queue.set(i, time);
     }
 
     /// Schedules i's earliest event after scanning its whole neighbourhood.
@@ -794,32 +623,31 @@ impl<const D: usize> CellMd<D> {
     /// re-predicts everything; schedules the next re-binning at strain ½.
     fn rebin(&mut self) {
         let t = self.t;
-        let a = self.p.shear_rate;
         if self.refit
             && let Some(nc) = self.grid_for_clusters()
         {
             self.set_grid(nc);
             self.refits += 1;
         }
-        self.head.iter_mut().for_each(|h| *h = NONE);
+        self.grid.head.iter_mut().for_each(|h| *h = NONE);
         let s = self.strain(t);
         for i in 0..self.body.len() {
             self.bring(i, t);
-            while self.body[i].r[1] >= self.l {
+            while self.body[i].r[1] >= self.boundary.side() {
                 self.wrap_y(i, true, t);
             }
             while self.body[i].r[1] < 0.0 {
                 self.wrap_y(i, false, t);
             }
             let r = self.body[i].r;
-            let xi = (r[0] - s * r[1]).rem_euclid(self.l);
+            let xi = (r[0] - s * r[1]).rem_euclid(self.boundary.side());
             self.body[i].r[0] = xi + s * r[1];
             if D == 3 {
-                self.body[i].r[2] = r[2].rem_euclid(self.l);
+                self.body[i].r[2] = r[2].rem_euclid(self.boundary.side());
             }
             let r = self.body[i].r;
             let coord = |k: usize, x: f64| -> u32 {
-                ((x / self.width[k]).floor().max(0.0) as usize).min(self.nc[k] - 1) as u32
+                ((x / self.grid.width[k]).floor().max(0.0) as usize).min(self.grid.nc[k] - 1) as u32
             };
             let mut c = [0u32; D];
             c[0] = coord(0, xi);
@@ -832,19 +660,14 @@ impl<const D: usize> CellMd<D> {
             self.body[i].stamp = self.body[i].stamp.wrapping_add(1);
         }
         self.settle_work(t);
-        self.t0 = t;
-        self.sums = EnergySums::ZERO;
+        self.observers.t0 = t;
+        self.observers.sums = Default::default();
         for i in 0..self.body.len() {
             self.add_sums(i, 1.0);
         }
         self.rebins += 1;
         let n = self.body.len();
-        let when = if a > 0.0 {
-            ((self.m + 0.5) / a).max(t)
-        } else {
-            f64::INFINITY
-        };
-        self.queue.set(n, when);
+        self.queue.set(n, self.boundary.next_reset(t));
         for i in 0..self.body.len() {
             self.predict(i);
         }
@@ -854,7 +677,7 @@ impl<const D: usize> CellMd<D> {
         let t = self.t;
         self.bring(i, t);
         self.unlink(i);
-        let n = self.nc[axis] as u32;
+        let n = self.grid.nc[axis] as u32;
         let c = &mut self.plan[i].cell[axis];
         let wrapped = if up {
             *c += 1;
@@ -875,7 +698,11 @@ impl<const D: usize> CellMd<D> {
             if axis == 1 {
                 self.wrap_y(i, up, t);
             } else {
-                self.body[i].r[axis] -= if up { self.l } else { -self.l };
+                self.body[i].r[axis] -= if up {
+                    self.boundary.side()
+                } else {
+                    -self.boundary.side()
+                };
             }
         }
         self.link(i);
@@ -889,99 +716,77 @@ impl<const D: usize> CellMd<D> {
         // are then reduced to the nearest image by `relative`.
         let y = |k: usize| self.body[k].r[1] + self.body[k].v[1] * (t - self.body[k].clock);
         let dy = y(i) - y(j);
-        let ky = if dy > 0.5 * self.l {
+        let ky = if dy > 0.5 * self.boundary.side() {
             1.0
-        } else if dy < -0.5 * self.l {
+        } else if dy < -0.5 * self.boundary.side() {
             -1.0
         } else {
             0.0
         };
         let (r, g) = self.relative(i, j, t, ky);
+        // The observers see the pair leave the sums, the impact, and the pair come back.
         self.settle_work(t);
         self.add_sums(i, -1.0);
         self.add_sums(j, -1.0);
-        let alpha = self.tc.collide(i, j, t);
-        let hit = impact(&r, &g, alpha);
+        let hit = self.rule.impact(i, j, t, &r, &g);
         self.bring(i, t);
         self.bring(j, t);
-        for (k, nk) in hit.normal.iter().enumerate() {
-            self.body[i].v[k] -= hit.kick * nk;
-            self.body[j].v[k] += hit.kick * nk;
-        }
-        self.dissipated += hit.dissipated;
-        let nrm = hit.normal;
-        let nz = if D == 3 { nrm[2] } else { 0.0 };
-        let kick = hit.kick * (1.0 + self.kick_frame.0 * (self.base + t - self.kick_frame.1));
-        let (nx, ny) = (nrm[0], nrm[1]);
-        for (slot, v) in
-            self.transfer
-                .iter_mut()
-                .zip([nx * nx, ny * ny, nz * nz, nx * ny, nx * nz, ny * nz])
-        {
-            *slot -= kick * v;
-        }
+        let (mut vi, mut vj) = (self.body[i].v, self.body[j].v);
+        hit.apply(&mut vi, &mut vj);
+        (self.body[i].v, self.body[j].v) = (vi, vj);
+        self.observers.collided(&hit, self.base + t);
         self.add_sums(i, 1.0);
         self.add_sums(j, 1.0);
         self.body[i].stamp = self.body[i].stamp.wrapping_add(1);
         self.body[j].stamp = self.body[j].stamp.wrapping_add(1);
-        self.collisions += 1;
-        if hit.distance < 1.0 - 1e-9 {
-            self.overlaps += 1;
-        }
-        let n = self.body.len() as u64;
-        if self.collisions - self.watch.1 >= WATCH_COLLISIONS_PER_PARTICLE * n {
-            self.watch_collapse();
+        if self.observers.watch_due(self.body.len()) {
+            let (a, n) = (self.p.shear_rate, self.body.len());
+            let collapse =
+                self.observers
+                    .watch_collapse::<D>(self.t, self.base, a, n, self.p.density);
+            if collapse.is_some() {
+                self.failure = collapse;
+            }
+            self.rebase_time();
         }
         self.predict_both(i, j);
     }
 
-    /// Compares the collision rate of the window that just ended with the Boltzmann rate
-    /// ν = Ω_d n (πT)^{1/2} (Ω = 2 disks, 4 spheres) at the current temperature.
-    fn watch_collapse(&mut self) {
-        let (t0, c0) = self.watch;
-        let n = self.body.len() as f64;
-        let span = self.t - t0;
-        let per_particle = 2.0 * (self.collisions - c0) as f64 / n;
-        let temperature = 2.0 * self.energy_per_particle() / D as f64;
-        let omega = if D == 2 { 2.0 } else { 4.0 };
-        let expected = omega * self.p.density * (std::f64::consts::PI * temperature).sqrt();
-        let limit = COLLAPSE_RATE_FACTOR * expected * span;
-        if per_particle > limit {
-            self.failure = Some(ModelError::Collapse {
-                time: self.base + self.t,
-                span,
-                collisions: self.collisions - c0,
-                limit: (limit * n / 2.0).floor() as u64,
-            });
-        }
-        self.watch = (self.t, self.collisions);
-        self.rebase_time();
-    }
-
-    /// Moves the time origin to the present (to the last re-binning under shear, so that the
-    /// strain's integer part m becomes 0 and the Lees–Edwards offset stays aLt mod L exactly).
-    /// Every stored time shifts by the same amount; event order is unchanged.
+    /// Moves the time origin to the present (to the last reset of the strain under shear,
+    /// so that its integer part becomes 0 and the Lees–Edwards offset stays aLt mod L
+    /// exactly). Every stored time shifts by the same amount; event order is unchanged.
     fn rebase_time(&mut self) {
-        let a = self.p.shear_rate;
-        let shift = if a > 0.0 { self.m / a } else { self.t };
+        // Every field named (`md::epoch`): a new one does not compile until its shift is
+        // decided here.
+        let CellMd {
+            p: _,
+            t,
+            base,
+            boundary,
+            body,
+            plan,
+            grid: _,
+            queue,
+            events: _,
+            crossings: _,
+            rebins: _,
+            refit: _,
+            refits: _,
+            rule,
+            observers,
+            failure: _,
+        } = self;
+        let shift = boundary.take_epoch(*t);
         if shift == 0.0 {
             return;
         }
-        self.base += shift;
-        self.t -= shift;
-        self.t0 -= shift;
-        self.work_time -= shift;
-        self.watch.0 -= shift;
-        if a > 0.0 {
-            self.m = 0.0;
-        }
-        self.body.iter_mut().for_each(|b| b.clock -= shift);
-        self.tc.shift(shift);
-        for plan in &mut self.plan {
-            plan.candidate.time -= shift;
-            plan.exit.iter_mut().for_each(|x| *x -= shift);
-        }
-        self.queue.shift(shift, self.t);
+        *base += shift;
+        *t -= shift;
+        observers.shift(shift);
+        body.shift(shift);
+        rule.shift(shift);
+        plan.shift(shift);
+        queue.shift(shift, *t);
     }
 
     /// Time since the start of the trajectory, as the stored times see it (for tests).
@@ -1020,25 +825,45 @@ impl<const D: usize> CellMd<D> {
         }
         self.events += 1;
         self.t = time;
-        if i == self.body.len() {
-            // Counted, not recomputed from a t: at a t = m + ½ rounding could go either way.
-            self.m += 1.0;
-            self.rebin();
-            return true;
-        }
-        match self.plan[i].next {
-            PAIR => {
-                let Candidate { j, sj, .. } = self.plan[i].candidate;
-                if self.body[j as usize].stamp == sj {
-                    self.collide(i, j as usize);
+        match self.event(i) {
+            Event::Rebin => {
+                self.boundary.reset();
+                self.rebin();
+            }
+            Event::Pair { i, j, sj } => {
+                if self.body[j].stamp == sj {
+                    self.collide(i, j);
                 } else {
                     // The partner changed course: i needs a new prediction.
                     self.predict(i);
                 }
             }
-            code => self.cross(i, (code >> 1) as usize, code & 1 != 0),
+            Event::Cross { i, axis, up } => self.cross(i, axis, up),
         }
         true
+    }
+
+    /// What item i of the calendar stands for now.
+    #[inline(always)]
+    fn event(&self, i: usize) -> Event {
+        if i == self.body.len() {
+            return Event::Rebin;
+        }
+        match self.plan[i].next {
+            Next::Pair => {
+                let Candidate { j, sj, .. } = self.plan[i].candidate;
+                Event::Pair {
+                    i,
+                    j: j as usize,
+                    sj,
+                }
+            }
+            Next::Cross { axis, up } => Event::Cross {
+                i,
+                axis: axis as usize,
+                up,
+            },
+        }
     }
 
     /// Smallest pair distance over σ at the current time, over the neighbourhoods (O(N)).
@@ -1060,8 +885,8 @@ impl<const D: usize> CellMd<D> {
 
     /// Kinetic stress over density from the running sums (their origin is t0).
     fn kinetic_stress(&self) -> [f64; 6] {
-        let (a, tau, n) = (self.p.shear_rate, self.t - self.t0, self.body.len() as f64);
-        self.sums.stress(a, tau, n, 1.0)
+        self.observers
+            .stress(self.t, self.p.shear_rate, self.body.len())
     }
 
     /// E/N recomputed from every particle (O(N)): the oracle of the O(1) sums.
@@ -1084,7 +909,7 @@ impl<const D: usize> CellMd<D> {
 
     /// Energy lost in collisions so far, (1 − α²)/4 (g·σ̂)² each (total, not per particle).
     pub fn dissipated(&self) -> f64 {
-        self.dissipated
+        self.observers.dissipated
     }
 
     /// Work done on the peculiar motion by the shear so far (total): the streaming part
@@ -1093,7 +918,8 @@ impl<const D: usize> CellMd<D> {
     /// collisions transfer across y = L, times its speed aL. With the dissipation it closes
     /// the energy balance E(t) − E(0) = W − Q.
     pub fn shear_work(&self) -> f64 {
-        self.streaming_work + self.pending_work(self.t) - self.p.shear_rate * self.transfer[3]
+        self.observers.streaming_work + self.observers.pending_work(self.t, self.p.shear_rate)
+            - self.p.shear_rate * self.observers.transfer[3]
     }
 
     /// Slabs of equal width across y at the current time: (particles, Σ peculiar V_x) per
@@ -1104,8 +930,8 @@ impl<const D: usize> CellMd<D> {
         let mut out = vec![(0u64, 0.0); slabs];
         for i in 0..self.body.len() {
             let y = self.body[i].r[1] + self.body[i].v[1] * (self.t - self.body[i].clock);
-            let y = y.rem_euclid(self.l);
-            let k = ((y / self.l * slabs as f64) as usize).min(slabs - 1);
+            let y = y.rem_euclid(self.boundary.side());
+            let k = ((y / self.boundary.side() * slabs as f64) as usize).min(slabs - 1);
             let vx = self.body[i].v[0]
                 - a * (self.body[i].r[1] + self.body[i].v[1] * (self.t - self.body[i].clock));
             out[k].0 += 1;
@@ -1116,7 +942,7 @@ impl<const D: usize> CellMd<D> {
 
     /// Box side and Lees–Edwards image offset now.
     pub fn box_now(&self) -> (f64, f64) {
-        (self.l, self.offset(self.t))
+        (self.boundary.side(), self.offset(self.t))
     }
 
     /// Positions in [0, L)^d and peculiar velocities now (O(N)): what a snapshot writes.
@@ -1125,7 +951,7 @@ impl<const D: usize> CellMd<D> {
             self.body.iter().map(|b| (&b.r, &b.v, b.clock)),
             self.t,
             self.p.shear_rate,
-            self.l,
+            self.boundary.side(),
             self.offset(self.t),
         )
     }
@@ -1133,7 +959,7 @@ impl<const D: usize> CellMd<D> {
     /// Kicks enter the collisional transfer times 1 + b (u − u_r) from now on (see
     /// `kick_frame`).
     pub fn set_kick_frame(&mut self, b: f64, u_r: f64) {
-        self.kick_frame = (b, u_r);
+        self.observers.kick_frame = (b, u_r);
     }
 
     /// Brings every particle to now, takes out the total momentum, multiplies every
@@ -1163,12 +989,6 @@ impl<const D: usize> CellMd<D> {
     }
 }
 
-/// The image code of a cell in the home image along every axis (k + 1 = 1 in each pair of
-/// bits): no shift.
-const fn home_code<const D: usize>() -> u8 {
-    if D == 2 { 0b0101 } else { 0b01_0101 }
-}
-
 /// What a scan needs of the scanning particle, read once.
 struct Near<const D: usize> {
     i: usize,
@@ -1182,90 +1002,15 @@ struct Near<const D: usize> {
 impl<const D: usize> Near<D> {
     #[inline(always)]
     fn new(md: &CellMd<D>, i: usize) -> Near<D> {
+        let (sl, al) = md.boundary.image_shift(md.t);
         Near {
             i,
             r: md.body[i].r,
             v: md.body[i].v,
-            sl: md.strain(md.t) * md.l,
-            al: md.p.shear_rate * md.l,
+            sl,
+            al,
         }
     }
-}
-
-/// The 3^d neighbour steps as vectors, the first axis slowest: the order of every table
-/// indexed by neighbour number (`near_offsets`, `Joint::shared`).
-fn neighbour_steps<const D: usize>() -> Vec<[i32; D]> {
-    (0..3usize.pow(D as u32))
-        .map(|k| std::array::from_fn(|d| (k / 3usize.pow((D - 1 - d) as u32) % 3) as i32 - 1))
-        .collect()
-}
-
-/// A step as a difference of cell indices (valid between cells away from the boundaries).
-fn linear_offset<const D: usize>(nc: [usize; D], step: &[i32; D]) -> i32 {
-    (0..D)
-        .map(|d| step[d] * nc[d + 1..].iter().product::<usize>() as i32)
-        .sum()
-}
-
-/// Index offsets of the neighbour cells of a cell away from the boundaries: the whole
-/// 3^d neighbourhood (`None`) or its layer at offset `side` along `axis`.
-fn neighbour_offsets<const D: usize>(nc: [usize; D], layer: Option<(usize, i8)>) -> Vec<i32> {
-    neighbour_steps::<D>()
-        .iter()
-        .filter(|o| layer.is_none_or(|(axis, side)| o[axis] == side as i32))
-        .map(|o| linear_offset(nc, o))
-        .collect()
-}
-
-/// See `CellMd::joint`.
-#[derive(Clone, Debug)]
-struct Joint {
-    /// Bit p: the p-th neighbour cell of the first particle neighbours the second one too.
-    shared: u32,
-    extra: Vec<i32>,
-}
-
-/// The `Joint` tables for the 3^d neighbour steps, worked out on the steps as vectors (as
-/// index differences, two steps along an axis of 4 cells could alias a step along another).
-fn joint_neighbourhoods<const D: usize>(nc: [usize; D]) -> Vec<Joint> {
-    let steps = neighbour_steps::<D>();
-    let near = |a: &[i32; D], b: &[i32; D]| (0..D).all(|d| (a[d] - b[d]).abs() <= 1);
-    steps
-        .iter()
-        .map(|step| Joint {
-            shared: steps
-                .iter()
-                .enumerate()
-                .filter(|(_, o)| near(o, step))
-                .fold(0, |m, (p, _)| m | 1 << p),
-            extra: steps
-                .iter()
-                .map(|o| std::array::from_fn(|d| step[d] + o[d]))
-                .filter(|o: &[i32; D]| !near(o, &[0; D]))
-                .map(|o| linear_offset(nc, &o))
-                .collect(),
-        })
-        .collect()
-}
-
-/// The per-axis neighbour lookups of `CellMd::axis_cells`.
-fn axis_cells<const D: usize>(nc: [usize; D]) -> [Vec<(u32, u8)>; D] {
-    let stride = |d: usize| nc[d + 1..].iter().product::<usize>() as u32;
-    std::array::from_fn(|d| {
-        let n = nc[d] as i64;
-        (-1..=n)
-            .map(|raw| {
-                let (w, k) = if raw >= n {
-                    (raw - n, 2u8)
-                } else if raw < 0 {
-                    (raw + n, 0)
-                } else {
-                    (raw, 1)
-                };
-                (w as u32 * stride(d), k << (2 * d))
-            })
-            .collect()
-    })
 }
 
 /// x ∈ (−2L, 2L) reduced to [−L/2, L/2] by comparisons (f64::round is a libm call on
@@ -1357,13 +1102,13 @@ impl<const D: usize> Model for CellMd<D> {
     fn diagnostics(&self) -> Diagnostics {
         let n = self.body.len() as f64;
         Diagnostics {
-            collisions: self.collisions,
+            collisions: self.observers.collisions,
             events: self.events,
             pressure_over_density: self.kinetic_stress(),
-            collisional_transfer: self.transfer.map(|x| x / n),
+            collisional_transfer: self.observers.transfer.map(|x| x / n),
             guards: vec![
-                ("overlaps".into(), self.overlaps),
-                ("tc_elastic".into(), self.tc.elastic()),
+                ("overlaps".into(), self.observers.overlaps),
+                ("tc_elastic".into(), self.rule.elastic()),
             ],
         }
     }
@@ -1373,7 +1118,7 @@ impl<const D: usize> Model for CellMd<D> {
             self.body.iter().map(|b| (&b.r, &b.v, b.clock)),
             self.t,
             self.p.shear_rate,
-            self.l,
+            self.boundary.side(),
             self.strain(self.t),
         ))
     }
@@ -1383,7 +1128,7 @@ impl<const D: usize> Model for CellMd<D> {
             self.body.iter().map(|b| (&b.r, &b.v, b.clock)),
             self.t,
             self.p.shear_rate,
-            self.l,
+            self.boundary.side(),
             self.strain(self.t),
         ))
     }
@@ -1391,16 +1136,159 @@ impl<const D: usize> Model for CellMd<D> {
 
 // The exact state of a trajectory (`crate::state`): every field, the calendar and the
 // cached predictions included.
-crate::state_struct!(Candidate { time, j, sj });
 crate::state_struct!(Body<D> { r, v, clock, next, stamp });
 crate::state_struct!(Plan<D> { candidate, exit, cell, prev, up, next });
-crate::state_struct!(Joint { shared, extra });
-crate::state_struct!(CellMd<D> {
-    p, l, t, base, m, t0, body, plan, head, nc, width, axis_cells, near_offsets,
-    layer_offsets, joint, queue, sums, collisions, events, crossings,
-    rebins, refit, refits, overlaps, dissipated, tc, transfer, kick_frame, streaming_work, work_time, watch,
-    failure,
-});
+
+impl<const D: usize> Shift for Body<D> {
+    fn shift(&mut self, dt: f64) {
+        let Body {
+            r: _,
+            v: _,
+            clock,
+            next: _,
+            stamp: _,
+        } = self;
+        *clock -= dt;
+    }
+}
+
+impl<const D: usize> Shift for Plan<D> {
+    fn shift(&mut self, dt: f64) {
+        let Plan {
+            candidate,
+            exit,
+            cell: _,
+            prev: _,
+            up: _,
+            next: _,
+        } = self;
+        candidate.time -= dt;
+        exit.iter_mut().for_each(|x| *x -= dt);
+    }
+}
+
+/// The exact state of a trajectory (`crate::state`): every field, the calendar and the
+/// cached predictions included, in the order the saved states have always had (the
+/// boundary's side and strain, the observers' fields where they stood before the parts).
+impl<const D: usize> crate::state::State for CellMd<D> {
+    fn put(&self, out: &mut Vec<u8>) {
+        let CellMd {
+            p,
+            t,
+            base,
+            boundary,
+            body,
+            plan,
+            grid,
+            queue,
+            events,
+            crossings,
+            rebins,
+            refit,
+            refits,
+            rule,
+            observers,
+            failure,
+        } = self;
+        let Observers {
+            t0,
+            sums,
+            collisions,
+            overlaps,
+            dissipated,
+            transfer,
+            kick_frame,
+            streaming_work,
+            work_time,
+            watch,
+        } = observers;
+        p.put(out);
+        boundary.side().put(out);
+        t.put(out);
+        base.put(out);
+        boundary.turns().put(out);
+        t0.put(out);
+        body.put(out);
+        plan.put(out);
+        grid.put(out);
+        queue.put(out);
+        sums.put(out);
+        collisions.put(out);
+        events.put(out);
+        crossings.put(out);
+        rebins.put(out);
+        refit.put(out);
+        refits.put(out);
+        overlaps.put(out);
+        dissipated.put(out);
+        rule.put(out);
+        transfer.put(out);
+        kick_frame.put(out);
+        streaming_work.put(out);
+        work_time.put(out);
+        watch.put(out);
+        failure.put(out);
+    }
+
+    fn take(input: &mut &[u8]) -> anyhow::Result<Self> {
+        use crate::state::State as S;
+        let p: MdParams = S::take(input)?;
+        let l = S::take(input)?;
+        let t = S::take(input)?;
+        let base = S::take(input)?;
+        let m = S::take(input)?;
+        let t0 = S::take(input)?;
+        let body = S::take(input)?;
+        let plan = S::take(input)?;
+        let grid = S::take(input)?;
+        let queue = S::take(input)?;
+        let sums = S::take(input)?;
+        let collisions = S::take(input)?;
+        let events = S::take(input)?;
+        let crossings = S::take(input)?;
+        let rebins = S::take(input)?;
+        let refit = S::take(input)?;
+        let refits = S::take(input)?;
+        let overlaps = S::take(input)?;
+        let dissipated = S::take(input)?;
+        let rule = S::take(input)?;
+        let transfer = S::take(input)?;
+        let kick_frame = S::take(input)?;
+        let streaming_work = S::take(input)?;
+        let work_time = S::take(input)?;
+        let watch = S::take(input)?;
+        let failure = S::take(input)?;
+        Ok(CellMd {
+            p,
+            t,
+            base,
+            boundary: LeesEdwards::restored(p.shear_rate, l, m),
+            body,
+            plan,
+            grid,
+            queue,
+            events,
+            crossings,
+            rebins,
+            refit,
+            refits,
+            rule,
+            observers: Observers {
+                t0,
+                sums,
+                collisions,
+                overlaps,
+                dissipated,
+                transfer,
+                kick_frame,
+                streaming_work,
+                work_time,
+                watch,
+            },
+            failure,
+        })
+    }
+}
 
 #[cfg(test)]
 mod tests {

@@ -35,6 +35,17 @@ pub struct Impact<const D: usize> {
     pub distance: f64,
 }
 
+impl<const D: usize> Impact<D> {
+    /// The kick on both velocities: v_i −= kick n̂, v_j += kick n̂.
+    #[inline(always)]
+    pub fn apply(&self, vi: &mut [f64; D], vj: &mut [f64; D]) {
+        for (k, nk) in self.normal.iter().enumerate() {
+            vi[k] -= self.kick * nk;
+            vj[k] += self.kick * nk;
+        }
+    }
+}
+
 #[inline]
 pub fn impact<const D: usize>(r: &[f64; D], g: &[f64; D], alpha: f64) -> Impact<D> {
     let distance = norm2(r).sqrt();
@@ -48,20 +59,21 @@ pub fn impact<const D: usize>(r: &[f64; D], g: &[f64; D], alpha: f64) -> Impact<
     }
 }
 
-/// The TC model (t_c > 0): a collision within t_c of either particle's previous one is
-/// elastic. Keeps each particle's last collision time and counts the collisions it made
-/// elastic; with t_c = 0 every collision has the restitution α.
+/// The collision rule both engines apply: restitution α, but with the TC model (t_c > 0)
+/// a collision within t_c of either particle's previous one is elastic. Keeps each
+/// particle's last collision time and counts the collisions it made elastic; with t_c = 0
+/// every collision has the restitution α.
 #[derive(Clone, Debug)]
-pub struct TcModel {
+pub struct CollisionRule {
     alpha: f64,
     tc: f64,
     last: Vec<f64>,
     elastic: u64,
 }
 
-impl TcModel {
-    pub fn new(alpha: f64, tc: f64, particles: usize) -> TcModel {
-        TcModel {
+impl CollisionRule {
+    pub fn new(alpha: f64, tc: f64, particles: usize) -> CollisionRule {
+        CollisionRule {
             alpha,
             tc,
             last: vec![f64::NEG_INFINITY; particles],
@@ -79,9 +91,18 @@ impl TcModel {
         if recent { 1.0 } else { self.alpha }
     }
 
-    /// Moves the time origin forward by `dt`.
-    pub fn shift(&mut self, dt: f64) {
-        self.last.iter_mut().for_each(|c| *c -= dt);
+    /// The impact of i, at r from j and approaching with g = v_i − v_j, at time t.
+    #[inline]
+    pub fn impact<const D: usize>(
+        &mut self,
+        i: usize,
+        j: usize,
+        t: f64,
+        r: &[f64; D],
+        g: &[f64; D],
+    ) -> Impact<D> {
+        let alpha = self.collide(i, j, t);
+        impact(r, g, alpha)
     }
 
     /// Collisions made elastic so far.
@@ -90,7 +111,19 @@ impl TcModel {
     }
 }
 
-crate::state_struct!(TcModel {
+impl super::epoch::Shift for CollisionRule {
+    fn shift(&mut self, dt: f64) {
+        let CollisionRule {
+            alpha: _,
+            tc: _,
+            last,
+            elastic: _,
+        } = self;
+        last.iter_mut().for_each(|c| *c -= dt);
+    }
+}
+
+crate::state_struct!(CollisionRule {
     alpha,
     tc,
     last,

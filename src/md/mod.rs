@@ -7,6 +7,11 @@
 //!   engine is checked against, and it already serves small scenes.
 //! - [`cells::CellMd`]: the fast engine, cell lists in sheared coordinates with one event per
 //!   particle in a calendar queue (`calendar`); `usf bench md` measures it (BENCHMARKS.md).
+//!   Its parts: the Lees–Edwards boundary (`lees_edwards`, owning its offset), the cell grid
+//!   (`grid`), the schedule and its events (`schedule`), the observers of collisions and
+//!   re-binnings (`observe`), the one time rebase (`epoch`).
+//! - `contact`: the contact time and the collision rule (restitution, TC model), both engines'.
+//! - `energy`: the running energy sums and the stress read from them, both engines' and DSMC's.
 //! - [`scaled`]: the unsheared inelastic gas held steady by an anti-drag (the homogeneous
 //!   cooling state in scaled variables), run exactly by either engine in a transformed time.
 //!
@@ -20,10 +25,15 @@ mod calendar;
 pub mod cells;
 mod contact;
 pub(crate) mod energy;
+mod epoch;
+mod grid;
+mod lees_edwards;
+mod observe;
 mod params;
 mod peculiar;
 pub mod reference;
 pub mod scaled;
+mod schedule;
 pub mod setup;
 
 use crate::model::{Configuration, Diagnostics, Model, ModelError, check_forward};

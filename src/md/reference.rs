@@ -5,7 +5,7 @@
 //! direction then contains every possible collision partner. A global rescan re-predicts
 //! everything at the horizon, or at once when a collision produces a speed above v_max.
 
-use super::contact::{TcModel, contact_time, impact, norm2};
+use super::contact::{CollisionRule, contact_time, norm2};
 use super::energy::{EnergySums, energy_of, flight_constant, remove_drift_and_scale};
 use super::params::MdParams;
 use crate::model::{Diagnostics, Model, ModelError, check_energy, check_forward};
@@ -69,8 +69,8 @@ pub struct ReferenceMd<const D: usize> {
     events: u64,
     /// Energy dissipated in collisions, (1−α²)/4 (g·σ̂)² each.
     dissipated: f64,
-    /// The TC model's clocks and count.
-    tc: TcModel,
+    /// The collision rule, with the TC model's clocks and count.
+    rule: CollisionRule,
 }
 
 impl<const D: usize> ReferenceMd<D> {
@@ -99,7 +99,7 @@ impl<const D: usize> ReferenceMd<D> {
             collisions: 0,
             events: 0,
             dissipated: 0.0,
-            tc: TcModel::new(p.restitution, p.tc, n),
+            rule: CollisionRule::new(p.restitution, p.tc, n),
         };
         md.recompute_sums();
         md.rescan();
@@ -258,14 +258,12 @@ impl<const D: usize> ReferenceMd<D> {
         self.add_sums(i, -1.0);
         self.add_sums(j, -1.0);
         let (r, g) = self.relative(i, j, t, image);
-        let alpha = self.tc.collide(i, j, t);
-        let hit = impact(&r, &g, alpha);
+        let hit = self.rule.impact(i, j, t, &r, &g);
         self.bring(i, t);
         self.bring(j, t);
-        for (k, nk) in hit.normal.iter().enumerate() {
-            self.vel[i][k] -= hit.kick * nk;
-            self.vel[j][k] += hit.kick * nk;
-        }
+        let (mut vi, mut vj) = (self.vel[i], self.vel[j]);
+        hit.apply(&mut vi, &mut vj);
+        (self.vel[i], self.vel[j]) = (vi, vj);
         self.dissipated += hit.dissipated;
         self.add_sums(i, 1.0);
         self.add_sums(j, 1.0);
@@ -436,7 +434,7 @@ impl<const D: usize> Model for ReferenceMd<D> {
             events: self.events,
             pressure_over_density: self.kinetic_stress(),
             collisional_transfer: [0.0; 6],
-            guards: vec![("tc_elastic".into(), self.tc.elastic())],
+            guards: vec![("tc_elastic".into(), self.rule.elastic())],
         }
     }
 
@@ -473,7 +471,7 @@ crate::state_struct!(Event {
 });
 crate::state_struct!(ReferenceMd<D> {
     p, l, t, pos, vel, clock, stamp, scheduled, heap, next_id, sums, vmax_bound, horizon_end,
-    collisions, events, dissipated, tc,
+    collisions, events, dissipated, rule,
 });
 
 impl crate::state::State for Kind {
