@@ -44,8 +44,7 @@ pub struct Snapshot {
 pub struct WorkerState {
     pub index: u32,
     pub pid: u32,
-    /// "running", "idle", "stopped" (by a signal), "stopping" (being replaced) or "exited".
-    pub state: String,
+    pub state: Activity,
     /// (scene, trajectory) of its job.
     pub job: Option<(u32, u64)>,
     /// Which attempt at that trajectory this is (1 unless a worker died on it before).
@@ -53,6 +52,42 @@ pub struct WorkerState {
     pub job_seconds: f64,
     /// Collisions per wall second of its current trajectory so far.
     pub collisions_per_second: Option<f64>,
+}
+
+/// What a worker is doing, as the board carries it: "running", "idle", "stopped" (by a
+/// signal), "stopping" (being replaced) or "exited".
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activity {
+    Running,
+    Idle,
+    Stopped,
+    Stopping,
+    Exited,
+}
+
+impl Activity {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Activity::Running => "running",
+            Activity::Idle => "idle",
+            Activity::Stopped => "stopped",
+            Activity::Stopping => "stopping",
+            Activity::Exited => "exited",
+        }
+    }
+
+    /// Stopped by a signal or being replaced: a worker in trouble.
+    pub fn in_trouble(self) -> bool {
+        matches!(self, Activity::Stopped | Activity::Stopping)
+    }
+}
+
+impl std::fmt::Display for Activity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // `pad`, so that the view's column widths apply.
+        f.pad(self.as_str())
+    }
 }
 
 /// Bytes the board is sized for with `scenes` scenes and `workers` workers: the measured

@@ -5,7 +5,11 @@
 //! - [`protocol`]: the `#[repr(C)]` records on the sample stream.
 //! - [`worker`]: runs trajectories and streams them.
 //! - [`aggregator`]: checks records and keeps per-trajectory statistics.
-//! - [`coordinator`]: processes, scheduling, acknowledgements, progress, snapshots, results.
+//! - [`coordinator`]: a run's set-up, its loop and its end; [`plan`], `resume`, [`pool`]
+//!   (the worker processes), `ledger` (which job runs next, what a lost one means),
+//!   `dispatch` (the records acted on), `duties` and `checkpointer` (what observes each
+//!   turn: the board, the progress bars, the periodic checkpoint), [`ending`] (how a run
+//!   ended and what that leaves), `timing` (timing.json), [`table`] (the results table).
 //! - [`board`]: what the snapshot board carries for `usf monitor`.
 //! - [`progress`]: `usf run`'s progress bars (a line a minute into a log).
 //! - [`registry`]: where `usf monitor` finds running runs.
@@ -20,14 +24,25 @@
 pub mod aggregator;
 pub mod board;
 pub mod checkpoint;
+mod checkpointer;
 pub mod coordinator;
+mod dispatch;
+mod duties;
+pub mod ending;
 pub mod inflight;
+mod ledger;
+mod live;
+pub mod plan;
+pub mod pool;
 pub mod progress;
 pub mod protocol;
 pub mod registry;
+mod resume;
 pub mod schedule;
 pub mod shard;
 pub mod signals;
+pub mod table;
+mod timing;
 pub mod watch;
 pub mod worker;
 

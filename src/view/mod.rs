@@ -692,8 +692,8 @@ fn worker_table(frame: &mut Frame, app: &App, snap: &Snapshot, area: Rect) {
             w.collisions_per_second
                 .map_or("—".into(), |r| format!("{r:.3e}"))
         );
-        let style = match w.state.as_str() {
-            "stopped" | "stopping" => app.alarm(),
+        let style = match w.state {
+            s if s.in_trouble() => app.alarm(),
             _ if w.attempt > 1 => app.style(Color::Yellow),
             _ => Style::default(),
         };

@@ -1,0 +1,101 @@
+//! What a run prints of its scenes: the table of results at its end (and `usf merge`'s),
+//! and the one-line progress of a scene (`usf monitor --once`).
+
+use super::aggregator::SceneProgress;
+use crate::results;
+use std::io::Write;
+use std::path::Path;
+
+/// "α=0.9 md: 3/8 done, 2 running, 0 failed, 1.2e6 collisions, N⟨ε²⟩ = 1.23 ± 0.05".
+pub fn scene_line(sc: &SceneProgress) -> String {
+    let est = sc.n_eps2.map_or("—".to_string(), |e| {
+        format!("{:.4} ± {:.4}", e.value, e.error)
+    });
+    let detectors = if sc.detectors.is_empty() {
+        String::new()
+    } else {
+        format!(" [{}]", sc.detectors.join(", "))
+    };
+    format!(
+        "{}: {}/{} done, {} running, {} failed, {:.3e} collisions, N<eps^2> = {est}{detectors}",
+        sc.label, sc.done, sc.trajectories, sc.running, sc.failed, sc.collisions as f64
+    )
+}
+
+pub fn print_table(dir: &Path, results: &[results::SceneResult]) {
+    let mut out = std::io::stdout().lock();
+    let _ = writeln!(out, "results in {}", dir.display());
+    let _ = writeln!(
+        out,
+        "{:>5} {:>8} {:>3} {:>6} {:>6} {:>18} {:>8} {:>8} {:>18} {:>8} {:>8}",
+        "scene",
+        "model",
+        "d",
+        "N",
+        "alpha",
+        "N_eps2",
+        "Eq4.6",
+        "moments",
+        "decay_rate",
+        "zeta0",
+        "moments"
+    );
+    let mut any_hcs = false;
+    for r in results {
+        let s = &r.summary;
+        let hcs = s["shear_rate"].as_f64() == Some(0.0) && s["model"] != "langevin";
+        any_hcs |= hcs;
+        let pm = |v: &serde_json::Value| match (v["value"].as_f64(), v["error"].as_f64()) {
+            (Some(x), Some(e)) => format!("{x:.4} ± {e:.4}"),
+            _ => "—".into(),
+        };
+        // Each state its own fluctuating-moment line: the sheared one would mislead here.
+        let moments = |key: &str| {
+            let key = if hcs {
+                match key {
+                    "N_eps2_moments" => "hcs_N_eps2_moments",
+                    _ => "hcs_moments_rate",
+                }
+            } else {
+                key
+            };
+            s["theory"][key]
+                .as_f64()
+                .map_or("—".to_string(), |v| format!("{v:.4}"))
+        };
+        let _ = writeln!(
+            out,
+            "{:>5} {:>8} {:>3} {:>6} {:>6} {:>18} {:>8.4} {:>8} {:>18} {:>8.4} {:>8}",
+            s["index"].as_u64().unwrap_or(0),
+            s["model"].as_str().unwrap_or("?"),
+            s["dim"].as_u64().unwrap_or(0),
+            s["particles"].as_u64().unwrap_or(0),
+            s["alpha"].as_f64().unwrap_or(f64::NAN),
+            pm(&s["N_eps2"]),
+            s["theory"][if hcs { "hcs_N_eps2" } else { "N_eps2_NS" }]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+            moments("N_eps2_moments"),
+            pm(&s["decay_rate"]),
+            s["theory"][if hcs { "hcs_decay_rate" } else { "zeta0_bar" }]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+            moments("moments_slow_rate"),
+        );
+        for f in s["flags"].as_array().into_iter().flatten() {
+            let _ = writeln!(out, "      flag: {}", f.as_str().unwrap_or(""));
+        }
+        if let Some(reason) = s["plan"]["reason"].as_str() {
+            let _ = writeln!(out, "      plan: {reason}");
+        }
+    }
+    let _ = writeln!(
+        out,
+        "theory: Eq. (4.6) with the Navier–Stokes viscosity and ζ̄0 (the paper's); moments: N⟨ε²⟩ and the slowest rate of the fluctuating moment equations{}",
+        if any_hcs {
+            "; without shear (homogeneous cooling state): 4 a33 and ζ̄0/2, and the moment equations at a = 0 with the anti-drag"
+        } else {
+            ""
+        }
+    );
+}
