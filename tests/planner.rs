@@ -109,7 +109,7 @@ fn a_dense_gas_a_cooling_box_past_lc_and_a_target_below_the_maps_error() {
          [[scene]]\nalpha = 0.7\nshear_rate = 0.0\nparticles = 4000\ntarget_error = 0.05\n\
          [[scene]]\nalpha = 0.9\ntarget_error = 0.005\n",
     );
-    // φ = 0.1: the Enskog DSMC is 10% or more below MD (results/density): MD.
+    // φ = 0.1: the Enskog DSMC is about 8% below MD by the committed map (results/density): MD.
     assert_eq!(v[0]["choice"], "md");
     assert!(bias_of(&v[0], "enskog") < -0.05, "{}", v[0]);
     // The cooling box of 4000 disks at α = 0.7 is 1.7 L_c: only MD has its instability.

@@ -706,7 +706,7 @@ mod tests {
         let total = (bound * bound + share.n_eps2 * share.n_eps2).sqrt();
         assert!((total - 0.05).abs() < 1e-12, "{total}");
         assert!(share.n_eps2 < 0.05 && share.cost_over_md < 1.0, "{share:?}");
-        // α = 0.7: the dilute gas is 4.7% below MD (MD's excess over the dilute gas, unexplained): MD.
+        // α = 0.7: the dilute gas is 5.6% below MD by the committed map (MD's excess over the dilute gas, unexplained): MD.
         let p = plan(&paper(0.7, 0.02));
         show(&p);
         assert_eq!(p.choice, ModelKind::Md);
@@ -779,7 +779,7 @@ mod tests {
 
     #[test]
     fn a_dense_gas_and_a_key_of_md() {
-        // φ = 0.1 at α = 0.9: DSMC +2.6% (the Boltzmann gas misses χ), Enskog −13.6%.
+        // φ = 0.1 at α = 0.9: DSMC +0.1% ± 1.9%, Enskog −7.8% ± 2.8% by the committed map.
         let p = plan(&PlanInput {
             density: 0.127,
             particles: 315,
