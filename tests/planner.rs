@@ -50,15 +50,18 @@ fn the_paper_gas_at_two_and_five_percent() {
         "name = \"p\"\nseed = 1\n[defaults]\nmodel = \"auto\"\ntarget_error = 0.02\n[[scene]]\nalpha = [0.99, 0.9, 0.7]\n[[scene]]\nalpha = 0.9\ntarget_error = 0.05\n",
     );
     // α = 0.9: the map puts DSMC within 1% of MD (paper-fig1, models, density, auto-sweep,
-    // md-coverage beside the DSMC runs), but its bound |bias| + error is close to 2%: the
-    // statistics left to it would cost more than MD to 2%, so MD runs; at 5% DSMC runs. The
-    // Langevin equation, cheaper, is 24% off.
+    // md-coverage beside the DSMC runs), but the map's own error there is its misfit over
+    // the whole map (2.2%, the big boxes of map-2d), above the 2% target: MD runs, and the
+    // plan says why; at 5% DSMC runs. The Langevin equation, cheaper, is 24% off.
     assert_eq!(v[1]["choice"], "md");
     let reason = v[1]["reason"].as_str().unwrap();
     assert!(
-        reason.contains("dsmc's systematic") && reason.contains("× MD's CPU"),
+        reason.starts_with(
+            "md: no model cheaper than MD is certified at 2.0% here: the map's error is"
+        ),
         "{reason}"
     );
+    assert!(bias_of(&v[1], "dsmc").abs() < 0.01, "{}", v[1]);
     assert_eq!(v[3]["choice"], "dsmc");
     assert!(bias_of(&v[1], "langevin") < -0.2);
     assert!(source(&v[1], "dsmc").contains("map fit of dsmc's N⟨ε²⟩ (d = 2, sheared"));
@@ -82,15 +85,17 @@ fn the_paper_gas_at_two_and_five_percent() {
 #[test]
 fn a_dilute_gas_in_a_small_box_and_a_scene_outside_the_map() {
     // n = 0.002 in a box of 2 mean free paths: more dilute than any study, in a smaller box:
-    // the map reaches it through its dilute limit, and says so.
+    // the map reaches it through its dilute limit, and says so. At 3% DSMC's bound
+    // |bias| + error (+2.6% ± 2.3% by the committed map) leaves nothing: MD.
     let v = plan(
         "dilute",
         "name = \"p\"\nseed = 1\n[defaults]\nmodel = \"auto\"\ntarget_error = 0.03\n\
          [[scene]]\nalpha = 0.9\ndensity = 0.002\n\
          [[scene]]\nalpha = 0.5\n",
     );
-    assert_eq!(v[0]["choice"], "dsmc");
+    assert_eq!(v[0]["choice"], "md");
     assert!(source(&v[0], "dsmc").contains("toward the dilute gas"));
+    assert!(bias_of(&v[0], "dsmc").abs() < 0.05, "{}", v[0]);
     // α = 0.5 lies below every α measured: unknown, naming the axis and its range.
     assert_eq!(v[1]["choice"], "md");
     let why = source(&v[1], "dsmc");
@@ -137,16 +142,14 @@ fn a_missing_damaged_or_older_map_is_refused_in_one_line() {
     )
     .unwrap();
     let good = std::fs::read_to_string(usf::planner::map::DEFAULT_PATH).unwrap();
-    let older = good.replacen("\"format\": 1", "\"format\": 0", 1);
+    let now = usf::planner::map::FORMAT;
+    let older = good.replacen(&format!("\"format\": {now}"), "\"format\": 0", 1);
+    let older_says = format!("is of format 0; this binary reads format {now}");
     let truncated = &good[..good.len() / 2];
     for (name, text, says) in [
         ("missing.json", None, "is missing: `usf map fit` writes it"),
         ("damaged.json", Some(truncated), "is damaged"),
-        (
-            "older.json",
-            Some(older.as_str()),
-            "is of format 0; this binary reads format 1",
-        ),
+        ("older.json", Some(older.as_str()), older_says.as_str()),
     ] {
         let path = dir.join(name);
         if let Some(t) = text {

@@ -5,14 +5,18 @@
 //! The form. In x = 1 − α, the packing fraction φ and the box b (L/λ sheared, L/L_c
 //! cooling), every term vanishes as α → 1 (equilibrium is exact for every model):
 //! x (the inelastic gas' own departure), x·φ and x·φ² (the density correction: χ − 1 is
-//! linear in φ at small φ), x² (the next order in the inelasticity), and the box — x²b²
-//! sheared, (L/L_c)² ∝ x b² being the long waves' growth, x·b² cooling, where b already is
-//! L/L_c. Of a nested list of forms, the one with the best leave-one-out predictive score
-//! is kept (the log density of each held-out point under its prediction).
+//! linear in φ at small φ), x² (the next order in the inelasticity), and the box — sheared,
+//! x²b² ((L/L_c)² ∝ x b², the long waves' growth) and x·b, x·b² (their share of the
+//! fluctuations, which the boxes of 11–20 λ show growing with the side more slowly than
+//! x²b² says); cooling, x·b², where b already is L/L_c. Of a nested list of forms, the one
+//! with the best leave-one-out predictive score is kept (the log density of each held-out
+//! point under its prediction).
 //!
 //! The fit: weighted least squares (faer's QR) with weights 1/(σᵢ² + τ²), τ the misfit —
 //! the scatter beyond the points' own errors, solved for so that χ² equals the degrees of
-//! freedom (Paule–Mandel); τ = 0 when the points scatter no more than their errors. The
+//! freedom (Paule–Mandel); τ = 0 when the points scatter no more than their errors. τ is
+//! one number per fit: a misfit τ·x, vanishing with the inelasticity as the terms do, left
+//! the held-out points of α > 0.92 at a z r.m.s. of 1.36 (14 of 100 beyond 2). The
 //! predictive error at a gas is √(fᵀCf + τ²): the fit's own error and the misfit.
 //!
 //! The check: each point left out, the rest refitted (τ too), the point predicted; the
@@ -33,7 +37,8 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 /// The map file's format; a file of another is refused with both numbers.
-pub const FORMAT: u32 = 1;
+/// 2: the sheared forms have the box terms x·b and x·b² beside x²b².
+pub const FORMAT: u32 = 2;
 
 /// Where the map is read from unless `USF_MODEL_MAP` names another file.
 pub const DEFAULT_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/results/model-map/map.json");
@@ -55,8 +60,11 @@ pub enum Term {
     X2,
     /// x²b²: the sheared box against the long waves' length ((L/L_c)² ∝ x b²), times x.
     X2Box2,
-    /// x b²: the cooling box, b = L/L_c already, times x.
+    /// x b²: the cooling box, b = L/L_c already, times x; sheared, the long waves' share
+    /// growing as the box's area in mean free paths.
     XBox2,
+    /// x b: the sheared box, the long waves' share growing as the box's side.
+    XBox,
 }
 
 impl Term {
@@ -68,6 +76,7 @@ impl Term {
             Term::X2 => x * x,
             Term::X2Box2 => x * x * b * b,
             Term::XBox2 => x * b * b,
+            Term::XBox => x * b,
         }
     }
 
@@ -79,6 +88,7 @@ impl Term {
             Term::X2 => "x²",
             Term::X2Box2 => "x²b²",
             Term::XBox2 => "xb²",
+            Term::XBox => "xb",
         }
     }
 }
@@ -88,7 +98,7 @@ impl Term {
 fn forms(sheared: bool) -> Vec<Vec<Term>> {
     use Term::*;
     let extra: &[Term] = if sheared {
-        &[XPhi, X2, X2Box2, XPhi2]
+        &[XPhi, X2, X2Box2, XPhi2, XBox, XBox2]
     } else {
         &[X2, XBox2, XPhi]
     };
@@ -377,7 +387,7 @@ fn varying(pts: &[&Point]) -> impl Fn(Term) -> bool {
         Term::X2 => alphas >= 3,
         Term::XPhi => nphi >= 2 && phi_ratio >= 2.0,
         Term::XPhi2 => nphi >= 3 && phi_ratio >= 2.0,
-        Term::X2Box2 | Term::XBox2 => side_ratio >= 1.5,
+        Term::X2Box2 | Term::XBox2 | Term::XBox => side_ratio >= 1.5,
     }
 }
 
