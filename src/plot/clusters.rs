@@ -5,6 +5,7 @@
 //! The snapshots are large (16 MB for 2 × 10⁵ disks) and need not be kept: what the figure
 //! shows is in each one's digest (`crate::snapshot::Digest`), which stays.
 
+use super::Marker;
 use super::frame::*;
 use super::{Drawn, FONT, Figure, PALETTE};
 use crate::fields::Shells;
@@ -44,7 +45,7 @@ impl Figure for Clusters<'_> {
     fn size(&self) -> (u32, u32) {
         (
             (560 * self.scenes.len().clamp(1, SHOWN) as u32 + 40).max(900),
-            900,
+            1040,
         )
     }
 
@@ -60,7 +61,7 @@ impl Figure for Clusters<'_> {
             .drawn()?;
         let columns = root.split_evenly((1, self.scenes.len().min(SHOWN)));
         for ((label, lc, c), column) in self.scenes.iter().zip(columns.iter()) {
-            let (top, bottom) = column.split_vertically(540);
+            let (top, bottom) = column.split_vertically(620);
             let (k0, k1) = c
                 .times
                 .iter()
@@ -80,6 +81,31 @@ impl Figure for Clusters<'_> {
                 .fold(0.5f64, f64::min)
                 * 0.2;
             let (k0, k1) = (k0 * 0.9, k1 * 1.1);
+            // The legends go in strips below their charts: at every time some curve crosses
+            // each corner of these crowded plots.
+            let kc = lc
+                .map(|lc| std::f64::consts::TAU / lc)
+                .filter(|kc| *kc > k0 && *kc < k1);
+            let grey = RGBColor(128, 128, 128);
+            let last = c.times.len().saturating_sub(1).max(1) as f64;
+            let mut entries = vec![("ideal gas (S = 1)".to_string(), Swatch::Line(grey, 0))];
+            if kc.is_some() {
+                entries.push((
+                    "2π over the shear mode's critical side".into(),
+                    Swatch::Line(PALETTE[1], 6),
+                ));
+            }
+            for (i, (cpp, _)) in c.times.iter().enumerate() {
+                // The first and the last times name the ramp.
+                if i == 0 || i + 1 == c.times.len() {
+                    let RGBAColor(r, g, b, _) = ramp(i as f64 / last).to_rgba();
+                    entries.push((
+                        format!("{cpp:.0} collisions per particle"),
+                        Swatch::Line(RGBColor(r, g, b), 0),
+                    ));
+                }
+            }
+            let (top, strip) = with_strip(&top, &entries)?;
             let mut chart = ChartBuilder::on(&top)
                 .caption(label, (FONT, 18))
                 .margin(12)
@@ -96,39 +122,22 @@ impl Figure for Clusters<'_> {
                     [(k0, 1.0), (k1, 1.0)],
                     BLACK.mix(0.5).stroke_width(1),
                 ))
-                .drawn()?
-                .label("ideal gas (S = 1)")
-                .legend(legend_line(BLACK.mix(0.5).stroke_width(1)));
-            if let Some(lc) = lc {
-                let kc = std::f64::consts::TAU / lc;
-                if kc > k0 && kc < k1 {
-                    let style = PALETTE[1].stroke_width(2);
-                    chart
-                        .draw_series(DashedLineSeries::new(vec![(kc, s0), (kc, s1)], 6, 4, style))
-                        .drawn()?
-                        .label("2π / critical side of the shear mode (its longer waves grow)")
-                        .legend(legend_dashed!(style, 6));
-                }
+                .drawn()?;
+            if let Some(kc) = kc {
+                let style = PALETTE[1].stroke_width(2);
+                chart
+                    .draw_series(DashedLineSeries::new(vec![(kc, s0), (kc, s1)], 6, 4, style))
+                    .drawn()?;
             }
-            let last = c.times.len().saturating_sub(1).max(1) as f64;
-            for (i, (cpp, sh)) in c.times.iter().enumerate() {
-                let color = ramp(i as f64 / last);
-                let series = chart
+            for (i, (_, sh)) in c.times.iter().enumerate() {
+                chart
                     .draw_series(LineSeries::new(
                         sh.k.iter().zip(&sh.s).map(|(&k, &s)| (k, s.max(s0))),
-                        color.stroke_width(2),
+                        ramp(i as f64 / last).stroke_width(2),
                     ))
                     .drawn()?;
-                // The first and the last times name the ramp.
-                if i == 0 || i + 1 == c.times.len() {
-                    series
-                        .label(format!("{cpp:.0} collisions per particle"))
-                        .legend(legend_line(color.stroke_width(2)));
-                }
             }
-            // High S at small k, S ≈ 1 at large k, and room below 1: the lower left corner
-            // is empty.
-            finish_legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
+            legend_strip(&strip, &entries)?;
 
             // The peak's wavelength over time (on a log axis: from the first time after
             // 0), in units of L_c where it is known.
@@ -157,6 +166,19 @@ impl Figure for Clusters<'_> {
                 (t0 * 0.5, t0 * 2.0)
             };
             let y1 = side * 1.15;
+            let ink = PALETTE[0];
+            let entries = [
+                ("box side".to_string(), Swatch::Line(grey, 0)),
+                (
+                    "peak of S(k), above its neighbours by more than their error".into(),
+                    Swatch::Marker(Marker::Circle, ink),
+                ),
+                (
+                    "highest shell, not resolved".into(),
+                    Swatch::Hollow(Marker::Circle, ink),
+                ),
+            ];
+            let (bottom, strip) = with_strip(&bottom, &entries)?;
             let mut lower = ChartBuilder::on(&bottom)
                 .margin(12)
                 .x_label_area_size(45)
@@ -167,7 +189,7 @@ impl Figure for Clusters<'_> {
                 )
                 .drawn()?;
             let y_desc = if lc.is_some() {
-                "peak wavelength 2π/k* over the shear mode's critical side"
+                "peak wavelength / critical side"
             } else {
                 "peak wavelength 2π/k* (σ)"
             };
@@ -177,10 +199,7 @@ impl Figure for Clusters<'_> {
                     [(t0, side), (t1, side)],
                     BLACK.mix(0.5).stroke_width(1),
                 ))
-                .drawn()?
-                .label("box side")
-                .legend(legend_line(BLACK.mix(0.5).stroke_width(1)));
-            let ink = PALETTE[0];
+                .drawn()?;
             lower
                 .draw_series(LineSeries::new(points.iter().copied(), ink.stroke_width(2)))
                 .drawn()?;
@@ -193,9 +212,7 @@ impl Figure for Clusters<'_> {
                         .filter(|p| p.1)
                         .map(|&(p, _)| Circle::new(p, 4, ink.filled())),
                 )
-                .drawn()?
-                .label("peak of S(k), above its neighbours by more than their error")
-                .legend(move |(x, y)| Circle::new((x, y), 4, ink.filled()));
+                .drawn()?;
             lower
                 .draw_series(
                     peaks
@@ -211,10 +228,8 @@ impl Figure for Clusters<'_> {
                         .filter(|p| !p.1)
                         .map(|&(p, _)| Circle::new(p, 4, ink.stroke_width(2))),
                 )
-                .drawn()?
-                .label("highest shell, not resolved")
-                .legend(move |(x, y)| Circle::new((x, y), 4, ink.stroke_width(2)));
-            finish_legend(&mut lower, SeriesLabelPosition::LowerRight)?;
+                .drawn()?;
+            legend_strip(&strip, &entries)?;
         }
         Ok(())
     }

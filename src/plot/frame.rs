@@ -431,11 +431,7 @@ impl AlphaFrame {
         let (area, strip) = if strip_entries.is_empty() {
             (root.clone(), None)
         } else {
-            let rows = legend_layout(root, &strip_entries)?
-                .last()
-                .map_or(1, |p| p.1 + 1);
-            let h = root.dim_in_pixel().1;
-            let (a, b) = root.split_vertically(h - 18 - LEGEND_ROW * rows as u32);
+            let (a, b) = with_strip(root, &strip_entries)?;
             (a, Some(b))
         };
         let mut chart = ChartBuilder::on(&area)
@@ -584,9 +580,11 @@ impl<'a> Shown<'a> {
     }
 }
 
-/// What a legend entry shows: a series' marker, or a line (solid for dash 0, else dashed).
+/// What a legend entry shows: a series' marker, filled or hollow, or a line (solid for
+/// dash 0, else dashed).
 pub(super) enum Swatch {
     Marker(super::Marker, RGBColor),
+    Hollow(super::Marker, RGBColor),
     Line(RGBColor, i32),
 }
 
@@ -615,6 +613,16 @@ pub(super) fn legend_layout<DB: DrawingBackend>(
     Ok(out)
 }
 
+/// `area` split into a chart above and a strip below for a legend of `entries`.
+pub(super) fn with_strip<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[(String, Swatch)],
+) -> Result<(DrawingArea<DB, Shift>, DrawingArea<DB, Shift>)> {
+    let rows = legend_layout(area, entries)?.last().map_or(1, |p| p.1 + 1);
+    let h = area.dim_in_pixel().1;
+    Ok(area.split_vertically(h - 18 - LEGEND_ROW * rows as u32))
+}
+
 /// A legend across a strip of its own, in as many rows as its entries need.
 pub(super) fn legend_strip<DB: DrawingBackend>(
     strip: &DrawingArea<DB, Shift>,
@@ -627,6 +635,17 @@ pub(super) fn legend_strip<DB: DrawingBackend>(
             Swatch::Marker(m, c) => {
                 strip
                     .draw(&Polygon::new(m.outline_at((x + 12, y), 5), c.filled()))
+                    .drawn()?;
+            }
+            Swatch::Hollow(m, c) => {
+                let outline = m.outline_at((x + 12, y), 5);
+                strip
+                    .draw(&Polygon::new(outline.clone(), WHITE.filled()))
+                    .drawn()?;
+                let mut ring = outline;
+                ring.push(ring[0]);
+                strip
+                    .draw(&PathElement::new(ring, c.stroke_width(2)))
                     .drawn()?;
             }
             Swatch::Line(c, 0) => {
