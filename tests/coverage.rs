@@ -91,7 +91,7 @@ fn coverage(case: Case, seeds: u32) -> [Zs; 3] {
         let sc = scene(case, k);
         let p = sc.prediction();
         let rec = run_in_process(&sc, 20261216, 0..sc.trajectories).unwrap();
-        let r = scene_result(&sc, &rec).summary;
+        let r = serde_json::to_value(scene_result(&sc, &rec).summary).unwrap();
         zs[0].push(&r["N_eps2"], p.n_eps2_untruncated);
         zs[1].push(&r["decay_rate"]["correlation_time"], 1.0 / p.zeta0_bar);
         zs[2].push(&r["skewness"], 0.0);

@@ -214,7 +214,7 @@ fn an_unsheared_dsmc_scene_samples_the_homogeneous_cooling_state() {
         (scene.anti_drag() / (cooling_rate(0.9, Dim::Two, 0.02, 2.0) / 2.0) - 1.0).abs() < 1e-12
     );
     let rec = usf::results::run_in_process(scene, 3, 0..scene.trajectories).unwrap();
-    let s = usf::results::scene_result(scene, &rec).summary;
+    let s = serde_json::to_value(usf::results::scene_result(scene, &rec).summary).unwrap();
     let t = (
         s["steady"]["temperature"]["value"].as_f64().unwrap(),
         s["steady"]["temperature"]["error"].as_f64().unwrap(),

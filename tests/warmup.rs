@@ -15,7 +15,7 @@ fn result(extra: &str) -> serde_json::Value {
         .unwrap()
         .remove(0);
     let rec = run_in_process(&scene, 1, 0..scene.trajectories).unwrap();
-    let r = scene_result(&scene, &rec).summary;
+    let r = serde_json::to_value(scene_result(&scene, &rec).summary).unwrap();
     let d = &r["stationarity"];
     println!(
         "{extra:?}: warm-up {:.0} collisions per particle; second half − first half = {:+.4}% ± {:.4}% ({:+.1}σ); flags {}",

@@ -1,7 +1,8 @@
 //! `usf compare`: every theory line against the measured N⟨ε²⟩ and decay rate of one or
 //! more results folders, each deviation in percent and in error bars.
 
-use crate::plot::data::{SceneSummary, read_summary};
+use crate::results::{SceneSummary, Summary};
+use crate::scene::ModelKind;
 use crate::theory::{Dim, Prediction};
 use anyhow::{Context, Result};
 use clap::Args;
@@ -44,10 +45,9 @@ struct Row {
     theory: Prediction,
 }
 
-/// The model the planner names for the scene's accuracy ("—" in summaries written before
-/// the planner).
+/// The model the planner names for the scene's accuracy.
 fn plan_choice(s: &SceneSummary) -> String {
-    s.plan.as_ref().map_or("—".into(), |p| p.choice.clone())
+    s.plan.choice.name().into()
 }
 
 fn dev(theory: f64, value: f64, error: f64) -> (f64, f64) {
@@ -58,11 +58,11 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
     let mut rows = Vec::new();
     let mut skipped = 0;
     for dir in &args.results {
-        let (name, scenes) = read_summary(dir)?;
+        let Summary { name, scenes, .. } = Summary::read(dir)?;
         for scene in scenes {
-            // The cooling state (no shear, not Langevin) has theories of its own, and the
-            // Langevin model is Eq. (4.5) itself, not a measurement of the gas.
-            if scene.shear_rate == 0.0 || scene.model == "langevin" || scene.n_eps2.is_none() {
+            // The cooling state has theories of its own, and the Langevin model is Eq. (4.5)
+            // itself, not a measurement of the gas.
+            if scene.is_cooling() || scene.model == ModelKind::Langevin || scene.n_eps2.is_none() {
                 skipped += 1;
                 continue;
             }
@@ -107,7 +107,7 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
             let e = r.scene.n_eps2.expect("kept with an estimate");
             let mut v = vec![
                 r.set.clone(),
-                r.scene.model.clone(),
+                r.scene.model.name().to_string(),
                 r.scene.dim.to_string(),
                 r.scene.particles.to_string(),
                 r.scene.guarded().to_string(),
@@ -160,9 +160,9 @@ pub fn run(args: &CompareArgs, out: &mut impl Write) -> Result<()> {
             "{:<12} {:<8} {:>1} {:>6} {:>5} {:>16}",
             r.set,
             if r.scene.guarded() {
-                format!("{}+TC", r.scene.model)
+                format!("{}+TC", r.scene.model.name())
             } else {
-                r.scene.model.clone()
+                r.scene.model.name().to_string()
             },
             r.scene.dim,
             r.scene.particles,

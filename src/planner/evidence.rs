@@ -12,9 +12,10 @@
 //! short trajectories on purpose (its estimators' behaviour), and its N⟨ε²⟩ carry that
 //! bias; results/d3 has no cheaper model beside its MD.
 
+use crate::results::{SceneSummary, Summary};
 use crate::scene::ModelKind;
 use crate::theory::{Dim, packing_fraction, stability};
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::path::Path;
@@ -61,13 +62,13 @@ impl Observable {
     }
 
     /// (value, error) of this observable in one summary scene.
-    fn of(self, s: &Value) -> Option<(f64, f64)> {
+    fn of(self, s: &SceneSummary) -> Option<(f64, f64)> {
         let v = match self {
-            Observable::NEps2 => &s["N_eps2"],
-            Observable::DecayRate => &s["decay_rate"],
-            Observable::AShear => &s["steady"]["a_s"],
-        };
-        let (x, e) = (v["value"].as_f64()?, v["error"].as_f64()?);
+            Observable::NEps2 => s.n_eps2,
+            Observable::DecayRate => s.decay_rate.as_ref().map(|d| d.estimate()),
+            Observable::AShear => s.steady.and_then(|st| st.a_s),
+        }?;
+        let (x, e) = (v.value, v.error);
         (x.is_finite() && x > 0.0 && e.is_finite() && e > 0.0).then_some((x, e))
     }
 }
@@ -142,16 +143,6 @@ impl Pool {
     }
 }
 
-fn model_of(name: Option<&str>) -> Option<ModelKind> {
-    Some(match name? {
-        "md" => ModelKind::Md,
-        "dsmc" => ModelKind::Dsmc,
-        "enskog" => ModelKind::Enskog,
-        "langevin" => ModelKind::Langevin,
-        _ => return None,
-    })
-}
-
 /// Reads every folder of [`SOURCES`] under `results` that exists: the points, and what was
 /// read (a missing map-* folder is skipped; a missing committed study is an error).
 pub fn read(results: &Path) -> Result<(Vec<Point>, Vec<Input>, Vec<String>)> {
@@ -171,33 +162,27 @@ pub fn read(results: &Path) -> Result<(Vec<Point>, Vec<Input>, Vec<String>)> {
                 path.display()
             );
         }
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("reading {}", path.display()))?;
-        let summary: Value = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not a summary", path.display()))?;
+        let summary = Summary::read(&dir)?;
         let code = std::fs::read_to_string(dir.join("timing.json"))
             .ok()
             .and_then(|t| serde_json::from_str::<Value>(&t).ok())
             .and_then(|t| t["code"].as_str().map(String::from))
             .unwrap_or_else(|| "unknown".into());
-        let scenes = summary["scenes"].as_array().map_or(&[][..], |v| v);
         inputs.push(Input {
             folder: folder.into(),
-            format: summary["format"].as_u64().unwrap_or(0),
+            format: summary.format as u64,
             code,
-            scenes: scenes.len(),
+            scenes: summary.scenes.len(),
         });
-        for s in scenes {
-            let Some(model) = model_of(s["model"].as_str()) else {
+        for s in &summary.scenes {
+            let model = s.model;
+            let Ok(dim) = Dim::new(s.dim) else {
                 continue;
             };
-            let Some(dim) = s["dim"].as_u64().and_then(|d| Dim::new(d as u32).ok()) else {
-                continue;
-            };
-            if s["failed"].as_bool() == Some(true) {
+            if s.failed {
                 continue;
             }
-            let sheared = s["shear_rate"].as_f64().unwrap_or(0.0) > 0.0;
+            let sheared = s.shear_rate > 0.0;
             for observable in Observable::ALL {
                 if observable == Observable::AShear && !sheared {
                     continue;
@@ -209,9 +194,9 @@ pub fn read(results: &Path) -> Result<(Vec<Point>, Vec<Input>, Vec<String>)> {
                     model,
                     observable,
                     dim,
-                    particles: s["particles"].as_u64().unwrap_or(0),
-                    density: s["density"].as_f64().unwrap_or(0.0),
-                    alpha: s["alpha"].as_f64().unwrap_or(0.0),
+                    particles: s.particles,
+                    density: s.density,
+                    alpha: s.alpha,
                     sheared,
                     weighted: v / (e * e),
                     weight: 1.0 / (e * e),

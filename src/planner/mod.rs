@@ -33,7 +33,6 @@ use crate::scene::{ModelKind, Scene};
 use crate::theory::{Dim, Prediction, packing_fraction, stability};
 use evidence::Observable;
 use map::Answer;
-use serde_json::{Value, json};
 
 /// The ladder, cheapest first.
 pub const LADDER: [ModelKind; 4] = [
@@ -128,19 +127,6 @@ impl Systematic {
             Systematic::Reference => "MD is the scene itself: its N, its box",
             Systematic::Known { source, .. } => source,
             Systematic::Unknown(w) | Systematic::CannotRun(w) => w,
-        }
-    }
-
-    fn json(&self) -> Value {
-        match self {
-            Systematic::Reference => json!({"kind": "reference", "source": self.why()}),
-            Systematic::Known {
-                bias,
-                error,
-                source,
-            } => json!({"kind": "known", "bias": bias, "error": error, "source": source}),
-            Systematic::Unknown(w) => json!({"kind": "unknown", "why": w}),
-            Systematic::CannotRun(w) => json!({"kind": "cannot_run", "why": w}),
         }
     }
 }
@@ -610,47 +596,6 @@ impl Plan {
             .iter()
             .find(|c| c.model == self.choice)
             .and_then(|c| c.share(&self.input))
-    }
-
-    /// The plan as a summary records it, with the nominal cost of each rung to the target
-    /// (a cheaper model's to its statistical share) for the durations of `scene`.
-    pub fn json(&self, scene: &Scene) -> Value {
-        let trajectories = trajectories_to(scene, self.input.target);
-        let candidates: Vec<Value> = self
-            .candidates
-            .iter()
-            .map(|c| {
-                let mut v = json!({
-                    "model": c.model.name(),
-                    "systematic": c.systematic.json(),
-                });
-                if let Some(r) = &c.rate {
-                    v["rate_systematic"] = r.json();
-                }
-                let share = c.share(&self.input);
-                if let Some(s) = share {
-                    v["statistical_target"] = json!(s.n_eps2);
-                    if let Some(r) = s.rate {
-                        v["rate_statistical_target"] = json!(r);
-                    }
-                    v["cost_over_md"] = json!(s.cost_over_md);
-                }
-                if !matches!(c.systematic, Systematic::CannotRun(_)) {
-                    let n = share.map_or(trajectories, |s| trajectories_to(scene, s.n_eps2));
-                    v["nominal_cpu_seconds"] =
-                        json!(n as f64 * nominal_cpu_per_trajectory(scene, c.model));
-                }
-                v
-            })
-            .collect();
-        json!({
-            "target": self.input.target,
-            "target_from": if self.input.target_given { "target_error" } else { "the scene's planned trajectories" },
-            "choice": self.choice.name(),
-            "reason": self.reason,
-            "trajectories_to_target": trajectories,
-            "candidates": candidates,
-        })
     }
 }
 

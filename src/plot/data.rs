@@ -3,21 +3,17 @@
 //! per-trajectory records (with their CPU seconds) let the estimates be recomputed after
 //! the first k trajectories.
 
-use crate::results::{Partial, SceneRecord, scene_result};
+use crate::results::{self, Partial, SceneRecord, scene_result};
+use crate::stats::Estimate;
 use anyhow::{Context, Result, bail};
-use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+/// An estimate as the figures draw it; NaN where the summary gives no error (a mode from
+/// too few degrees of freedom).
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Est {
     pub value: f64,
-    /// NaN where the summary gives none (null: a mode from too few degrees of freedom).
-    #[serde(deserialize_with = "null_as_nan")]
     pub error: f64,
-}
-
-fn null_as_nan<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 impl Est {
@@ -26,52 +22,20 @@ impl Est {
     }
 }
 
-#[derive(Clone, Debug, Deserialize)]
-pub struct DecayFit {
-    pub value: f64,
-    pub error: f64,
-    pub window: [f64; 2],
-    /// The 1σ interval (the correlation time's image; null upper end: open). Absent in
-    /// summaries written before it existed.
-    #[serde(default)]
-    pub interval: Option<[Option<f64>; 2]>,
-}
-
-impl DecayFit {
-    /// The error bar's ends: the interval where there is one, else value ± error. An open
-    /// upper end is drawn at twice the value.
-    pub fn bar(&self) -> [f64; 2] {
-        match self.interval {
-            Some([Some(lo), hi]) => [lo, hi.unwrap_or(2.0 * self.value)],
-            _ => [self.value - self.error, self.value + self.error],
-        }
-    }
-
-    /// The value with its bar's reach above and below, as it is quoted in legends and tables.
-    pub fn quoted(&self) -> String {
-        let [lo, hi] = self.bar();
-        format!(
-            "{:.4} +{:.4} −{:.4}",
-            self.value,
-            hi - self.value,
-            self.value - lo
-        )
-    }
-
-    /// How many error bars `other` lies from the value, signed, measured with the interval's
-    /// half on `other`'s side (∞ past an open upper end).
-    pub fn sigmas_to(&self, other: f64) -> f64 {
-        match self.interval {
-            Some([Some(lo), _]) if other < self.value => (other - self.value) / (self.value - lo),
-            Some([Some(_), Some(hi)]) => (other - self.value) / (hi - self.value),
-            Some([Some(_), None]) => 0.0,
-            _ => (other - self.value) / self.error,
+impl From<Estimate> for Est {
+    fn from(e: Estimate) -> Est {
+        Est {
+            value: e.value,
+            error: e.error,
         }
     }
 }
 
-/// One scene's entry of summary.json, the fields the figures use.
-#[derive(Clone, Debug, Deserialize)]
+/// The summary's decay rate, with its error bar's ends.
+pub type DecayFit = results::DecayRate;
+
+/// One scene's entry of summary.json ([`results::SceneSummary`]), the fields the figures use.
+#[derive(Clone, Debug)]
 pub struct SceneSummary {
     pub index: u32,
     pub model: String,
@@ -81,46 +45,89 @@ pub struct SceneSummary {
     pub alpha: f64,
     pub shear_rate: f64,
     pub trajectories: u64,
-    #[serde(rename = "N_eps2")]
+    /// The homogeneous cooling state (the summary's theory says).
+    pub cooling: bool,
     pub n_eps2: Option<Est>,
     pub decay_rate: Option<DecayFit>,
     pub skewness: Option<Est>,
     pub excess_kurtosis: Option<Est>,
-    #[serde(default)]
     pub flags: Vec<String>,
-    /// The lowest Fourier modes over their homogeneous values (MD, format 4 on).
-    #[serde(default)]
+    /// The lowest Fourier modes over their homogeneous values (MD).
     pub structure: Option<StructureSummary>,
-    #[serde(default)]
     pub tc_guard: Option<TcGuardSummary>,
-    /// The slowest transverse velocity mode's decay (MD without shear, format 6 on).
-    #[serde(default)]
+    /// The slowest transverse velocity mode's decay (MD without shear).
     pub transverse: Option<TransverseSummary>,
     /// The steady state's temperature and rheology.
-    #[serde(default)]
     pub steady: Option<SteadySummary>,
     /// The planner's choice for the scene's accuracy (src/planner).
-    #[serde(default)]
     pub plan: Option<PlanSummary>,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+impl From<&results::SceneSummary> for SceneSummary {
+    fn from(s: &results::SceneSummary) -> SceneSummary {
+        let est = |e: Option<Estimate>| e.map(Est::from);
+        SceneSummary {
+            index: s.index,
+            model: s.model.name().into(),
+            dim: s.dim,
+            particles: s.particles,
+            density: s.density,
+            alpha: s.alpha,
+            shear_rate: s.shear_rate,
+            trajectories: s.trajectories,
+            cooling: s.is_cooling(),
+            n_eps2: est(s.n_eps2),
+            decay_rate: s.decay_rate.clone(),
+            skewness: est(s.skewness),
+            excess_kurtosis: est(s.excess_kurtosis),
+            flags: s.flags.iter().map(|f| f.text().to_string()).collect(),
+            structure: s.structure.as_ref().map(|st| StructureSummary {
+                max_ratio: Est {
+                    value: st.max.value,
+                    error: st.max.error,
+                },
+                max_mode: st.max_name.clone(),
+                threshold: st.threshold,
+            }),
+            tc_guard: Some(TcGuardSummary {
+                t_c: s.tc_guard.t_c,
+                per_collision: s.tc_guard.per_collision,
+            }),
+            transverse: s.transverse.as_ref().map(|t| TransverseSummary {
+                k_lambda: t.k_lambda,
+                theory_rate: t.theory_rate,
+                viscous_rate: t.viscous_rate,
+                anti_drag_rate: t.anti_drag_rate,
+                rate: est(t.rate),
+            }),
+            steady: s.steady.map(|st| SteadySummary {
+                a_s: est(st.a_s),
+                p_xx: est(st.p_xx),
+                p_xy: est(st.p_xy),
+            }),
+            plan: Some(PlanSummary {
+                choice: s.plan.choice.name().into(),
+                reason: s.plan.reason.clone(),
+            }),
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
 pub struct PlanSummary {
     pub choice: String,
     pub reason: String,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug)]
 pub struct SteadySummary {
     pub a_s: Option<Est>,
     /// P_xx/p: the x share of the temperature (fig13's noise level).
-    #[serde(rename = "P_xx", default)]
     pub p_xx: Option<Est>,
-    #[serde(rename = "P_xy")]
     pub p_xy: Option<Est>,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug)]
 pub struct TransverseSummary {
     pub k_lambda: f64,
     pub theory_rate: f64,
@@ -129,16 +136,15 @@ pub struct TransverseSummary {
     pub rate: Option<Est>,
 }
 
-#[derive(Clone, Debug, Deserialize)]
+#[derive(Clone, Debug)]
 pub struct StructureSummary {
     pub max_ratio: Est,
     pub max_mode: String,
     pub threshold: f64,
 }
 
-#[derive(Clone, Copy, Debug, Deserialize)]
+#[derive(Clone, Copy, Debug)]
 pub struct TcGuardSummary {
-    #[serde(default)]
     pub t_c: f64,
     pub per_collision: f64,
 }
@@ -150,7 +156,6 @@ impl SceneSummary {
     }
 }
 
-#[derive(Deserialize)]
 struct SummaryFile {
     name: String,
     scenes: Vec<SceneSummary>,
@@ -214,10 +219,10 @@ impl ScenePlot {
         Some((s.particles as f64 / s.density).powf(1.0 / dim.f()) / lc)
     }
 
-    /// A scene without shear: the homogeneous cooling state (the Langevin model has no
-    /// shear rate of its own and follows the sheared theory).
+    /// The homogeneous cooling state, as the summary's theory says (the Langevin model has
+    /// no shear rate of its own and follows the sheared theory).
     pub fn is_hcs(&self) -> bool {
-        self.summary.shear_rate == 0.0 && self.summary.model != "langevin"
+        self.summary.cooling
     }
 
     /// Same physical scene (model aside): what a bias is measured against.
@@ -272,12 +277,17 @@ fn convergence(partial: &Partial, j: usize) -> Vec<ConvergencePoint> {
             };
             let cpu_seconds = sub.done.values().map(|t| t.end.cpu_seconds).sum();
             let summary = scene_result(scene, &sub).summary;
-            let est = |key: &str| serde_json::from_value::<Est>(summary[key].clone()).ok();
+            // A figure that is not a number is no point of the chart.
+            let finite = |e: Estimate| (e.value.is_finite() && e.error.is_finite()).then_some(e);
             ConvergencePoint {
                 trajectories: k,
                 cpu_seconds,
-                n_eps2: est("N_eps2"),
-                decay_rate: est("decay_rate"),
+                n_eps2: summary.n_eps2.and_then(finite).map(Est::from),
+                decay_rate: summary
+                    .decay_rate
+                    .map(|d| d.estimate())
+                    .and_then(finite)
+                    .map(Est::from),
             }
         })
         .collect()
@@ -285,16 +295,11 @@ fn convergence(partial: &Partial, j: usize) -> Vec<ConvergencePoint> {
 
 /// The run's name and its scenes' summaries, from DIR/summary.json.
 pub fn read_summary(dir: &Path) -> Result<(String, Vec<SceneSummary>)> {
-    let path = dir.join("summary.json");
-    let text = std::fs::read_to_string(&path).with_context(|| {
-        format!(
-            "{} is not a usf results folder (no readable summary.json)",
-            dir.display()
-        )
-    })?;
-    let file: SummaryFile = serde_json::from_str(&text)
-        .with_context(|| format!("{} is not a usf summary", path.display()))?;
-    Ok((file.name, file.scenes))
+    let file = results::Summary::read(dir)?;
+    Ok((
+        file.name,
+        file.scenes.iter().map(SceneSummary::from).collect(),
+    ))
 }
 
 impl ResultsSet {
@@ -368,33 +373,5 @@ impl ResultsSet {
             scenes,
             convergence_note,
         })
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_decay_rate_bar_is_its_interval() {
-        let fit = |interval| DecayFit {
-            value: 0.5,
-            error: 0.05,
-            window: [1.0, 3.0],
-            interval,
-        };
-        // τ = 2 ± 0.2: γ in [1/2.2, 1/1.8], further up than down.
-        let f = fit(Some([Some(1.0 / 2.2), Some(1.0 / 1.8)]));
-        assert_eq!(f.bar(), [1.0 / 2.2, 1.0 / 1.8]);
-        assert!((f.sigmas_to(1.0 / 1.8) - 1.0).abs() < 1e-12);
-        assert!((f.sigmas_to(1.0 / 2.2) + 1.0).abs() < 1e-12);
-        // A summary from before the interval: the symmetric error.
-        let old = fit(None);
-        assert_eq!(old.bar(), [0.45, 0.55]);
-        assert!((old.sigmas_to(0.6) - 2.0).abs() < 1e-12);
-        // An open upper end: nothing above is excluded.
-        let open = fit(Some([Some(0.3), None]));
-        assert_eq!(open.sigmas_to(10.0), 0.0);
-        assert_eq!(open.bar(), [0.3, 1.0]);
     }
 }

@@ -5,7 +5,7 @@ use super::SceneRecord;
 use crate::scene::Scene;
 use crate::stats::Estimate;
 use crate::trajectory::ModeBin;
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
 
 /// The detectors a running scene can already show (`usf monitor`), from its finished
 /// trajectories: the largest Fourier-mode ratio, collapsed trajectories, the share of
@@ -98,33 +98,31 @@ pub(super) fn collision_rates(scene: &Scene, rec: &SceneRecord) -> Option<Vec<f6
 /// The summary's `collision_rate`: the rates of [`collision_rates`], their mean and largest,
 /// and where the trajectories' mode histories kept the grid's collisions, their course
 /// within the run (`within`: [`collision_courses`]).
-pub(super) fn collision_rate_json(rates: &[f64], scene: &Scene, rec: &SceneRecord) -> Value {
-    let max = rates.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let mut out = json!({
-        "mean": rates.iter().sum::<f64>() / rates.len() as f64,
-        "max": max,
-        "per_trajectory": rates,
-        "threshold": COLLISION_RUNAWAY,
-    });
-    let courses = collision_courses(scene, rec);
-    if !courses.is_empty() {
-        out["within"] = json!({
-            "trajectories": courses.iter().map(|c| c.0).collect::<Vec<_>>(),
-            "early": courses.iter().map(|c| c.1.early).collect::<Vec<_>>(),
-            "late": courses.iter().map(|c| c.1.late).collect::<Vec<_>>(),
-            "early_span": courses.iter().map(|c| c.1.early_span).collect::<Vec<_>>(),
-            "late_span": courses.iter().map(|c| c.1.late_span).collect::<Vec<_>>(),
-            "growth": courses.iter().map(|c| c.1.growth()).collect::<Vec<_>>(),
-            "max_growth": max_growth(&courses),
-            "threshold": COLLISION_GROWTH,
-            "stretches": courses
+pub(super) fn collision_rate(
+    rates: Vec<f64>,
+    courses: &[(u64, CollisionCourse)],
+) -> super::CollisionRate {
+    super::CollisionRate {
+        mean: rates.iter().sum::<f64>() / rates.len() as f64,
+        max: rates.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+        per_trajectory: rates,
+        threshold: COLLISION_RUNAWAY,
+        within: (!courses.is_empty()).then(|| super::CollisionsWithin {
+            trajectories: courses.iter().map(|c| c.0).collect(),
+            early: courses.iter().map(|c| c.1.early).collect(),
+            late: courses.iter().map(|c| c.1.late).collect(),
+            early_span: courses.iter().map(|c| c.1.early_span).collect(),
+            late_span: courses.iter().map(|c| c.1.late_span).collect(),
+            growth: courses.iter().map(|c| c.1.growth()).collect(),
+            max_growth: max_growth(courses),
+            threshold: COLLISION_GROWTH,
+            stretches: courses
                 .iter()
                 .take(MODES_CSV_TRAJECTORIES)
-                .map(|c| &c.1.stretches)
-                .collect::<Vec<_>>(),
-        });
+                .map(|c| c.1.stretches.clone())
+                .collect(),
+        }),
     }
-    out
 }
 
 /// Beyond this ratio of a trajectory's collision rate over the last quarter of its
@@ -242,14 +240,17 @@ pub(super) const INHOMOGENEOUS: f64 = 3.0;
 pub(super) const MIN_MODE_DOF: f64 = 7.0;
 
 /// Where a mode's error bar comes from.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) enum ErrorFrom {
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ErrorFrom {
     /// The spread of the trajectories' means: independent by construction.
+    #[serde(rename = "trajectories")]
     Trajectories,
     /// Batch means over each trajectory's looks (its mode history), their lag-1
     /// correlation carried.
+    #[serde(rename = "batches of looks")]
     Batches,
     /// Neither gives two degrees of freedom: no error bar.
+    #[serde(rename = "none")]
     Nothing,
 }
 
@@ -263,29 +264,24 @@ impl ErrorFrom {
     }
 }
 
-/// A mode's mean over the ensemble with its standard error (NaN where there is none) and
-/// the degrees of freedom behind that error.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(super) struct ModeEstimate {
-    pub(super) value: f64,
-    pub(super) error: f64,
-    pub(super) dof: f64,
-    pub(super) from: ErrorFrom,
+/// A mode's mean over the ensemble with its standard error (NaN where there is none,
+/// written null) and the degrees of freedom behind that error.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ModeEstimate {
+    pub value: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub error: f64,
+    pub dof: f64,
+    pub from: ErrorFrom,
     /// Trajectories behind it: one alone rests on its looks decorrelating within a batch.
-    pub(super) trajectories: usize,
+    pub trajectories: usize,
+}
+
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 impl ModeEstimate {
-    fn json(&self) -> Value {
-        json!({
-            "value": self.value,
-            "error": self.error.is_finite().then_some(self.error),
-            "dof": self.dof,
-            "from": self.from.name(),
-            "trajectories": self.trajectories,
-        })
-    }
-
     /// Whether the summary flags its error bar: too few degrees of freedom, or one
     /// trajectory's looks alone.
     pub(super) fn thin(&self) -> bool {
@@ -316,27 +312,21 @@ impl ModeEstimate {
     }
 }
 
-/// The ensemble's Fourier modes: per axis and kind, the mean over trajectories with its
-/// standard error, and the largest.
-pub(super) struct Structure {
-    density: Vec<ModeEstimate>,
-    velocity: Vec<ModeEstimate>,
-    looks: u64,
-    pub(super) max: ModeEstimate,
-    pub(super) max_name: String,
-}
-
-impl Structure {
-    pub(super) fn json(&self) -> Value {
-        json!({
-            "density": self.density.iter().map(ModeEstimate::json).collect::<Vec<_>>(),
-            "velocity": self.velocity.iter().map(ModeEstimate::json).collect::<Vec<_>>(),
-            "looks": self.looks,
-            "max_ratio": self.max.json(),
-            "max_mode": self.max_name,
-            "threshold": INHOMOGENEOUS,
-        })
-    }
+/// The ensemble's Fourier modes over their homogeneous values: per axis and kind, the mean
+/// over trajectories with its standard error, and the largest.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Structure {
+    pub density: Vec<ModeEstimate>,
+    pub velocity: Vec<ModeEstimate>,
+    /// Looks over all trajectories.
+    pub looks: u64,
+    #[serde(rename = "max_ratio")]
+    pub max: ModeEstimate,
+    /// "density along x", …
+    #[serde(rename = "max_mode")]
+    pub max_name: String,
+    /// Beyond it: `inhomogeneous` ([`INHOMOGENEOUS`]).
+    pub threshold: f64,
 }
 
 /// Batches a trajectory's looks are cut into, at most: as many as keep each batch long
@@ -505,6 +495,7 @@ pub(super) fn structure(rec: &SceneRecord, dims: usize, sheared: bool) -> Option
         looks: rows.iter().map(|r| r.samples).sum(),
         max,
         max_name,
+        threshold: INHOMOGENEOUS,
     })
 }
 

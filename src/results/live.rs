@@ -8,11 +8,11 @@
 //! (samples, collisions) include the trajectories in flight.
 
 use super::SceneRecord;
+use super::format::FlagKind;
 use super::summary::scene_result;
 use crate::scene::Scene;
 use crate::stats::Estimate;
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
 
 /// Lags of C*(s) on the board, at most.
 pub const CURVE_POINTS: usize = 64;
@@ -28,8 +28,24 @@ pub struct TheoryLines {
     pub n_eps2_moments: Option<f64>,
     /// ζ̄₀ (sheared) or ζ̄₀/2 (cooling): the paper's decay rate.
     pub rate: Option<f64>,
-    /// What the lines are: "Eq. (4.6)" or "cooling state".
-    pub name: String,
+    /// Whether they are the cooling state's (the summary's theory decides).
+    pub cooling: bool,
+}
+
+impl TheoryLines {
+    /// What the lines are.
+    pub fn name(&self) -> &'static str {
+        if self.cooling {
+            "cooling state"
+        } else {
+            "Eq. (4.6)"
+        }
+    }
+
+    /// What the rate line is.
+    pub fn rate_name(&self) -> &'static str {
+        if self.cooling { "ζ̄₀/2" } else { "ζ̄₀" }
+    }
 }
 
 /// The exponential the decay fit drew through its window: C* = amplitude · e^{−γ s}.
@@ -82,40 +98,26 @@ impl SceneEstimates {
     pub fn of(scene: &Scene, rec: &SceneRecord) -> SceneEstimates {
         let r = scene_result(scene, rec);
         let s = &r.summary;
-        let est = |v: &Value| -> Option<Estimate> {
-            Some(Estimate {
-                value: v["value"].as_f64()?,
-                error: v["error"].as_f64()?,
-            })
+        let lines = s.theory.lines();
+        // A figure that is not a number is no line, no fit and no estimate on the board.
+        let finite = |x: f64| x.is_finite().then_some(x);
+        let finite_estimate =
+            |e: &Estimate| (e.value.is_finite() && e.error.is_finite()).then_some(*e);
+        let theory = TheoryLines {
+            n_eps2: finite(lines.n_eps2),
+            n_eps2_moments: finite(lines.n_eps2_moments),
+            rate: finite(lines.rate),
+            cooling: s.is_cooling(),
         };
-        let th = &s["theory"];
-        let hcs = th.get("N_eps2_NS").is_none();
-        let theory = if hcs {
-            TheoryLines {
-                n_eps2: th["hcs_N_eps2"].as_f64(),
-                n_eps2_moments: th["hcs_N_eps2_moments"].as_f64(),
-                rate: th["hcs_decay_rate"].as_f64(),
-                name: "cooling state".into(),
-            }
-        } else {
-            TheoryLines {
-                n_eps2: th["N_eps2_NS"].as_f64(),
-                n_eps2_moments: th["N_eps2_moments"].as_f64(),
-                rate: th["zeta0_bar"].as_f64(),
-                name: "Eq. (4.6)".into(),
-            }
-        };
-        let correlation = r.correlation_csv.as_deref().map(curve).unwrap_or_default();
-        let fit = est(&s["decay_rate"]).and_then(|rate| {
-            let w = s["decay_rate"]["window"].as_array()?;
-            let window = [w.first()?.as_f64()?, w.get(1)?.as_f64()?];
+        let correlation = r.correlation.as_ref().map(curve).unwrap_or_default();
+        let fit = s.decay_rate.as_ref().and_then(|d| {
             Some(Fit {
-                rate,
-                amplitude: amplitude(&correlation, rate.value, window)?,
-                window,
+                rate: finite_estimate(&d.estimate())?,
+                amplitude: amplitude(&correlation, d.value, d.window)?,
+                window: d.window,
             })
         });
-        let n_eps2 = est(&s["N_eps2"]);
+        let n_eps2 = s.n_eps2.as_ref().and_then(finite_estimate);
         let done = rec.done.len() as u64;
         let target = scene.target.and_then(|t| t.n_eps2).map(|wanted| {
             let now = n_eps2.map(|e| e.error / e.value.abs());
@@ -126,81 +128,72 @@ impl SceneEstimates {
             }
         });
         let mut detectors = Vec::new();
-        if let Some(v) = s["structure"]["max_ratio"]["value"].as_f64() {
-            let threshold = s["structure"]["threshold"].as_f64().unwrap_or(f64::NAN);
+        if let Some(st) = &s.structure {
             // The error bar beside the value where it rests on enough degrees of freedom,
             // else what it rests on: a mode from one or two trajectories scatters by ±100%.
-            let m = &s["structure"]["max_ratio"];
-            let dof = m["dof"].as_f64().unwrap_or(0.0);
-            let several = m["trajectories"].as_u64().unwrap_or(0) > 1;
-            let name = match m["error"].as_f64() {
-                Some(e) if several && dof >= super::detectors::MIN_MODE_DOF => {
-                    format!("modes (± {e:.2})")
-                }
-                _ => format!("modes (±: {dof:.0} dof)"),
+            let m = &st.max;
+            let name = if m.error.is_finite()
+                && m.trajectories > 1
+                && m.dof >= super::detectors::MIN_MODE_DOF
+            {
+                format!("modes (± {:.2})", m.error)
+            } else {
+                format!("modes (±: {:.0} dof)", m.dof)
             };
             detectors.push(Detector {
                 name,
-                value: v,
-                threshold,
-                flagged: v > threshold,
+                value: m.value,
+                threshold: st.threshold,
+                flagged: m.value > st.threshold,
             });
         }
-        if let Some(max) = s["collision_rate"]["max"].as_f64() {
-            let threshold = super::detectors::COLLISION_RUNAWAY;
+        if let Some(c) = &s.collision_rate {
             detectors.push(Detector {
                 name: "collisions × grid".into(),
-                value: max,
-                threshold,
-                flagged: max > threshold,
+                value: c.max,
+                threshold: c.threshold,
+                flagged: c.max > c.threshold,
             });
         }
-        if let Some(growth) = s["collision_rate"]["within"]["max_growth"].as_f64() {
-            let threshold = super::detectors::COLLISION_GROWTH;
+        if let Some(w) = s.collision_rate.as_ref().and_then(|c| c.within.as_ref())
+            && w.max_growth.is_finite()
+        {
             detectors.push(Detector {
                 name: "collision rate growth".into(),
-                value: growth,
-                threshold,
-                flagged: growth > threshold,
+                value: w.max_growth,
+                threshold: w.threshold,
+                flagged: w.max_growth > w.threshold,
             });
         }
-        if let Some(sig) = s["stationarity"]["sigmas"].as_f64() {
+        if let Some(st) = s.measurement.and_then(|m| m.stationarity)
+            && st.sigmas.is_finite()
+        {
             let threshold = super::detectors::STATIONARITY_SIGMAS;
             detectors.push(Detector {
                 name: "halves σ".into(),
-                value: sig,
+                value: st.sigmas,
                 threshold,
-                flagged: done >= 8 && sig.abs() > threshold,
+                flagged: done >= 8 && st.sigmas.abs() > threshold,
             });
         }
-        if let Some(tc) = s["tc_guard"]["per_collision"].as_f64()
-            && tc > 0.0
-        {
+        if s.tc_guard.per_collision > 0.0 {
             detectors.push(Detector {
                 name: "TC elastic".into(),
-                value: tc,
+                value: s.tc_guard.per_collision,
                 threshold: 0.0,
                 flagged: true,
             });
         }
-        let all: Vec<&str> = s["flags"]
-            .as_array()
-            .into_iter()
-            .flatten()
-            .filter_map(|f| f.as_str())
-            .collect();
-        // What only an ended scene can be (failed for want of trajectories, incomplete, short
-        // of its target) is not a flag while it runs.
-        const AT_THE_END: [&str; 3] = ["scene_failed", "incomplete", "target_not_reached"];
-        let pending = all
-            .iter()
-            .find_map(|f| f.strip_prefix("scene_failed: no_estimates: "))
+        let pending = s
+            .no_estimates()
             .map(String::from)
             .or_else(|| n_eps2.is_none().then(|| "no estimate yet".to_string()));
-        let flags = all
+        // What only an ended scene can be is not a flag while it runs.
+        let flags = s
+            .flags
             .iter()
-            .map(|f| f.split(':').next().unwrap_or(f).to_string())
-            .filter(|name| !AT_THE_END.contains(&name.as_str()))
+            .filter(|f| !f.kind().is_some_and(FlagKind::at_the_end))
+            .map(|f| f.name().to_string())
             .collect();
         SceneEstimates {
             trajectories: done,
@@ -217,18 +210,10 @@ impl SceneEstimates {
     }
 }
 
-/// C*(s) from the correlation CSV (lag,s,C,error), evenly thinned to [`CURVE_POINTS`].
-fn curve(csv: &str) -> Vec<[f64; 3]> {
-    let rows: Vec<[f64; 3]> = csv
-        .lines()
-        .skip(1)
-        .filter_map(|l| {
-            let f: Vec<f64> = l.split(',').filter_map(|x| x.parse().ok()).collect();
-            (f.len() == 4).then(|| [f[1], f[2], f[3]])
-        })
-        .collect();
-    let step = rows.len().div_ceil(CURVE_POINTS).max(1);
-    rows.into_iter().step_by(step).collect()
+/// C*(s) as (s, C*, error), evenly thinned to [`CURVE_POINTS`].
+fn curve(c: &super::Correlation) -> Vec<[f64; 3]> {
+    let step = c.lags.len().div_ceil(CURVE_POINTS).max(1);
+    c.points().step_by(step).collect()
 }
 
 /// The amplitude of e^{−γ s} through the window: the mean of ln C* + γ s over its lags.
@@ -309,12 +294,16 @@ mod tests {
 
     #[test]
     fn the_curve_is_thinned_and_the_fit_runs_through_it() {
-        let mut csv = String::from("lag,s,C,error\n");
-        for k in 0..=400 {
-            let s = 0.05 * k as f64;
-            csv += &format!("{k},{s},{},0.001\n", 0.9 * (-0.5 * s).exp());
-        }
-        let c = curve(&csv);
+        let lags = (0..=400)
+            .map(|k| Estimate {
+                value: 0.9 * (-0.5 * 0.05 * k as f64).exp(),
+                error: 0.001,
+            })
+            .collect();
+        let c = curve(&crate::results::Correlation {
+            interval_s: 0.05,
+            lags,
+        });
         assert!(
             c.len() <= CURVE_POINTS && c.len() > CURVE_POINTS / 2,
             "{}",

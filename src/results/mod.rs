@@ -6,6 +6,8 @@
 //!   trajectory sets), so a Slurm shard, a whole run and a merge of shards all give the
 //!   same summary.
 //! - [`accumulator`]: [`TrajectoryAccumulator`], a trajectory's statistics in flight.
+//! - [`format`]: summary.json as types ([`Summary`], [`SceneSummary`]), which every reader
+//!   of a summary takes apart by field.
 //! - [`summary`]: [`scene_result`], a scene's summary.json entry and its CSV files (C*(s),
 //!   the energy distribution), reduced in trajectory order.
 //! - [`target`]: when a scene with a target accuracy stops ([`target_reached`]).
@@ -17,6 +19,7 @@
 
 mod accumulator;
 mod detectors;
+pub mod format;
 pub mod live;
 pub(crate) mod partial;
 mod summary;
@@ -24,25 +27,21 @@ pub mod target;
 mod transverse;
 
 pub use accumulator::{TrajectoryAccumulator, run_in_process};
-pub use detectors::live_detectors;
+pub use detectors::{ErrorFrom, ModeEstimate, Structure, live_detectors};
+pub use format::{
+    CollisionRate, CollisionsWithin, DecayRate, Flag, FlagKind, SceneSummary, Steady, Summary,
+    TcGuard, Theory, TotalEntry, TransverseEntry,
+};
 pub use live::{
     Detector, Fit, History, HistoryPoint, LiveEstimates, SceneEstimates, TargetProgress,
     TheoryLines,
 };
 pub use partial::{Histogram, PARTIAL_VERSION, Partial, SceneRecord, TrajectoryRecord};
-pub use summary::{SceneResult, ensemble, scene_result};
+pub use summary::{Correlation, SceneResult, ensemble, scene_result};
 pub use target::target_reached;
 
-use crate::stats::Estimate;
 use anyhow::{Context, Result};
-use serde_json::json;
 use std::path::Path;
-
-/// An estimate as summary.json writes it. Here, below `summary` and the detectors that both
-/// use it, so that neither imports the other for it.
-fn est(e: Estimate) -> serde_json::Value {
-    json!({"value": e.value, "error": e.error})
-}
 
 /// Writes the partial, then what is derived from it (the CSVs, summary.json), into `dir`,
 /// each file atomically: a failure (a full disk) leaves the raw record if anything, from
@@ -65,24 +64,21 @@ pub fn write(dir: &Path, partial: &Partial) -> Result<Vec<SceneResult>> {
             .filter(|n| n.starts_with(&prefix))
             .map(|n| format!("snapshots/{n}"))
             .collect();
-        if !mine.is_empty()
-            && let Some(obj) = r.summary.as_object_mut()
-        {
-            obj.insert("snapshots".into(), json!(mine));
-        }
+        r.summary.snapshots = mine;
     }
-    let summary = json!({
-        "name": partial.name,
-        "seed": partial.seed,
-        "config_hash": format!("{:016x}", partial.config_hash),
-        "format": PARTIAL_VERSION,
-        "scenes": results.iter().map(|r| r.summary.clone()).collect::<Vec<_>>(),
-    });
+    let summary = Summary {
+        name: partial.name.clone(),
+        seed: partial.seed,
+        config_hash: format!("{:016x}", partial.config_hash),
+        format: PARTIAL_VERSION,
+        scenes: results.iter().map(|r| r.summary.clone()).collect(),
+    };
     partial.write_atomic(&dir.join("partial.postcard"))?;
     let mut written = Vec::new();
     for (s, r) in partial.scenes.iter().zip(&results) {
+        let correlation = r.correlation.as_ref().map(Correlation::csv);
         let csvs = [
-            ("correlation", &r.correlation_csv),
+            ("correlation", &correlation),
             ("histogram", &r.histogram_csv),
             ("transverse", &r.transverse_csv),
             ("modes", &r.modes_csv),

@@ -21,6 +21,7 @@
 use super::partial::SceneRecord;
 use super::summary::{decay_rate, ensemble};
 use crate::scene::{BATCH_UNITS, Scene, Target};
+use crate::stats::SeriesStats;
 
 /// Units of statistics the finished trajectories must hold before any stop is decided. The
 /// jackknife's relative error is then about 1/√(2 · 31) = 13%, and z-scores have Student's
@@ -38,19 +39,24 @@ impl Errors {
     /// The relative errors of N⟨ε²⟩ and of the decay rate of `rec`'s finished trajectories
     /// (only the estimates a target asks for are computed).
     pub fn of(scene: &Scene, target: &Target, rec: &SceneRecord) -> Errors {
-        let units: Vec<_> = rec.units().cloned().collect();
+        let units: Vec<SeriesStats> = rec.units().cloned().collect();
+        Errors::of_units(scene, target, &units)
+    }
+
+    /// The same of these units of statistics.
+    pub fn of_units(scene: &Scene, target: &Target, units: &[SeriesStats]) -> Errors {
         if units.len() < 2 {
             return Errors::default();
         }
-        let Ok((e, _, _)) = ensemble(scene, &units) else {
+        let Ok((e, _, _)) = ensemble(scene, units) else {
             return Errors::default();
         };
         let relative = |value: f64, error: f64| (value != 0.0).then(|| error / value.abs());
         let n_eps2 = relative(e.n_eps2.value, e.n_eps2.error);
         let rate = target.rate.and_then(|_| {
             let mut ignored = Vec::new();
-            let d = decay_rate(&e, scene.expected_decay_rates(), &mut ignored);
-            relative(d["value"].as_f64()?, d["error"].as_f64()?)
+            let d = decay_rate(&e, scene.expected_decay_rates(), &mut ignored)?;
+            relative(d.value, d.error)
         });
         Errors { n_eps2, rate }
     }
@@ -86,20 +92,19 @@ pub struct Verdict {
     pub first_stage: Option<(u64, usize, Errors)>,
     /// Trajectories the first stage planned (at most `max_trajectories`).
     pub planned: Option<u64>,
-    /// The errors of all finished trajectories.
-    pub errors: Errors,
     pub units: usize,
     /// The scene may stop: planned count reached and every error within the target.
     pub reached: bool,
 }
 
 /// The rule applied to the trajectories of `rec` (finished and failed alike count as run).
+/// The errors of all finished trajectories are computed only once the planned count has
+/// run: until then the first stage alone decides.
 pub fn verdict(scene: &Scene, rec: &SceneRecord) -> Option<Verdict> {
     let target = scene.target?;
     let round = scene.trajectories.max(1);
     let ran = (rec.done.len() + rec.failed.len()) as u64;
     let units = rec.units().count();
-    let errors = Errors::of(scene, &target, rec);
     let first_stage = first_stage(scene, &target, rec, round, ran);
     let planned = first_stage.map(|(n, _, e)| {
         e.needed(&target, n)
@@ -108,17 +113,18 @@ pub fn verdict(scene: &Scene, rec: &SceneRecord) -> Option<Verdict> {
             .saturating_mul(round)
             .min(target.max_trajectories)
     });
-    let reached = planned.is_some_and(|p| ran >= p) && errors.within(&target);
+    let reached =
+        planned.is_some_and(|p| ran >= p) && Errors::of(scene, &target, rec).within(&target);
     Some(Verdict {
         first_stage,
         planned,
-        errors,
         units,
         reached,
     })
 }
 
-/// The shortest prefix of whole rounds whose finished trajectories hold the minimum units.
+/// The shortest prefix of whole rounds whose finished trajectories hold the minimum units,
+/// and the errors of their units (counted first, copied only for the prefix that decides).
 fn first_stage(
     scene: &Scene,
     target: &Target,
@@ -128,17 +134,11 @@ fn first_stage(
 ) -> Option<(u64, usize, Errors)> {
     let mut n = round;
     while n <= ran {
-        let prefix = SceneRecord {
-            done: rec.done.range(..n).map(|(k, t)| (*k, t.clone())).collect(),
-            failed: rec
-                .failed
-                .range(..n)
-                .map(|(k, t)| (*k, t.clone()))
-                .collect(),
-        };
-        let units = prefix.units().count();
+        let prefix = || rec.done.range(..n).flat_map(|(_, t)| &t.units);
+        let units = prefix().count();
         if units >= MIN_STOP_UNITS {
-            return Some((n, units, Errors::of(scene, target, &prefix)));
+            let stage: Vec<SeriesStats> = prefix().cloned().collect();
+            return Some((n, units, Errors::of_units(scene, target, &stage)));
         }
         n += round;
     }

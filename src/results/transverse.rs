@@ -9,15 +9,14 @@
 //! as the energy's C*(s) ([`crate::stats::fit_correlation`]).
 
 use super::SceneRecord;
-use super::est;
+use super::format::{TransverseEntry, TransverseFit};
 use crate::scene::Scene;
 use crate::stats::{CorrelationView, ExpectedRates, WindowRule, fit_correlation, jackknife_of};
 use crate::trajectory::TransverseCorrelation;
-use serde_json::{Value, json};
 
 /// The scene's transverse-mode entry of summary.json and its CSV (s, C, error), if its
 /// trajectories kept the mode (MD without shear, partial format 6 on).
-pub(super) fn transverse(scene: &Scene, rec: &SceneRecord) -> Option<(Value, String)> {
+pub(super) fn transverse(scene: &Scene, rec: &SceneRecord) -> Option<(TransverseEntry, String)> {
     let plan = scene.transverse_plan()?;
     let kept: Vec<&TransverseCorrelation> = rec
         .done
@@ -60,16 +59,18 @@ pub(super) fn transverse(scene: &Scene, rec: &SceneRecord) -> Option<(Value, Str
         full: &full,
         jackknife: &leave_out,
     };
-    let mut entry = json!({
-        "k_lambda": std::f64::consts::TAU / (scene.box_side() / scene.mean_free_path()),
-        "theory_rate": plan.theory_rate,
-        "viscous_rate": plan.viscous_rate,
-        "anti_drag_rate": plan.anti_drag_rate,
-        "lag_step_s": step,
-        "lags": lags,
-        "trajectories": kept.len(),
-    });
-    let obj = entry.as_object_mut().expect("object");
+    let mut entry = TransverseEntry {
+        k_lambda: std::f64::consts::TAU / (scene.box_side() / scene.mean_free_path()),
+        theory_rate: plan.theory_rate,
+        viscous_rate: plan.viscous_rate,
+        anti_drag_rate: plan.anti_drag_rate,
+        lag_step_s: step,
+        lags,
+        trajectories: kept.len(),
+        rate: None,
+        fit: None,
+        fit_failed: None,
+    };
     if plan.theory_rate > 0.0 {
         let expected = ExpectedRates {
             slow: plan.theory_rate,
@@ -77,24 +78,24 @@ pub(super) fn transverse(scene: &Scene, rec: &SceneRecord) -> Option<(Value, Str
         };
         match fit_correlation(view, WindowRule::default(), expected) {
             Ok(f) => {
-                obj.insert("rate".into(), est(f.rate));
-                obj.insert("rate_interval".into(), json!(f.rate_interval()));
-                obj.insert("window".into(), json!(f.window));
-                obj.insert("points".into(), json!(f.points));
-                obj.insert("curvature".into(), json!(f.curvature.map(est)));
-                obj.insert("recentred".into(), json!(f.recentred));
-                obj.insert("noise_limited".into(), json!(f.noise_limited));
+                entry.rate = Some(f.rate);
+                entry.fit = Some(TransverseFit {
+                    // JSON has no ∞: an open upper end is null.
+                    rate_interval: f
+                        .rate_interval()
+                        .map(|[lo, hi]| [Some(lo), hi.is_finite().then_some(hi)]),
+                    window: f.window,
+                    points: f.points,
+                    curvature: f.curvature,
+                    recentred: f.recentred,
+                    noise_limited: f.noise_limited,
+                });
             }
-            Err(e) => {
-                obj.insert("rate".into(), Value::Null);
-                obj.insert("fit_failed".into(), json!(e.to_string()));
-            }
+            Err(e) => entry.fit_failed = Some(e.to_string()),
         }
     } else {
-        obj.insert("rate".into(), Value::Null);
-        obj.insert(
-            "fit_failed".into(),
-            json!("the box is past the critical side: the theory's mode grows, no decay to fit"),
+        entry.fit_failed = Some(
+            "the box is past the critical side: the theory's mode grows, no decay to fit".into(),
         );
     }
     let mut csv = String::from("s,C,error\n");

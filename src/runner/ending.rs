@@ -179,7 +179,7 @@ fn write_results(
         .scenes
         .iter()
         .zip(&scene_results)
-        .filter(|(_, r)| r.summary["failed"] == true)
+        .filter(|(_, r)| r.summary.failed)
         .map(|(s, _)| s.label())
         .collect();
     if !failed.is_empty() {

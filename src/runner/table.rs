@@ -43,51 +43,42 @@ pub fn print_table(dir: &Path, results: &[results::SceneResult]) {
     let mut any_hcs = false;
     for r in results {
         let s = &r.summary;
-        let hcs = s["shear_rate"].as_f64() == Some(0.0) && s["model"] != "langevin";
+        let hcs = s.is_cooling();
         any_hcs |= hcs;
-        let pm = |v: &serde_json::Value| match (v["value"].as_f64(), v["error"].as_f64()) {
-            (Some(x), Some(e)) => format!("{x:.4} ± {e:.4}"),
+        let pm = |v: Option<crate::stats::Estimate>| match v {
+            Some(e) if e.value.is_finite() && e.error.is_finite() => {
+                format!("{:.4} ± {:.4}", e.value, e.error)
+            }
             _ => "—".into(),
         };
         // Each state its own fluctuating-moment line: the sheared one would mislead here.
-        let moments = |key: &str| {
-            let key = if hcs {
-                match key {
-                    "N_eps2_moments" => "hcs_N_eps2_moments",
-                    _ => "hcs_moments_rate",
-                }
+        let th = s.theory.lines();
+        let moments = |v: f64| {
+            if v.is_finite() {
+                format!("{v:.4}")
             } else {
-                key
-            };
-            s["theory"][key]
-                .as_f64()
-                .map_or("—".to_string(), |v| format!("{v:.4}"))
+                "—".to_string()
+            }
         };
         let _ = writeln!(
             out,
             "{:>5} {:>8} {:>3} {:>6} {:>6} {:>18} {:>8.4} {:>8} {:>18} {:>8.4} {:>8}",
-            s["index"].as_u64().unwrap_or(0),
-            s["model"].as_str().unwrap_or("?"),
-            s["dim"].as_u64().unwrap_or(0),
-            s["particles"].as_u64().unwrap_or(0),
-            s["alpha"].as_f64().unwrap_or(f64::NAN),
-            pm(&s["N_eps2"]),
-            s["theory"][if hcs { "hcs_N_eps2" } else { "N_eps2_NS" }]
-                .as_f64()
-                .unwrap_or(f64::NAN),
-            moments("N_eps2_moments"),
-            pm(&s["decay_rate"]),
-            s["theory"][if hcs { "hcs_decay_rate" } else { "zeta0_bar" }]
-                .as_f64()
-                .unwrap_or(f64::NAN),
-            moments("moments_slow_rate"),
+            s.index,
+            s.model.name(),
+            s.dim,
+            s.particles,
+            s.alpha,
+            pm(s.n_eps2),
+            th.n_eps2,
+            moments(th.n_eps2_moments),
+            pm(s.decay_rate.as_ref().map(|d| d.estimate())),
+            th.rate,
+            moments(th.moments_rate),
         );
-        for f in s["flags"].as_array().into_iter().flatten() {
-            let _ = writeln!(out, "      flag: {}", f.as_str().unwrap_or(""));
+        for f in &s.flags {
+            let _ = writeln!(out, "      flag: {f}");
         }
-        if let Some(reason) = s["plan"]["reason"].as_str() {
-            let _ = writeln!(out, "      plan: {reason}");
-        }
+        let _ = writeln!(out, "      plan: {}", s.plan.reason);
     }
     let _ = writeln!(
         out,

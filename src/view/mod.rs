@@ -468,7 +468,7 @@ fn history_chart(frame: &mut Frame, app: &App, sc: &SceneProgress, area: Rect) {
     let title = Line::from(vec![
         Span::styled(" N⟨ε²⟩", app.style(Color::Green)),
         Span::styled(" ±1σ", app.dim()),
-        Span::styled(format!(" {}", th.name), app.style(Color::Yellow)),
+        Span::styled(format!(" {}", th.name()), app.style(Color::Yellow)),
         Span::styled(" moments ", app.style(Color::Magenta)),
     ]);
     let chart = Chart::new(datasets)
@@ -545,7 +545,7 @@ fn scene_text(app: &App, snap: &Snapshot, sc: &SceneProgress) -> Vec<Line<'stati
             Span::raw(pm(n)),
             Span::raw(format!(
                 "   {} {}   moments {}   ({} trajectories)",
-                th.name,
+                th.name(),
                 opt(th.n_eps2),
                 opt(th.n_eps2_moments),
                 e.trajectories
@@ -556,10 +556,7 @@ fn scene_text(app: &App, snap: &Snapshot, sc: &SceneProgress) -> Vec<Line<'stati
             e.pending.as_deref().unwrap_or("no estimate yet")
         ))),
     }
-    let rate_theory = match th.name.as_str() {
-        "cooling state" => "ζ̄₀/2",
-        _ => "ζ̄₀",
-    };
+    let rate_theory = th.rate_name();
     lines.push(Line::from(match e.fit {
         Some(f) => format!(
             "γ {}   {rate_theory} {}   window s ∈ [{:.2}, {:.2}]",
