@@ -28,8 +28,25 @@ pub struct TheoryLines {
     pub n_eps2_moments: Option<f64>,
     /// ζ̄₀ (sheared) or ζ̄₀/2 (cooling): the paper's decay rate.
     pub rate: Option<f64>,
-    /// Whether they are the cooling state's (the summary's theory decides).
+    /// Whether they are the cooling state's (the summary's theory decides); on the board as
+    /// the lines' name, "cooling state" or "Eq. (4.6)", as before.
+    #[serde(rename = "name", with = "lines_name")]
     pub cooling: bool,
+}
+
+mod lines_name {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    const COOLING: &str = "cooling state";
+    const SHEARED: &str = "Eq. (4.6)";
+
+    pub(super) fn serialize<S: Serializer>(cooling: &bool, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(if *cooling { COOLING } else { SHEARED })
+    }
+
+    pub(super) fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<bool, D::Error> {
+        Ok(String::deserialize(d)? == COOLING)
+    }
 }
 
 impl TheoryLines {
