@@ -198,7 +198,7 @@ fn the_readme_picture_is_current() {
 /// for.
 #[test]
 fn the_board_of_a_long_study_is_bounded() {
-    use usf::runner::aggregator::{InFlight, scene_progress};
+    use usf::runner::board::{InFlight, scene_progress};
     let p = usf::results::Partial::read(Path::new("results/paper-fig1/partial.postcard")).unwrap();
     let mut scenes = Vec::new();
     for (scene, rec) in p.scenes.iter().zip(&p.records) {

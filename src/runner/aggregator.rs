@@ -2,13 +2,12 @@
 //! they arrive, checked for gaps, duplicates, non-finite values and unknown senders. It
 //! sees records, not processes: the coordinator feeds it and asks for snapshots.
 
+use super::board::{InFlight, SceneProgress, scene_progress};
 use super::protocol::{BLOCK_SAMPLES, Block, FORMAT_VERSION, KIND_END, KIND_SAMPLES, KIND_STATE};
 use crate::results::{
-    History, LiveEstimates, Partial, SceneEstimates, SceneRecord, TrajectoryAccumulator,
-    TrajectoryRecord,
+    LiveEstimates, Partial, SceneRecord, TrajectoryAccumulator, TrajectoryRecord,
 };
 use crate::scene::Scene;
-use crate::stats::Estimate;
 use crate::trajectory::TrajectoryEnd;
 use anyhow::Result;
 use serde::Serialize;
@@ -470,75 +469,6 @@ impl SceneState {
             ),
         }
     }
-}
-
-/// What a scene has in flight: trajectories, the samples they delivered, their collisions.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct InFlight {
-    pub trajectories: u64,
-    pub samples: u64,
-    pub collisions: u64,
-}
-
-/// A scene's line of the board from its finished record, its live estimates and what it has
-/// in flight.
-pub fn scene_progress(
-    scene: &Scene,
-    record: &SceneRecord,
-    live: &LiveEstimates,
-    open: InFlight,
-) -> SceneProgress {
-    let done_samples: u64 = record.units().map(|u| u.count).sum();
-    let collisions = record.done.values().map(|t| t.end.collisions).sum::<u64>()
-        + record.failed.values().map(|t| t.collisions).sum::<u64>()
-        + open.collisions;
-    // A scene with a target plans whole rounds as far as it has got.
-    let started = (record.done.len() + record.failed.len()) as u64 + open.trajectories;
-    let round = scene.trajectories;
-    let planned = match scene.target {
-        Some(_) => started.div_ceil(round).max(1) * round,
-        None => round,
-    };
-    SceneProgress {
-        index: scene.index,
-        label: scene.label(),
-        trajectories: planned,
-        done: record.done.len() as u64,
-        failed: record.failed.len() as u64,
-        running: open.trajectories,
-        samples: done_samples + open.samples,
-        samples_total: scene.plan().samples * planned,
-        collisions,
-        n_eps2: live.estimates.n_eps2,
-        detectors: live.detectors.clone(),
-        estimates: live.estimates.clone(),
-        history: live.history.clone(),
-    }
-}
-
-/// One scene's line in a snapshot.
-#[derive(Clone, Debug, Serialize, serde::Deserialize)]
-pub struct SceneProgress {
-    pub index: u32,
-    pub label: String,
-    pub trajectories: u64,
-    pub done: u64,
-    pub failed: u64,
-    pub running: u64,
-    pub samples: u64,
-    pub samples_total: u64,
-    pub collisions: u64,
-    #[serde(rename = "N_eps2")]
-    pub n_eps2: Option<Estimate>,
-    /// `results::live_detectors` of the finished trajectories.
-    #[serde(default)]
-    pub detectors: Vec<String>,
-    /// What the summary would say now (finished trajectories only).
-    #[serde(default)]
-    pub estimates: SceneEstimates,
-    /// N⟨ε²⟩ as the run went, bounded (`results::History`).
-    #[serde(default)]
-    pub history: History,
 }
 
 #[cfg(test)]

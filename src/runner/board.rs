@@ -7,7 +7,9 @@
 //! history at most `HISTORY_POINTS` points, per worker one line. [`capacity`] is what the
 //! board's shared memory is sized for.
 
-use super::aggregator::SceneProgress;
+use crate::results::{History, LiveEstimates, SceneEstimates, SceneRecord};
+use crate::scene::Scene;
+use crate::stats::Estimate;
 use serde::{Deserialize, Serialize};
 
 /// The board's layout. 0: before it was versioned (no estimates, no workers).
@@ -110,4 +112,73 @@ pub fn incompatible(bytes: &[u8]) -> Option<String> {
             env!("CARGO_PKG_VERSION")
         )
     })
+}
+
+/// What a scene has in flight: trajectories, the samples they delivered, their collisions.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct InFlight {
+    pub trajectories: u64,
+    pub samples: u64,
+    pub collisions: u64,
+}
+
+/// A scene's line of the board from its finished record, its live estimates and what it has
+/// in flight.
+pub fn scene_progress(
+    scene: &Scene,
+    record: &SceneRecord,
+    live: &LiveEstimates,
+    open: InFlight,
+) -> SceneProgress {
+    let done_samples: u64 = record.units().map(|u| u.count).sum();
+    let collisions = record.done.values().map(|t| t.end.collisions).sum::<u64>()
+        + record.failed.values().map(|t| t.collisions).sum::<u64>()
+        + open.collisions;
+    // A scene with a target plans whole rounds as far as it has got.
+    let started = (record.done.len() + record.failed.len()) as u64 + open.trajectories;
+    let round = scene.trajectories;
+    let planned = match scene.target {
+        Some(_) => started.div_ceil(round).max(1) * round,
+        None => round,
+    };
+    SceneProgress {
+        index: scene.index,
+        label: scene.label(),
+        trajectories: planned,
+        done: record.done.len() as u64,
+        failed: record.failed.len() as u64,
+        running: open.trajectories,
+        samples: done_samples + open.samples,
+        samples_total: scene.plan().samples * planned,
+        collisions,
+        n_eps2: live.estimates.n_eps2,
+        detectors: live.detectors.clone(),
+        estimates: live.estimates.clone(),
+        history: live.history.clone(),
+    }
+}
+
+/// One scene's line in a snapshot.
+#[derive(Clone, Debug, Serialize, serde::Deserialize)]
+pub struct SceneProgress {
+    pub index: u32,
+    pub label: String,
+    pub trajectories: u64,
+    pub done: u64,
+    pub failed: u64,
+    pub running: u64,
+    pub samples: u64,
+    pub samples_total: u64,
+    pub collisions: u64,
+    #[serde(rename = "N_eps2")]
+    pub n_eps2: Option<Estimate>,
+    /// `results::live_detectors` of the finished trajectories.
+    #[serde(default)]
+    pub detectors: Vec<String>,
+    /// What the summary would say now (finished trajectories only).
+    #[serde(default)]
+    pub estimates: SceneEstimates,
+    /// N⟨ε²⟩ as the run went, bounded (`results::History`).
+    #[serde(default)]
+    pub history: History,
 }

@@ -1,7 +1,7 @@
 //! What a run prints of its scenes: the table of results at its end (and `usf merge`'s),
 //! and the one-line progress of a scene (`usf monitor --once`).
 
-use super::aggregator::SceneProgress;
+use super::board::SceneProgress;
 use crate::results;
 use std::io::Write;
 use std::path::Path;

@@ -9,8 +9,8 @@
 //! in flight count towards progress (their sample counts from the in-flight checkpoint);
 //! the estimates, as on a live board, count finished trajectories only.
 
-use super::aggregator::{InFlight, scene_progress};
 use super::board::{BOARD_FORMAT, Snapshot};
+use super::board::{InFlight, scene_progress};
 use super::shard::Shard;
 use super::{checkpoint, inflight};
 use crate::results::{LiveEstimates, Partial};

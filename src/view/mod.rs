@@ -12,7 +12,7 @@
 pub mod picture;
 pub mod terminal;
 
-use crate::runner::aggregator::SceneProgress;
+use crate::runner::board::SceneProgress;
 use crate::runner::board::Snapshot;
 use ratatui::Frame;
 use ratatui::layout::{Constraint, Layout, Rect};
