@@ -633,14 +633,21 @@ mod tests {
 
     #[test]
     fn the_paper_gas_at_two_and_five_percent() {
-        // α = 0.9: DSMC's bound (|bias| + error, about 1.9%) is below 2%, but it leaves
-        // DSMC's statistics 0.4%, which costs more than MD to 2%: MD.
+        // α = 0.9: the committed map puts DSMC within 1% of MD, but the map's own error
+        // there (its misfit, 2.3%) is above 2%: its bound leaves nothing to the statistics,
+        // and MD runs, the plan saying why (a bound below the target that still costs more
+        // than MD: a_bound_near_the_target_costs_more_than_md).
         let p = plan(&paper(0.9, 0.02));
         show(&p);
         assert_eq!(p.choice, ModelKind::Md);
-        assert!(p.reason.contains("dsmc's systematic"), "{}", p.reason);
-        let dsmc = p.candidates[1].share(&p.input).expect("below the target");
-        assert!(dsmc.cost_over_md > 1.0, "{dsmc:?}");
+        assert!(
+            p.reason.starts_with(
+                "md: no model cheaper than MD is certified at 2.0% here: the map's error is"
+            ),
+            "{}",
+            p.reason
+        );
+        assert!(p.candidates[1].share(&p.input).is_none());
         // At 5% the same bound leaves DSMC most of the target: DSMC runs, to its share.
         let p = plan(&paper(0.9, 0.05));
         show(&p);
