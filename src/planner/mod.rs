@@ -33,7 +33,6 @@ use crate::scene::{ModelKind, Scene};
 use crate::theory::{Dim, Prediction, packing_fraction, stability};
 use evidence::Observable;
 use map::Answer;
-use serde_json::{Value, json};
 
 /// The ladder, cheapest first.
 pub const LADDER: [ModelKind; 4] = [
@@ -128,19 +127,6 @@ impl Systematic {
             Systematic::Reference => "MD is the scene itself: its N, its box",
             Systematic::Known { source, .. } => source,
             Systematic::Unknown(w) | Systematic::CannotRun(w) => w,
-        }
-    }
-
-    fn json(&self) -> Value {
-        match self {
-            Systematic::Reference => json!({"kind": "reference", "source": self.why()}),
-            Systematic::Known {
-                bias,
-                error,
-                source,
-            } => json!({"kind": "known", "bias": bias, "error": error, "source": source}),
-            Systematic::Unknown(w) => json!({"kind": "unknown", "why": w}),
-            Systematic::CannotRun(w) => json!({"kind": "cannot_run", "why": w}),
         }
     }
 }
@@ -611,47 +597,6 @@ impl Plan {
             .find(|c| c.model == self.choice)
             .and_then(|c| c.share(&self.input))
     }
-
-    /// The plan as a summary records it, with the nominal cost of each rung to the target
-    /// (a cheaper model's to its statistical share) for the durations of `scene`.
-    pub fn json(&self, scene: &Scene) -> Value {
-        let trajectories = trajectories_to(scene, self.input.target);
-        let candidates: Vec<Value> = self
-            .candidates
-            .iter()
-            .map(|c| {
-                let mut v = json!({
-                    "model": c.model.name(),
-                    "systematic": c.systematic.json(),
-                });
-                if let Some(r) = &c.rate {
-                    v["rate_systematic"] = r.json();
-                }
-                let share = c.share(&self.input);
-                if let Some(s) = share {
-                    v["statistical_target"] = json!(s.n_eps2);
-                    if let Some(r) = s.rate {
-                        v["rate_statistical_target"] = json!(r);
-                    }
-                    v["cost_over_md"] = json!(s.cost_over_md);
-                }
-                if !matches!(c.systematic, Systematic::CannotRun(_)) {
-                    let n = share.map_or(trajectories, |s| trajectories_to(scene, s.n_eps2));
-                    v["nominal_cpu_seconds"] =
-                        json!(n as f64 * nominal_cpu_per_trajectory(scene, c.model));
-                }
-                v
-            })
-            .collect();
-        json!({
-            "target": self.input.target,
-            "target_from": if self.input.target_given { "target_error" } else { "the scene's planned trajectories" },
-            "choice": self.choice.name(),
-            "reason": self.reason,
-            "trajectories_to_target": trajectories,
-            "candidates": candidates,
-        })
-    }
 }
 
 #[cfg(test)]
@@ -688,14 +633,21 @@ mod tests {
 
     #[test]
     fn the_paper_gas_at_two_and_five_percent() {
-        // α = 0.9: DSMC's bound (|bias| + error, about 1.9%) is below 2%, but it leaves
-        // DSMC's statistics 0.4%, which costs more than MD to 2%: MD.
+        // α = 0.9: the committed map puts DSMC within 1% of MD, but the map's own error
+        // there (its misfit, 2.3%) is above 2%: its bound leaves nothing to the statistics,
+        // and MD runs, the plan saying why (a bound below the target that still costs more
+        // than MD: a_bound_near_the_target_costs_more_than_md).
         let p = plan(&paper(0.9, 0.02));
         show(&p);
         assert_eq!(p.choice, ModelKind::Md);
-        assert!(p.reason.contains("dsmc's systematic"), "{}", p.reason);
-        let dsmc = p.candidates[1].share(&p.input).expect("below the target");
-        assert!(dsmc.cost_over_md > 1.0, "{dsmc:?}");
+        assert!(
+            p.reason.starts_with(
+                "md: no model cheaper than MD is certified at 2.0% here: the map's error is"
+            ),
+            "{}",
+            p.reason
+        );
+        assert!(p.candidates[1].share(&p.input).is_none());
         // At 5% the same bound leaves DSMC most of the target: DSMC runs, to its share.
         let p = plan(&paper(0.9, 0.05));
         show(&p);
