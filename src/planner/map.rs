@@ -7,10 +7,10 @@
 //! x (the inelastic gas' own departure), x·φ and x·φ² (the density correction: χ − 1 is
 //! linear in φ at small φ), x² (the next order in the inelasticity), and the box — sheared,
 //! x²b² ((L/L_c)² ∝ x b², the long waves' growth) and x·b, x·b² (their share of the
-//! fluctuations, which the boxes of 11–20 λ show growing with the side more slowly than
-//! x²b² says); cooling, x·b², where b already is L/L_c. Of a nested list of forms, the one
-//! with the best leave-one-out predictive score is kept (the log density of each held-out
-//! point under its prediction).
+//! fluctuations, which the boxes of 11–20 λ show growing nearer x than x² with the
+//! inelasticity); cooling, x·b², where b already is L/L_c. Of every subset of the terms
+//! (x always in), the one with the best leave-one-out predictive score is kept (the log
+//! density of each held-out point under its prediction).
 //!
 //! The fit: weighted least squares (faer's QR) with weights 1/(σᵢ² + τ²), τ the misfit —
 //! the scatter beyond the points' own errors, solved for so that χ² equals the degrees of
