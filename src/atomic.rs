@@ -89,6 +89,7 @@ fn replace(
     }
     let written = (|| -> Result<()> {
         fill(&tmp)?;
+        crate::runner::pause::at(&format!("write:{name}"), || tmp.display().to_string());
         if let Some(prev) = previous
             && path.exists()
         {

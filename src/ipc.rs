@@ -27,15 +27,19 @@ use std::time::{Duration, Instant};
 /// How long a sender waits for its receiver to appear before giving up.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(20);
 
-/// This user's own folder for the bookkeeping of runs: `/tmp/usf-UID`, mode 0700. Each
-/// user has one, so runs of different users never share (or fight over) a folder, and
-/// nobody sees another user's runs. A folder of that name that is not the user's own, or
-/// that others may enter, is refused rather than used.
+/// This user's own folder for the bookkeeping of runs: `/tmp/usf-UID`, mode 0700, or the
+/// folder `USF_PRIVATE_DIR` names (a test's, whose runs no other usf of the machine then
+/// scans or frees). Each user has one, so runs of different users never share (or fight
+/// over) a folder, and nobody sees another user's runs. A folder of that name that is not
+/// the user's own, or that others may enter, is refused rather than used.
 pub fn private_dir() -> Result<std::path::PathBuf> {
     use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
     // SAFETY: getuid has no preconditions and cannot fail.
     let uid = unsafe { libc::getuid() };
-    let dir = std::path::PathBuf::from(format!("/tmp/usf-{uid}"));
+    let dir = match std::env::var_os("USF_PRIVATE_DIR") {
+        Some(d) if !d.is_empty() => std::path::PathBuf::from(d),
+        _ => std::path::PathBuf::from(format!("/tmp/usf-{uid}")),
+    };
     match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
         Ok(()) => {}
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
@@ -64,6 +68,57 @@ pub fn root_path(run: &str) -> Result<String> {
     Ok(format!("{}/{run}/", private_dir()?.display()))
 }
 
+/// The iceoryx2 `Config` of run `run`: its own prefix and root path.
+fn config_of(run: &str) -> Result<Config> {
+    let mut config = Config::default();
+    config.global.prefix = FileName::new(format!("usf{run}_").as_bytes())
+        .map_err(|e| anyhow!("run id {run:?} is not a valid file name prefix: {e:?}"))?;
+    config.global.set_root_path(
+        &Path::new(root_path(run)?.as_bytes())
+            .map_err(|e| anyhow!("bad iceoryx2 root path: {e:?}"))?,
+    );
+    Ok(config)
+}
+
+/// What [`remove_dead_nodes`] found among a run's nodes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Nodes {
+    /// Dead nodes whose resources iceoryx2 removed (their services' segments, their ports'
+    /// connections, the node's own files).
+    pub removed: u32,
+    /// Dead nodes it could not clean up, and nodes whose state it could not tell.
+    pub failed: u32,
+    /// Nodes whose process still lives (a worker outliving its coordinator by the half
+    /// second it takes to notice).
+    pub alive: u32,
+}
+
+/// Removes, through iceoryx2's own bookkeeping (`Node::list`, `NodeState::Dead`), what the
+/// dead nodes of run `run` left: a process killed with SIGKILL never drops its node, and
+/// only iceoryx2 knows every segment and connection the node held. A run that never
+/// existed, or whose folder is gone, has no nodes.
+pub fn remove_dead_nodes(run: &str) -> Result<Nodes> {
+    set_log_level_from_env_or(LogLevel::Error);
+    let config = config_of(run)?;
+    let mut nodes = Nodes::default();
+    if !std::path::Path::new(&root_path(run)?).exists() {
+        return Ok(nodes);
+    }
+    Node::<ipc::Service>::list(&config, |state| {
+        match state {
+            NodeState::Alive(_) => nodes.alive += 1,
+            NodeState::Dead(view) => match view.try_remove_stale_resources() {
+                Ok(()) => nodes.removed += 1,
+                Err(_) => nodes.failed += 1,
+            },
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => nodes.failed += 1,
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| anyhow!("cannot list the iceoryx2 nodes of run {run}: {e:?}"))?;
+    Ok(nodes)
+}
+
 /// A process's membership in one run.
 pub struct Bus {
     node: Node<ipc::Service>,
@@ -81,13 +136,7 @@ impl Bus {
             bail!("run id {run:?} must be letters, digits, '-' or '_'");
         }
         set_log_level_from_env_or(LogLevel::Error);
-        let mut config = Config::default();
-        config.global.prefix = FileName::new(format!("usf{run}_").as_bytes())
-            .map_err(|e| anyhow!("run id {run:?} is not a valid file name prefix: {e:?}"))?;
-        config.global.set_root_path(
-            &Path::new(root_path(run)?.as_bytes())
-                .map_err(|e| anyhow!("bad iceoryx2 root path: {e:?}"))?,
-        );
+        let config = config_of(run)?;
         let node = NodeBuilder::new()
             .config(&config)
             .signal_handling_mode(SignalHandlingMode::Disabled)

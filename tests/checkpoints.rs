@@ -6,10 +6,10 @@
 
 mod common;
 
-use common::scratch;
+use common::{cpu_seconds_of, finish, saved, setup, usf_run};
 use std::os::unix::process::CommandExt;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::Path;
+use std::process::Command;
 use std::time::{Duration, Instant};
 use usf::results::Partial;
 
@@ -26,36 +26,6 @@ const INTERVAL: f64 = 0.3;
 /// (BENCHMARKS.md: 0.33 s to the first MD sample); and the checkpoint's own wait for the
 /// states it asks for.
 const STARTUP: f64 = 0.6;
-
-fn usf_run(config: &Path, out: &Path, workers: u32, extra: &[&str]) -> Command {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_usf"));
-    cmd.args([
-        "run",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ])
-    .args(["--workers", &workers.to_string(), "--quiet"])
-    .args(extra)
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped());
-    cmd
-}
-
-fn finish(child: Child) -> (i32, String) {
-    let out = child.wait_with_output().unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn setup(name: &str, text: &str) -> (PathBuf, PathBuf) {
-    let dir = scratch(name);
-    let config = dir.join("c.toml");
-    std::fs::write(&config, text).unwrap();
-    (dir, config)
-}
 
 /// The summary of the run uninterrupted (made once for the tests of this file).
 fn reference(_: &Path, config: &Path) -> Vec<u8> {
@@ -77,51 +47,6 @@ fn reference(_: &Path, config: &Path) -> Vec<u8> {
         std::fs::read(whole.join("ck/summary.json")).unwrap()
     })
     .clone()
-}
-
-/// The CPU seconds (user and system) the processes have used so far, from /proc/PID/stat.
-fn cpu_seconds_of(pids: &[u32]) -> f64 {
-    // SAFETY: sysconf only reads a constant of the system.
-    let tick = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
-    pids.iter()
-        .filter_map(|&p| usf::runner::registry::stat_fields(p))
-        .map(|f| {
-            // utime and stime, fields 14 and 15 of stat (11 and 12 after the name).
-            let ticks = |k: usize| f.get(k).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-            (ticks(11) + ticks(12)) / tick
-        })
-        .sum()
-}
-
-/// (finished trajectories, in flight, the CPU seconds of both) in a checkpoint, if it reads:
-/// the work a resume keeps.
-fn saved(file: &Path) -> (usize, usize, f64) {
-    let Ok(p) = Partial::read(file) else {
-        return (0, 0, 0.0);
-    };
-    let mut cpu: f64 = p
-        .records
-        .iter()
-        .flat_map(|r| r.done.values().map(|t| t.end.cpu_seconds))
-        .sum();
-    let dir = file.parent().unwrap();
-    let inflight = usf::runner::inflight::load(dir, None, p.config_hash);
-    let mut continuing = 0;
-    for s in &inflight {
-        let done = p.records[s.scene as usize].done.contains_key(&s.trajectory);
-        if let (false, Ok(state)) = (
-            done,
-            usf::state::restore::<usf::trajectory::InFlight>(&s.state),
-        ) {
-            cpu += state.cpu_seconds();
-            continuing += 1;
-        }
-    }
-    (
-        p.records.iter().map(|r| r.done.len()).sum(),
-        continuing,
-        cpu,
-    )
 }
 
 /// A small deterministic generator for the kill moments (the test's seed, not the run's).
@@ -205,7 +130,7 @@ fn sigkill_of_the_process_group_at_twenty_moments_loses_at_most_an_interval_each
         let alive = started.elapsed().as_secs_f64();
         kills += 1;
         let after = saved(&checkpoint);
-        let gained = after.2 - before.2;
+        let gained = after.cpu - before.cpu;
         // The workers' CPU time that no checkpoint kept: the work since the last checkpoint,
         // and the start-up before the first sample. (CPU, not wall: on a loaded machine the
         // workers get less than the wall time, and it is their work that counts.)
@@ -213,9 +138,12 @@ fn sigkill_of_the_process_group_at_twenty_moments_loses_at_most_an_interval_each
         let bound = workers as f64 * (INTERVAL + STARTUP);
         println!(
             "{kills:>4} | {workers} | {alive:.2} | {} (+{}) → {} (+{}) | {spent:.2} | {gained:.2} | {lost:.2} | {bound:.2}",
-            before.0, before.1, after.0, after.1
+            before.finished, before.continuing, after.finished, after.continuing
         );
-        assert!(after.0 >= before.0, "a kill lost saved trajectories: {err}");
+        assert!(
+            after.finished >= before.finished,
+            "a kill lost saved trajectories: {err}"
+        );
         assert!(
             lost <= bound,
             "kill {kills}: {lost:.2} CPU s lost, more than an interval and the start-up ({bound:.2})"
@@ -254,7 +182,8 @@ fn a_damaged_checkpoint_gives_way_to_the_previous_one() {
     let checkpoint = cut.join("ck/checkpoint.postcard");
     let prev = cut.join("ck/checkpoint.prev.postcard");
     let start = Instant::now();
-    while !(prev.exists() && saved(&prev).0 > 0) && start.elapsed() < Duration::from_secs(20) {
+    while !(prev.exists() && saved(&prev).finished > 0) && start.elapsed() < Duration::from_secs(20)
+    {
         std::thread::sleep(Duration::from_millis(50));
     }
     // SAFETY: as above.
@@ -318,11 +247,14 @@ fn max_hours_stops_with_a_checkpoint_and_a_status_of_its_own() {
     let kept = saved(&out.join("ck/checkpoint.postcard"));
     println!(
         "kept at --max-hours: {} finished, {} in flight",
-        kept.0, kept.1
+        kept.finished, kept.continuing
     );
-    assert!(kept.0 > 0);
+    assert!(kept.finished > 0);
     // Stopped for time, every trajectory in flight was asked for its state first.
-    assert!(kept.1 > 0, "no trajectory in flight kept at --max-hours");
+    assert!(
+        kept.continuing > 0,
+        "no trajectory in flight kept at --max-hours"
+    );
     let (code, err) = finish(usf_run(&config, &out, 2, &["--resume"]).spawn().unwrap());
     assert_eq!(code, 0, "{err}");
     assert!(std::fs::read(out.join("ck/summary.json")).unwrap() == want);

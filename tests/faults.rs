@@ -400,12 +400,31 @@ fn a_batch_means_scene_that_lost_one_of_two_trajectories_still_gives_finite_numb
 }
 
 /// A run killed with SIGKILL (forged here: an entry whose coordinator is gone, and its
-/// shared memory): the next usf command of any kind frees both, and `usf monitor` says
-/// what it freed when it is the one that finds it.
+/// shared memory; tests/killed_coordinator.rs kills a real one): the next usf command of
+/// any kind frees its memory and marks its entry killed, and `usf monitor` says what was
+/// freed.
 #[test]
 fn any_next_command_frees_what_a_killed_run_left_and_the_monitor_says_what() {
-    let registry = usf::runner::registry::dir().unwrap();
+    use std::os::unix::fs::DirBuilderExt;
+    // A registry of this test's own, which no other usf of the machine scans.
+    let private = scratch("forged-dead").join("private");
+    std::fs::DirBuilder::new()
+        .mode(0o700)
+        .create(&private)
+        .unwrap();
+    let registry = private.join("registry");
     std::fs::create_dir_all(&registry).unwrap();
+    let usf = |args: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_usf"))
+            .args(args)
+            .env("USF_PRIVATE_DIR", &private)
+            .output()
+            .unwrap();
+        (
+            out.status.code().unwrap_or(-1),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
     let forge = |run: &str| {
         let entry = serde_json::json!({
             "run": run, "name": format!("forged-{run}"), "pid": u32::MAX - 11,
@@ -419,20 +438,34 @@ fn any_next_command_frees_what_a_killed_run_left_and_the_monitor_says_what() {
     };
     let run = format!("dead{:x}a", std::process::id());
     let (file, shm) = forge(&run);
-    let (code, _, err) = common::usf(&["completions", "bash"]);
+    let (code, err) = usf(&["completions", "bash"]);
     assert_eq!(code, 0, "{err}");
-    assert!(!file.exists() && !shm.exists(), "usf completions left them");
+    assert!(!shm.exists(), "usf completions left its shared memory");
+    let said = std::fs::read_to_string(&file).unwrap();
+    assert!(
+        said.contains("\"killed\"") && said.contains("1 shared-memory files (0.0 MB)"),
+        "{said}"
+    );
+    let (_, err) = usf(&["monitor", "--once", &format!("forged-{run}")]);
+    println!("{err}");
+    assert!(
+        err.contains(&run)
+            && err.contains("killed")
+            && err.contains("freed 1 shared-memory files (0.0 MB)"),
+        "{err}"
+    );
+    let _ = std::fs::remove_file(&file);
 
     let run = format!("dead{:x}b", std::process::id());
     let (file, shm) = forge(&run);
-    let (_, _, err) = common::usf(&["monitor", "--once", &format!("forged-{run}")]);
+    let (_, err) = usf(&["monitor", "--once", &format!("forged-{run}")]);
     println!("{err}");
-    assert!(!file.exists() && !shm.exists(), "usf monitor left them");
-    // Unless a test beside this one scanned first, this monitor reports it.
-    if err.contains(&run) {
-        assert!(
-            err.contains("killed") && err.contains("freed 1 shared-memory files (0.0 MB)"),
-            "{err}"
-        );
-    }
+    assert!(!shm.exists(), "usf monitor left its shared memory");
+    assert!(
+        err.contains(&run)
+            && err.contains("killed")
+            && err.contains("freed 1 shared-memory files (0.0 MB)"),
+        "{err}"
+    );
+    let _ = std::fs::remove_file(&file);
 }

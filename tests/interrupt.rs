@@ -3,9 +3,9 @@
 
 mod common;
 
-use common::{scratch, workers_of};
+use common::{finish, scratch, usf_run, workers_of};
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::time::Duration;
 
 /// Langevin scenes long enough (≈ 10 s on 2 workers) to be interrupted mid-run, one with a
@@ -16,29 +16,8 @@ const CONFIG: &str = "name = \"rs\"\nseed = 9\n\
     [[scene]]\nalpha = 0.85\ntrajectories = 8\ntarget_error = 0.01\n";
 
 fn start(config: &Path, out: &Path, resume: bool) -> Child {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_usf"));
-    cmd.args([
-        "run",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ])
-    .args(["--workers", "2", "--quiet"]);
-    if resume {
-        cmd.arg("--resume");
-    }
-    cmd.stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
-}
-
-fn finish(child: Child) -> (i32, String) {
-    let out = child.wait_with_output().unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8(out.stderr).unwrap(),
-    )
+    let extra: &[&str] = if resume { &["--resume"] } else { &[] };
+    usf_run(config, out, 2, extra).spawn().unwrap()
 }
 
 fn interrupt(config: &Path, out: &Path, signal: i32, name: &str) -> String {

@@ -11,7 +11,7 @@ mod common;
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 /// Named per test process, so that other runs on the machine are not counted.
@@ -23,16 +23,7 @@ const CONFIG: &str = "name = \"NAME\"\nseed = 4\n\
     trajectories = 12\nmeasure = 400000\n";
 
 fn start(bin: &Path, config: &Path, out: &Path, uid: Option<(u32, u32)>) -> Child {
-    let mut cmd = Command::new(bin);
-    cmd.args([
-        "run",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ])
-    .args(["--workers", "2", "--quiet"])
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped());
+    let mut cmd = common::run_of(bin, config, out, 2, &[]);
     if let Some((u, g)) = uid {
         cmd.uid(u).gid(g).env("HOME", "/tmp");
     }

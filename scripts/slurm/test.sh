@@ -85,6 +85,41 @@ echo "slurm test: merge $m: $state $(since "$t") after the array"
 same "$work/ok/slurmed"
 echo "slurm test: merged results byte-identical to the single run"
 
+# Two shards writing into one folder at once (a checkpoint every 0.12 s each), with another
+# node's half-written checkpoint and shard file planted there under pids that mean nothing
+# here (1, a live process of this node; 999999, none), and a torn temporary of this node's
+# own under a pid that is gone: each shard, as it finishes, sweeps this node's torn
+# temporary and keeps the other node's files, whatever their pids.
+sed -e 's/^name = "slurmed"/name = "pair"/' -e 's/measure = 500/measure = 30000/' \
+  -e '2a checkpoint_every = 0.002' "$work/c.toml" > "$work/p.toml"
+"$usf" run "$work/p.toml" --out "$work/single" --quiet > /dev/null
+host=$(tr -c 'A-Za-z0-9_\n-' '-' < /proc/sys/kernel/hostname)
+pair=$work/pair/pair
+mkdir -p "$pair"
+theirs=("$pair/.checkpoint-shard-2-of-2.postcard.node-b.1.tmp" "$pair/.shard-1-of-2.postcard.node-b.999999.tmp")
+mine=$pair/.checkpoint-shard-1-of-2.postcard.$host.999999.tmp
+for f in "${theirs[@]}" "$mine"; do echo "half a file" > "$f"; done
+t=$(now)
+config=$work/p.toml submit --out "$work/pair" --usf "$usf" --shards 2
+read -r a m <<< "$jobs"
+together=0
+for _ in $(seq 1500); do
+  running=$(squeue -h -j "$a" -t RUNNING 2> /dev/null | wc -l)
+  [ "$running" -ge 2 ] && together=1
+  [ -z "$(squeue -h -j "$a" 2> /dev/null)" ] && break
+  sleep 0.1
+done
+state=$(finish "$m")
+echo "slurm test: 2 shards into one folder: merge $state in $(since "$t"); both running at once: $([ $together = 1 ] && echo yes || echo no)"
+[ "$state" = COMPLETED ] || { cat "$pair/"slurm-*.out; exit 1; }
+[ $together = 1 ] || { echo "slurm test: the two shards never ran at once"; exit 1; }
+for f in "${theirs[@]}"; do
+  [ -e "$f" ] || { echo "slurm test: a shard removed another node's $(basename "$f")"; exit 1; }
+done
+[ ! -e "$mine" ] || { echo "slurm test: this node's torn temporary was left"; exit 1; }
+same "$pair" pair
+echo "slurm test: both shards' results merged byte-identical to the single run; the other node's 2 files kept, this node's torn one removed"
+
 # A usf that fails as shard 2 of 4.
 cat > "$work/flaky" << FLAKY
 #!/bin/sh

@@ -31,6 +31,8 @@ struct SceneState {
     record: SceneRecord,
     /// Wall seconds of the longest finished trajectory (the scale a hung one is judged by).
     longest_wall: Option<f64>,
+    /// CPU seconds of the costliest finished trajectory (the same, in its worker's CPU).
+    longest_cpu: Option<f64>,
     live: LiveEstimates,
 }
 
@@ -39,6 +41,10 @@ impl SceneState {
         self.longest_wall = Some(
             self.longest_wall
                 .map_or(t.end.wall_seconds, |w| w.max(t.end.wall_seconds)),
+        );
+        self.longest_cpu = Some(
+            self.longest_cpu
+                .map_or(t.end.cpu_seconds, |c| c.max(t.end.cpu_seconds)),
         );
         self.record.done.insert(trajectory, t);
     }
@@ -133,6 +139,7 @@ impl Aggregator {
                     open: BTreeMap::new(),
                     record: SceneRecord::default(),
                     longest_wall: None,
+                    longest_cpu: None,
                     live: LiveEstimates::default(),
                 })
                 .collect(),
@@ -402,6 +409,11 @@ impl Aggregator {
     /// Wall seconds of the longest finished trajectory of `scene`, if any finished.
     pub fn longest_wall(&self, scene: u32) -> Option<f64> {
         self.scenes.get(scene as usize)?.longest_wall
+    }
+
+    /// CPU seconds of the costliest finished trajectory of `scene`, if any finished.
+    pub fn longest_cpu(&self, scene: u32) -> Option<f64> {
+        self.scenes.get(scene as usize)?.longest_cpu
     }
 
     /// Trajectories ended for good (finished or failed), over all scenes.

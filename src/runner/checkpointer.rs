@@ -20,6 +20,62 @@ use std::time::{Duration, Instant};
 /// checkpoint; one whose worker dies or is found hung is answered by its death.
 const ASK_FLOOR: Duration = Duration::from_secs(2);
 
+/// The states asked for and how long they are waited for: one checkpoint interval
+/// ([`ASK_FLOOR`] at least) for a periodic checkpoint; until a stop's last moment, however
+/// long a sample takes, for a `--max-hours` stop.
+struct Asks {
+    every: Option<Duration>,
+    /// The jobs asked for their states, still to answer, and until when they are waited for.
+    asked: Option<(Instant, std::collections::HashSet<Job>)>,
+    /// A `--max-hours` stop's last moment to wait for states.
+    stop: Option<Instant>,
+}
+
+impl Asks {
+    fn new(every: Option<Duration>) -> Asks {
+        Asks {
+            every,
+            asked: None,
+            stop: None,
+        }
+    }
+
+    fn asking(&self) -> bool {
+        self.asked.is_some()
+    }
+
+    /// The coordinator asked these jobs for their states: they are waited for up to one
+    /// checkpoint interval ([`ASK_FLOOR`] at least), or during a stop until its
+    /// [`Asks::cap`], however long a sample takes.
+    fn ask(&mut self, jobs: Vec<Job>) {
+        let wait = self.every.map_or(ASK_FLOOR, |e| e.max(ASK_FLOOR));
+        let until = self.stop.unwrap_or_else(|| Instant::now() + wait);
+        self.asked = Some((until, jobs.into_iter().collect()));
+    }
+
+    /// A stop: states are waited for until `until`, the time left less the write's. A
+    /// periodic ask under way is dropped (its answers still count), so that the stop asks
+    /// every trajectory in flight, those started since included.
+    fn cap(&mut self, until: Instant) {
+        self.stop = Some(until);
+        self.asked = None;
+    }
+
+    /// A job answered, or ended, or lost its worker: nothing more to wait for from it.
+    fn answered(&mut self, job: Job) {
+        if let Some((_, waiting)) = self.asked.as_mut() {
+            waiting.remove(&job);
+        }
+    }
+
+    /// Every job asked has answered (or the wait is over): time to write.
+    fn answered_all(&self) -> bool {
+        self.asked
+            .as_ref()
+            .is_some_and(|(until, waiting)| waiting.is_empty() || Instant::now() >= *until)
+    }
+}
+
 /// When a `--max-hours` stop stops waiting for states: at the hours' end less the time to
 /// write the checkpoint (twice the longest periodic write, at least a second), but never
 /// sooner than [`ASK_FLOOR`] after the ask.
@@ -41,8 +97,7 @@ pub struct Checkpointer {
     every: Option<Duration>,
     last: Instant,
     writing: Option<std::thread::JoinHandle<Result<(u64, f64)>>>,
-    /// The jobs asked for their states, still to answer, and until when they are waited for.
-    asked: Option<(Instant, std::collections::HashSet<Job>)>,
+    asks: Asks,
     /// Failed writes since the last that succeeded: the first is reported, then the
     /// recovery.
     failing: u32,
@@ -54,8 +109,6 @@ pub struct Checkpointer {
     bytes: u64,
     /// Seconds the coordinator itself spent copying the records (what it stalls for).
     stall: f64,
-    /// A `--max-hours` stop's last moment to wait for states.
-    stop: Option<Instant>,
     /// When the run's clock started, and how long it may last (`--max-hours` less the share
     /// left for stopping, and the hours themselves).
     wall: Instant,
@@ -75,14 +128,13 @@ impl Checkpointer {
             every: plan.checkpoint_every,
             last: Instant::now(),
             writing: None,
-            asked: None,
+            asks: Asks::new(plan.checkpoint_every),
             failing: 0,
             written: 0,
             seconds: 0.0,
             longest: 0.0,
             bytes: 0,
             stall: 0.0,
-            stop: None,
             wall,
             deadline: plan.deadline,
             max_hours: plan.opts.max_hours.unwrap_or_default(),
@@ -98,47 +150,11 @@ impl Checkpointer {
     fn due(&self) -> bool {
         self.every.is_some_and(|every| self.last.elapsed() >= every)
             && self.writing.as_ref().is_none_or(|w| w.is_finished())
-            && self.asked.is_none()
-    }
-
-    fn asking(&self) -> bool {
-        self.asked.is_some()
-    }
-
-    /// The coordinator asked these jobs for their states: they are waited for up to one
-    /// checkpoint interval ([`ASK_FLOOR`] at least), or until a stop's [`Checkpointer::cap`].
-    fn ask(&mut self, jobs: Vec<Job>) {
-        let wait = self.every.map_or(ASK_FLOOR, |e| e.max(ASK_FLOOR));
-        self.asked = Some((Instant::now() + wait, jobs.into_iter().collect()));
-        if let Some(until) = self.stop {
-            self.cap(until);
-        }
-    }
-
-    /// A stop: states are waited for no later than `until`.
-    fn cap(&mut self, until: Instant) {
-        self.stop = Some(until);
-        if let Some((at, _)) = self.asked.as_mut() {
-            *at = (*at).min(until);
-        }
-    }
-
-    /// A job answered, or ended, or lost its worker: nothing more to wait for from it.
-    fn answered(&mut self, job: Job) {
-        if let Some((_, waiting)) = self.asked.as_mut() {
-            waiting.remove(&job);
-        }
-    }
-
-    /// Every job asked has answered (or the wait is over): time to write.
-    fn answered_all(&self) -> bool {
-        self.asked
-            .as_ref()
-            .is_some_and(|(until, waiting)| waiting.is_empty() || Instant::now() >= *until)
+            && !self.asks.asking()
     }
 
     fn write(&mut self, finished: Partial, inflight: Vec<Saved>) {
-        self.asked = None;
+        self.asks.asked = None;
         if self.writing.as_ref().is_some_and(|w| !w.is_finished()) {
             return;
         }
@@ -209,19 +225,20 @@ impl Duty for Checkpointer {
     /// loses nothing a sample's time can save.
     fn turn(&mut self, live: &mut Live) -> Result<Option<Ending>> {
         for job in &live.settled {
-            self.answered(*job);
+            self.asks.answered(*job);
         }
         let out_of_time = self
             .deadline
             .is_some_and(|limit| self.wall.elapsed() >= limit);
-        if out_of_time && self.stop.is_none() {
-            self.cap(stop_by(self.wall, self.max_hours, self.longest));
+        if out_of_time && self.asks.stop.is_none() {
+            self.asks
+                .cap(stop_by(self.wall, self.max_hours, self.longest));
         }
-        if (self.due() || out_of_time) && !self.asking() {
+        if (self.due() || out_of_time) && !self.asks.asking() {
             let busy = live.pool.order_busy(&Order::Checkpoint);
-            self.ask(busy);
+            self.asks.ask(busy);
         }
-        if self.answered_all() {
+        if self.asks.answered_all() {
             if out_of_time {
                 // The run's own checkpoint follows; it must not race a periodic one.
                 self.report();
@@ -239,5 +256,39 @@ impl Duty for Checkpointer {
     /// Waits for a write in progress: the checkpoint the run ends with must not race it.
     fn finish(&mut self, _: &mut Live) {
         self.report();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A checkpoint waits one interval (two seconds at least) for the states it asked for;
+    /// a `--max-hours` stop waits for every trajectory in flight, those the periodic ask
+    /// under way missed included, until its end less the write's time, however long a
+    /// sample takes (a state that takes longer than the interval was left out before).
+    #[test]
+    fn a_stop_waits_for_every_state_within_the_time_left() {
+        let job = |trajectory| Job {
+            scene: 0,
+            trajectory,
+        };
+        let mut a = Asks::new(Some(Duration::from_secs_f64(1.2)));
+        let asked = Instant::now();
+        a.ask(vec![job(0)]);
+        let (at, _) = a.asked.as_ref().unwrap();
+        assert!(*at >= asked + ASK_FLOOR && *at <= Instant::now() + ASK_FLOOR);
+        let until = Instant::now() + Duration::from_secs(30);
+        a.cap(until);
+        assert!(!a.asking(), "the stop asks anew");
+        a.ask(vec![job(0), job(1)]);
+        let (at, waiting) = a.asked.as_ref().unwrap();
+        assert_eq!(*at, until);
+        assert_eq!(waiting.len(), 2);
+        assert!(!a.answered_all());
+        a.answered(job(0));
+        assert!(!a.answered_all());
+        a.answered(job(1));
+        assert!(a.answered_all());
     }
 }

@@ -10,7 +10,7 @@ use super::dispatch::Dispatch;
 use super::duties::{Board, Duty, Snapshots};
 use super::ledger::Ledger;
 use super::live::Live;
-use super::pool::{HUNG_FLOOR, Launch, Pool};
+use super::pool::{HUNG_FLOOR, Launch, Longest, Pool};
 use super::progress::Progress;
 use super::protocol::Block;
 use super::registry::{self, Entry};
@@ -147,10 +147,13 @@ fn turn(
         return Ok(Some(Ending::Interrupted(sig)));
     }
     let agg = &live.ledger.agg;
-    for (index, why) in live
-        .pool
-        .stop_stalled(|scene| agg.longest_wall(scene), HUNG_FLOOR)
-    {
+    let longest = |scene| {
+        Some(Longest {
+            wall: agg.longest_wall(scene)?,
+            cpu: agg.longest_cpu(scene)?,
+        })
+    };
+    for (index, why) in live.pool.stop_stalled(longest, HUNG_FLOOR) {
         eprintln!("usf: replacing worker {index}: {why}");
     }
     for exit in live.pool.reap()? {

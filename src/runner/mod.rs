@@ -32,6 +32,7 @@ pub mod ending;
 pub mod inflight;
 mod ledger;
 mod live;
+pub mod pause;
 pub mod plan;
 pub mod pool;
 pub mod progress;

@@ -17,10 +17,41 @@ use std::time::{Duration, Instant};
 /// A worker stopped by a signal (SIGSTOP, SIGTSTP) this long is replaced: its trajectory
 /// is rerun from its seed by another. (A worker under a debugger is traced, not stopped.)
 pub const STOPPED_GRACE: Duration = Duration::from_secs(5);
-/// A trajectory that has run this many times longer than the longest finished one of its
-/// scene is hung (an endless loop): its worker is replaced. Never sooner than HUNG_FLOOR.
+/// A trajectory whose worker has used this many times the CPU of the costliest finished one
+/// of its scene is hung (an endless loop), and so is one whose worker has used no CPU at
+/// all for this many times the longest finished one's wall time (a deadlock): its worker is
+/// replaced. Never sooner than HUNG_FLOOR. Judged by CPU, not by wall time: a worker
+/// starved on a loaded machine (`nice -n 19`) takes longer but still moves.
 pub const HUNG_FACTOR: f64 = 10.0;
 pub const HUNG_FLOOR: Duration = Duration::from_secs(60);
+
+/// What a hung trajectory is judged against: the longest finished trajectory of its scene,
+/// in wall seconds and in CPU seconds.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Longest {
+    pub wall: f64,
+    pub cpu: f64,
+}
+
+/// A job's CPU as its worker's process shows it (/proc/PID/stat): the process' CPU seconds
+/// when the job was handed over, when last seen, and since when they have not moved.
+#[derive(Clone, Copy, Debug)]
+pub struct Cpu {
+    at_start: f64,
+    seen: f64,
+    moved: Instant,
+}
+
+impl Cpu {
+    fn of(pid: u32) -> Cpu {
+        let now = super::registry::cpu_seconds(pid).unwrap_or(0.0);
+        Cpu {
+            at_start: now,
+            seen: now,
+            moved: Instant::now(),
+        }
+    }
+}
 
 /// What a worker process is doing, as the coordinator last saw it.
 #[derive(Debug)]
@@ -30,13 +61,14 @@ pub enum Phase {
     /// Told that no job will come (its stdin closed): it exits by itself.
     Leaving { since: Instant },
     /// Running `job`, handed over at `since`.
-    Running { job: Job, since: Instant },
+    Running { job: Job, since: Instant, cpu: Cpu },
     /// Running `job` but stopped by a signal, seen so first at `at`: replaced after
     /// [`STOPPED_GRACE`] unless it continues.
     Stopped {
         job: Job,
         since: Instant,
         at: Instant,
+        cpu: Cpu,
     },
     /// Killed by the coordinator for `why`; once it has exited, its job (if it had one) is
     /// lost for that reason.
@@ -113,38 +145,77 @@ impl Worker {
     }
 
     /// Why a worker with a job must be replaced although it lives: stopped for too long,
-    /// or running far longer than `longest` (the longest finished trajectory of its
-    /// scene, in seconds) allows. Marks it stopped, or running again, as it finds it.
-    pub fn stalled(&mut self, longest: Option<f64>, floor: Duration) -> Option<String> {
-        let since = match self.phase {
-            Phase::Running { job, since } => {
-                if is_stopped(self.child.id()) {
+    /// having used far more CPU than `longest` (the longest finished trajectory of its
+    /// scene) took, or none at all for far longer than it took. Marks it stopped, or
+    /// running again, as it finds it.
+    pub fn stalled(&mut self, longest: Option<Longest>, floor: Duration) -> Option<String> {
+        let pid = self.child.id();
+        let cpu = match &mut self.phase {
+            Phase::Running { job, since, cpu } => {
+                let (job, since, cpu) = (*job, *since, *cpu);
+                if is_stopped(pid) {
                     let at = Instant::now();
-                    self.phase = Phase::Stopped { job, since, at };
+                    self.phase = Phase::Stopped {
+                        job,
+                        since,
+                        at,
+                        cpu,
+                    };
                 }
-                since
+                cpu
             }
-            Phase::Stopped { job, since, .. } => {
-                if !is_stopped(self.child.id()) {
-                    self.phase = Phase::Running { job, since };
+            Phase::Stopped {
+                job,
+                since,
+                at,
+                cpu,
+            } => {
+                let (job, since, at, cpu) = (*job, *since, *at, *cpu);
+                if !is_stopped(pid) {
+                    self.phase = Phase::Running { job, since, cpu };
+                } else if at.elapsed() >= STOPPED_GRACE {
+                    return Some(format!(
+                        "its worker was stopped by a signal for {STOPPED_GRACE:?}"
+                    ));
                 }
-                since
+                cpu
             }
             _ => return None,
         };
-        if let Phase::Stopped { at, .. } = self.phase
-            && at.elapsed() >= STOPPED_GRACE
-        {
+        // A stopped worker uses no CPU by its own doing: judged only by its grace.
+        if matches!(self.phase, Phase::Stopped { .. }) {
+            return None;
+        }
+        let now = super::registry::cpu_seconds(pid)?;
+        let cpu = if now == cpu.seen {
+            cpu
+        } else {
+            let moved = Cpu {
+                seen: now,
+                moved: Instant::now(),
+                ..cpu
+            };
+            if let Phase::Running { cpu, .. } = &mut self.phase {
+                *cpu = moved;
+            }
+            moved
+        };
+        let longest = longest?;
+        let used = now - cpu.at_start;
+        let cpu_limit = floor.as_secs_f64().max(HUNG_FACTOR * longest.cpu);
+        if used > cpu_limit {
             return Some(format!(
-                "its worker was stopped by a signal for {STOPPED_GRACE:?}"
+                "its worker used {used:.1} CPU s on it, over {HUNG_FACTOR}× the costliest finished trajectory of its scene ({:.3} CPU s): hung",
+                longest.cpu
             ));
         }
-        let limit = floor.max(Duration::from_secs_f64(HUNG_FACTOR * longest?));
-        (since.elapsed() > limit).then(|| {
+        let idle = cpu.moved.elapsed();
+        let idle_limit = floor.max(Duration::from_secs_f64(HUNG_FACTOR * longest.wall));
+        (idle > idle_limit).then(|| {
             format!(
-                "it ran {:.1} s, over {HUNG_FACTOR}× the longest finished trajectory of its scene ({:.3} s): hung",
-                since.elapsed().as_secs_f64(),
-                longest.unwrap_or(0.0)
+                "its worker used no CPU for {:.1} s, over {HUNG_FACTOR}× the longest finished trajectory of its scene ({:.3} s): hung",
+                idle.as_secs_f64(),
+                longest.wall
             )
         })
     }
@@ -298,6 +369,7 @@ impl Pool {
                 w.phase = Phase::Running {
                     job,
                     since: Instant::now(),
+                    cpu: Cpu::of(w.child.id()),
                 };
             }
             Next::Wait => {}
@@ -343,7 +415,7 @@ impl Pool {
     /// scene's longest finished trajectory; returns them with why.
     pub fn stop_stalled(
         &mut self,
-        longest: impl Fn(u32) -> Option<f64>,
+        longest: impl Fn(u32) -> Option<Longest>,
         floor: Duration,
     ) -> Vec<(u32, String)> {
         let mut stalled = Vec::new();
@@ -533,42 +605,136 @@ mod tests {
         assert_eq!(p.alive(), 0);
     }
 
-    fn sleeper() -> (Pool, u32) {
-        let mut p = pool("sleep", &["30"], 1);
+    fn running(program: &str, args: &[&str]) -> (Pool, u32) {
+        let mut p = pool(program, args, 1);
         let k = p.spawn().unwrap();
+        // Past its exec, whose CPU is not the job's.
+        std::thread::sleep(Duration::from_millis(100));
         p.give(k, Next::Run(job(0), Order::Run(job(0))));
         (p, k)
     }
 
-    /// A process that neither sends nor ends (as a worker in an endless loop looks from
-    /// outside): replaced once it has run HUNG_FACTOR times the longest finished
-    /// trajectory, and not before, and never with no finished trajectory to compare with.
+    fn sleeper() -> (Pool, u32) {
+        running("sleep", &["30"])
+    }
+
+    /// A process that computes without end, as a worker in an endless loop does.
+    fn spinner() -> (Pool, u32) {
+        running("sh", &["-c", "while :; do :; done"])
+    }
+
+    fn longest(wall: f64, cpu: f64) -> Option<Longest> {
+        Some(Longest { wall, cpu })
+    }
+
+    /// The CPU seconds worker `k` has used on its job.
+    fn used(p: &mut Pool, k: u32) -> f64 {
+        let w = p.get_mut(k).unwrap();
+        let Phase::Running { cpu, .. } = w.phase else {
+            panic!("not running: {:?}", w.phase)
+        };
+        super::super::registry::cpu_seconds(w.pid()).unwrap() - cpu.at_start
+    }
+
+    /// Waits until worker `k` has used `cpu` CPU seconds on its job (a loaded machine
+    /// gives it less than a core).
+    fn until_used(p: &mut Pool, k: u32, cpu: f64) {
+        let start = Instant::now();
+        while used(p, k) < cpu {
+            assert!(
+                start.elapsed() < Duration::from_secs(60),
+                "the spinner got {cpu} CPU s in no minute"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// A process that neither computes nor ends (as a deadlocked worker looks from
+    /// outside): replaced once it has used no CPU for HUNG_FACTOR times the longest
+    /// finished trajectory's wall time, and not before, and never with no finished
+    /// trajectory to compare with.
     #[test]
-    fn a_hung_worker_is_found_by_its_scene_s_longest_trajectory() {
+    fn a_deadlocked_worker_is_found_by_its_scene_s_longest_trajectory() {
         let (mut p, k) = sleeper();
         let floor = Duration::from_millis(100);
         let w = p.get_mut(k).unwrap();
-        assert_eq!(w.stalled(Some(0.05), floor), None, "too early");
+        assert_eq!(w.stalled(longest(0.05, 0.05), floor), None, "too early");
         std::thread::sleep(Duration::from_millis(600));
         assert_eq!(w.stalled(None, floor), None, "no scale to judge by");
-        assert_eq!(w.stalled(Some(0.1), floor), None, "within 10× of 0.1 s");
+        assert_eq!(
+            w.stalled(longest(0.1, 0.1), floor),
+            None,
+            "within 10× of 0.1 s"
+        );
         let why = w
-            .stalled(Some(0.05), floor)
+            .stalled(longest(0.05, 0.05), floor)
             .expect("hung after 12× of 0.05 s");
         println!("{why}");
-        assert!(why.contains("hung"));
+        assert!(why.contains("no CPU") && why.contains("hung"), "{why}");
         p.job_ended(k);
         let w = p.get_mut(k).unwrap();
-        assert_eq!(w.stalled(Some(0.05), floor), None, "idle workers wait");
-        assert!(p.stop_stalled(|_| Some(0.05), floor).is_empty());
+        assert_eq!(
+            w.stalled(longest(0.05, 0.05), floor),
+            None,
+            "idle workers wait"
+        );
+        assert!(p.stop_stalled(|_| longest(0.05, 0.05), floor).is_empty());
         p.give(k, Next::Run(job(1), Order::Run(job(1))));
         std::thread::sleep(Duration::from_millis(600));
-        let stalled = p.stop_stalled(|_| Some(0.05), floor);
+        let stalled = p.stop_stalled(|_| longest(0.05, 0.05), floor);
         assert_eq!(stalled.len(), 1);
         assert_eq!(p.get_mut(k).unwrap().phase.activity(), Activity::Stopping);
         let exits = reap_all(&mut p, Duration::from_secs(10));
         assert_eq!(exits[0].lost.as_ref().unwrap().0, job(1));
         assert!(exits[0].lost.as_ref().unwrap().1.contains("hung"));
+    }
+
+    /// A process in an endless loop: replaced once it has used HUNG_FACTOR times the CPU
+    /// of the costliest finished trajectory, however long that took in wall time.
+    #[test]
+    fn an_endless_loop_is_found_by_its_cpu() {
+        let (mut p, k) = spinner();
+        let floor = Duration::from_millis(100);
+        until_used(&mut p, k, 0.3);
+        let w = p.get_mut(k).unwrap();
+        assert_eq!(
+            w.stalled(longest(0.01, 0.05), floor),
+            None,
+            "within 10× of 0.05 CPU s"
+        );
+        until_used(&mut p, k, 0.6);
+        let w = p.get_mut(k).unwrap();
+        let why = w
+            .stalled(longest(1e3, 0.05), floor)
+            .expect("hung after 12× of 0.05 CPU s");
+        println!("{why}");
+        assert!(why.contains("CPU s") && why.contains("hung"), "{why}");
+        p.close(true);
+    }
+
+    /// A worker that still moves, however slowly (starved of CPU under `nice -n 19` on a
+    /// loaded machine): it runs far past HUNG_FACTOR times the longest trajectory's wall
+    /// time — what the detector went by before, and replaced it for — but within its CPU,
+    /// and it is left to finish.
+    #[test]
+    fn a_worker_that_still_moves_is_left_alone_past_ten_times_the_wall_time() {
+        let (mut p, k) = spinner();
+        // Long enough that even a share of a percent of a core shows in its CPU seconds.
+        let floor = Duration::from_secs(2);
+        let start = Instant::now();
+        // 0.02 s the longest trajectory's wall time, 10 CPU s its cost: the wall rule
+        // replaced it after the floor, 2 s.
+        while start.elapsed() < Duration::from_secs(3) {
+            let w = p.get_mut(k).unwrap();
+            assert_eq!(
+                w.stalled(longest(0.02, 10.0), floor),
+                None,
+                "replaced after {:.2} s of wall time",
+                start.elapsed().as_secs_f64()
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        p.close(true);
     }
 
     #[test]

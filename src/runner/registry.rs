@@ -2,8 +2,9 @@
 //! told its id. When the run ends it writes how (finished or failed) into the file, which a
 //! monitor reads and which is removed a minute later; a run whose coordinator died without a
 //! word (SIGKILL, a crash) is recognised by its process being gone — or a zombie, or another
-//! process under the same pid — and its entry and its shared memory are cleaned up by the
-//! next scan, so that one crash never hides the runs that follow.
+//! process under the same pid — and its shared memory is freed by the next scan (every usf
+//! command but a worker scans), its entry then saying `Killed` and what was freed for the
+//! minute an ended run is listed, so that one crash never hides the runs that follow.
 
 use anyhow::Result;
 use serde::{Deserialize, Serialize};
@@ -105,6 +106,17 @@ pub fn stat_fields(pid: u32) -> Option<Vec<String>> {
     Some(rest.split_whitespace().map(String::from).collect())
 }
 
+/// The CPU seconds (user and system, every thread's) process `pid` has used, from
+/// /proc/PID/stat (utime and stime, in clock ticks).
+pub fn cpu_seconds(pid: u32) -> Option<f64> {
+    let fields = stat_fields(pid)?;
+    // SAFETY: sysconf only reads a constant of the system.
+    let tick = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    // utime and stime: fields 14 and 15 of stat, 11 and 12 after the command name.
+    let ticks = |k: usize| fields.get(k)?.parse::<f64>().ok();
+    Some((ticks(11)? + ticks(12)?) / tick)
+}
+
 /// The start time of a live, non-zombie process, from /proc/PID/stat.
 pub fn start_time(pid: u32) -> Option<u64> {
     let fields = stat_fields(pid)?;
@@ -143,9 +155,10 @@ fn age(path: &Path) -> Duration {
 }
 
 /// Every run of this machine's registry, oldest id first: running ones with `ended: None`,
-/// ended ones with how they ended. Entries of coordinators that died silently are reported
-/// once as `Killed` and removed with the run's shared memory; ended entries older than a
-/// minute are removed.
+/// ended ones with how they ended. A coordinator that died silently has its run's shared
+/// memory freed by the first scan that finds it, and its entry marked `Killed` with what
+/// was freed, listed for a minute as any ended run; ended entries older than that are
+/// removed.
 pub fn scan() -> Vec<Entry> {
     let Ok(read) = dir().and_then(|d| Ok(std::fs::read_dir(d)?)) else {
         return Vec::new();
@@ -164,9 +177,19 @@ pub fn scan() -> Vec<Entry> {
         };
         match &entry.ended {
             None if !alive(&entry) => {
-                let _ = std::fs::remove_file(&path);
                 entry.freed = Some(free(&entry.run));
                 entry.ended = Some(Ending::Killed);
+                entry.ended_at = Some(boot_seconds());
+                // Kept as an ended run is, so that any monitor of the next minute says how
+                // it ended and what was freed, whichever usf command found it; unless
+                // another scan got there first (its account, not this one's "0 files").
+                let marked = std::fs::read_to_string(&path)
+                    .ok()
+                    .and_then(|t| serde_json::from_str::<Entry>(&t).ok())
+                    .is_some_and(|e| e.ended.is_some());
+                if !marked && write(&entry).is_err() {
+                    let _ = std::fs::remove_file(&path);
+                }
             }
             Some(_) if ended_age(&entry, &path) > KEEP_ENDED => {
                 let _ = std::fs::remove_file(&path);
@@ -184,8 +207,10 @@ pub fn scan() -> Vec<Entry> {
     out
 }
 
-/// Removes a dead run's shared memory: "2 shared-memory files (1.3 MB) and its iceoryx2
-/// folder", what was there.
+/// Removes a dead run's shared memory: its dead nodes through iceoryx2 (which knows every
+/// segment and connection they held), then whatever is left under the run's prefix and its
+/// folder. Says what there was: "14 shared-memory files (1.3 MB), 3 dead iceoryx2 nodes
+/// and its iceoryx2 folder".
 fn free(run: &str) -> String {
     let prefix = format!("usf{run}_");
     let (mut files, mut bytes) = (0u64, 0u64);
@@ -200,15 +225,21 @@ fn free(run: &str) -> String {
         }
     }
     let folder = crate::ipc::root_path(run).is_ok_and(|r| Path::new(&r).exists());
-    let what = format!(
-        "{files} shared-memory files ({:.1} MB){}",
-        bytes as f64 / 1e6,
-        if folder {
-            " and its iceoryx2 folder"
-        } else {
-            ""
+    let nodes = crate::ipc::remove_dead_nodes(run);
+    let mut what = format!("{files} shared-memory files ({:.1} MB)", bytes as f64 / 1e6);
+    match &nodes {
+        Ok(n) if n.removed > 0 || n.failed > 0 => {
+            what += &format!(", {} dead iceoryx2 nodes", n.removed);
+            if n.failed > 0 {
+                what += &format!(" ({} more iceoryx2 could not clean up)", n.failed);
+            }
         }
-    );
+        Ok(_) => {}
+        Err(e) => what += &format!(" (iceoryx2's node list: {e:#})"),
+    }
+    if folder {
+        what += " and its iceoryx2 folder";
+    }
     match crate::ipc::remove_run(run) {
         Ok(()) => what,
         Err(e) => format!("{what}, not all: {e:#}"),

@@ -108,6 +108,17 @@ impl SampleSink for BlockSink<'_> {
         self.stream.send(record)?;
         self.sequence += 1;
         self.publish += t.elapsed();
+        let moment = if head.first_sample == 0 {
+            "warm-up"
+        } else {
+            "measure"
+        };
+        super::pause::at(moment, || {
+            format!(
+                "scene {} trajectory {} next {}",
+                self.scene, self.trajectory, head.first_sample
+            )
+        });
         Ok(())
     }
 }

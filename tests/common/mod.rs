@@ -1,6 +1,8 @@
 //! What the end-to-end tests of the binary share.
 
-use std::process::Command;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
 
 /// Runs `usf ARGS…`: (exit code, stdout, stderr).
 #[allow(dead_code)] // not every test binary that shares this module uses it
@@ -99,4 +101,124 @@ pub fn decode_png(path: &std::path::Path) -> (u32, u32, Vec<[u8; 3]>) {
         .map(|c| [c[0], c[1], c[2]])
         .collect();
     (info.width, info.height, pixels)
+}
+
+/// `usf run CONFIG --out OUT --workers W --quiet EXTRA…`, its output piped.
+#[allow(dead_code)] // not every test binary that shares this module uses it
+pub fn usf_run(config: &Path, out: &Path, workers: u32, extra: &[&str]) -> Command {
+    run_of(
+        Path::new(env!("CARGO_BIN_EXE_usf")),
+        config,
+        out,
+        workers,
+        extra,
+    )
+}
+
+/// [`usf_run`] with the binary `bin` (a copy another user may run).
+#[allow(dead_code)] // not every test binary that shares this module uses it
+pub fn run_of(bin: &Path, config: &Path, out: &Path, workers: u32, extra: &[&str]) -> Command {
+    let mut cmd = Command::new(bin);
+    cmd.arg("run")
+        .arg(config)
+        .arg("--out")
+        .arg(out)
+        .args(["--workers", &workers.to_string(), "--quiet"])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    cmd
+}
+
+/// Waits for a run: (exit code, stderr).
+#[allow(dead_code)] // not every test binary that shares this module uses it
+pub fn finish(child: Child) -> (i32, String) {
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// [`finish`], or a failure saying `what` did not end within `limit` (the run is killed
+/// with its process group, if it made one): a test that hangs fails instead.
+#[allow(dead_code)] // not every test binary that shares this module uses it
+pub fn finish_within(mut child: Child, limit: Duration, what: &str) -> (i32, String) {
+    let start = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > limit {
+            // SAFETY: signals to the child this test started and to its group, if any.
+            unsafe {
+                libc::kill(-(child.id() as i32), libc::SIGKILL);
+                libc::kill(child.id() as i32, libc::SIGKILL);
+            }
+            let (_, err) = finish(child);
+            panic!("{what}: not ended after {limit:?}; killed. Its stderr:\n{err}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    finish(child)
+}
+
+/// A scratch folder with `text` as its config c.toml: (folder, config).
+#[allow(dead_code)] // not every test binary that shares this module uses it
+pub fn setup(name: &str, text: &str) -> (PathBuf, PathBuf) {
+    let dir = scratch(name);
+    let config = dir.join("c.toml");
+    std::fs::write(&config, text).unwrap();
+    (dir, config)
+}
+
+/// The CPU seconds (user and system) the processes have used so far, from /proc/PID/stat;
+/// those gone count nothing.
+#[allow(dead_code)] // not every test binary that shares this module uses it
+pub fn cpu_seconds_of(pids: &[u32]) -> f64 {
+    pids.iter()
+        .filter_map(|&p| usf::runner::registry::cpu_seconds(p))
+        .sum()
+}
+
+/// What a checkpoint keeps: the work a resume would not do again.
+#[derive(Clone, Copy, Debug, Default)]
+#[allow(dead_code)] // not every test binary that shares this module uses every field
+pub struct Saved {
+    /// Trajectories finished.
+    pub finished: usize,
+    /// Trajectories in flight with a state to continue from.
+    pub continuing: usize,
+    /// Of those, the ones still in their warm-up.
+    pub warming: usize,
+    /// The CPU seconds of both.
+    pub cpu: f64,
+}
+
+/// What the checkpoint `file` (with the in-flight states of its folder) keeps; nothing if
+/// it does not read.
+#[allow(dead_code)] // not every test binary that shares this module uses it
+pub fn saved(file: &Path) -> Saved {
+    let Ok(p) = usf::results::Partial::read(file) else {
+        return Saved::default();
+    };
+    let mut out = Saved {
+        finished: p.records.iter().map(|r| r.done.len()).sum(),
+        cpu: p
+            .records
+            .iter()
+            .flat_map(|r| r.done.values().map(|t| t.end.cpu_seconds))
+            .sum(),
+        ..Saved::default()
+    };
+    let dir = file.parent().unwrap();
+    for s in usf::runner::inflight::load(dir, None, p.config_hash) {
+        let done = p.records[s.scene as usize].done.contains_key(&s.trajectory);
+        if let (false, Ok(state)) = (
+            done,
+            usf::state::restore::<usf::trajectory::InFlight>(&s.state),
+        ) {
+            out.cpu += state.cpu_seconds();
+            out.continuing += 1;
+            out.warming += usize::from(s.next == 0);
+        }
+    }
+    out
 }
