@@ -495,16 +495,22 @@ fn running(pid: u32) -> bool {
         .unwrap_or(false)
 }
 
-fn registry_names() -> Vec<String> {
+fn registry_entries() -> Vec<Value> {
     std::fs::read_dir(usf::runner::registry::dir().unwrap())
         .map(|d| {
             d.flatten()
                 .filter_map(|e| std::fs::read_to_string(e.path()).ok())
                 .filter_map(|t| serde_json::from_str::<Value>(&t).ok())
-                .filter_map(|v| v["name"].as_str().map(String::from))
                 .collect()
         })
         .unwrap_or_default()
+}
+
+fn registry_names() -> Vec<String> {
+    registry_entries()
+        .iter()
+        .filter_map(|v| v["name"].as_str().map(String::from))
+        .collect()
 }
 
 #[test]
@@ -558,12 +564,22 @@ fn a_dead_run_does_not_hide_a_live_one_from_the_monitor() {
         !names.contains(&dead_name),
         "the dead run is not: {names:?}"
     );
-    // Reported as killed by the first scan that finds it dead (this monitor's, or that of
-    // a test running beside this one), and its entry removed.
+    // Freed by the first scan that finds it dead (this monitor's, or that of a test
+    // running beside this one), its entry kept for a minute as killed with what was freed.
     if stderr.contains(&dead_name) {
         assert!(stderr.contains("killed"), "{stderr}");
     }
-    assert!(!registry_names().contains(&dead_name), "its entry is gone");
+    let entry = registry_entries()
+        .into_iter()
+        .find(|v| v["name"] == dead_name.as_str())
+        .expect("its entry, kept a minute as an ended run's");
+    assert_eq!(entry["ended"], "killed", "{entry}");
+    assert!(
+        entry["freed"]
+            .as_str()
+            .is_some_and(|f| f.contains("shared-memory files")),
+        "{entry}"
+    );
     // Its orphaned worker noticed and left (it checks its parent every 0.5 s).
     let gone = std::time::Instant::now();
     while orphans.iter().any(|&p| running(p)) {
