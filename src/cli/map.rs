@@ -54,7 +54,7 @@ pub fn run(args: &MapArgs, out: &mut dyn Write) -> Result<()> {
             let m = ModelMap::fit(results)?;
             m.write(path)?;
             let table = m.table();
-            std::fs::write(path.with_file_name("table.md"), &table)?;
+            crate::atomic::write(&path.with_file_name("table.md"), table.as_bytes())?;
             write!(out, "{table}")?;
             writeln!(out, "wrote {}", path.display())?;
             if *no_figure {

@@ -29,7 +29,7 @@
 
 use super::evidence::{self, Input, Observable, Point};
 use crate::scene::ModelKind;
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use faer::Mat;
 use faer::linalg::solvers::{Solve, SolveLstsq};
 use serde::{Deserialize, Serialize};
@@ -590,7 +590,8 @@ impl ModelMap {
         }
         let mut text = serde_json::to_string_pretty(self)?;
         text.push('\n');
-        std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+        // The planner refuses a torn map, but a kill mid-write should leave the old one.
+        crate::atomic::write(path, text.as_bytes())
     }
 
     /// The inputs whose summary format differs from this binary's: what a plan flags.
