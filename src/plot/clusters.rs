@@ -203,31 +203,19 @@ impl Figure for Clusters<'_> {
             lower
                 .draw_series(LineSeries::new(points.iter().copied(), ink.stroke_width(2)))
                 .drawn()?;
-            // A peak is claimed only where the data resolve it (`Shells::peak_resolved`);
-            // elsewhere the point is only the highest shell.
+            // A peak is claimed only where the data resolve it (`Shells::peak_resolved`):
+            // filled; elsewhere the point is only the highest shell: hollow.
             lower
-                .draw_series(
-                    peaks
-                        .iter()
-                        .filter(|p| p.1)
-                        .map(|&(p, _)| Circle::new(p, 4, ink.filled())),
-                )
-                .drawn()?;
-            lower
-                .draw_series(
-                    peaks
-                        .iter()
-                        .filter(|p| !p.1)
-                        .map(|&(p, _)| Circle::new(p, 4, WHITE.filled())),
-                )
-                .drawn()?;
-            lower
-                .draw_series(
-                    peaks
-                        .iter()
-                        .filter(|p| !p.1)
-                        .map(|&(p, _)| Circle::new(p, 4, ink.stroke_width(2))),
-                )
+                .draw_series(peaks.iter().map(|&(p, resolved)| {
+                    let (fill, edge) = if resolved {
+                        (ink.filled(), ink.filled())
+                    } else {
+                        (WHITE.filled(), ink.stroke_width(2))
+                    };
+                    EmptyElement::at(p)
+                        + Circle::new((0, 0), 4, fill)
+                        + Circle::new((0, 0), 4, edge)
+                }))
                 .drawn()?;
             legend_strip(&strip, &entries)?;
         }
