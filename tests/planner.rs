@@ -243,7 +243,7 @@ fn auto_runs_its_choice_byte_for_byte() {
     let dir = scratch("auto-run");
     let body = |model: &str, target: f64| {
         format!(
-            "name = \"x\"\nseed = 7\n[[scene]]\nmodel = \"{model}\"\nalpha = 0.9\ntarget_error = {target}\ntrajectories = 4\nmeasure = 400\nmax_trajectories = 8\n"
+            "name = \"x\"\nseed = 7\n[[scene]]\nmodel = \"{model}\"\nalpha = 0.9\ntarget_error = {target}\ntrajectories = 4\nmeasure = 400\nmax_trajectories = 64\n"
         )
     };
     let run = |model: &str, target: f64| {

@@ -748,14 +748,15 @@ impl ModelMap {
                 format!(" (not yet run: {})", self.skipped.join(", "))
             }
         ));
-        out.push_str("| model | observable | d | drive | points | form | misfit | χ²/dof (τ = 0) | held-out z r.m.s. | largest |z| | α | φ | box |\n");
-        out.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+        out.push_str("| model | observable | d | drive | points | form | misfit | χ²/dof (τ = 0) | held-out z r.m.s. | chance's 95% | largest |z| | α | φ | box |\n");
+        out.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
         for f in &self.fits {
             let (rms, max) = f.loo.as_ref().map_or(("—".into(), "—".into()), |l| {
                 (format!("{:.2}", l.rms), format!("{:.1}", l.max_abs))
             });
+            let [lo, hi] = rms_by_chance(f.points.len());
             out.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} | {:.2}% | {:.2} | {rms} | {max} | {}–{} | {:.3}–{:.3} | {:.2}–{:.2} {} |\n",
+                "| {} | {} | {} | {} | {} | {} | {:.2}% | {:.2} | {rms} | {lo:.2}–{hi:.2} | {max} | {}–{} | {:.3}–{:.3} | {:.2}–{:.2} {} |\n",
                 f.model.name(),
                 f.observable.label(),
                 f.dim,
@@ -775,7 +776,7 @@ impl ModelMap {
         }
         for u in &self.unfitted {
             out.push_str(&format!(
-                "| {} | {} | {} | {} | {} | not fitted: {} | | | | | | | |\n",
+                "| {} | {} | {} | {} | {} | not fitted: {} | | | | | | | | |\n",
                 u.model.name(),
                 u.observable.label(),
                 u.dim,
@@ -784,23 +785,42 @@ impl ModelMap {
                 u.why
             ));
         }
-        let all: Vec<f64> = self
-            .fits
-            .iter()
-            .filter_map(|f| f.loo.as_ref())
-            .flat_map(|l| l.z.iter().copied())
-            .collect();
-        if !all.is_empty() {
-            let rms = (all.iter().map(|z| z * z).sum::<f64>() / all.len() as f64).sqrt();
-            let out2 = all.iter().filter(|z| z.abs() > 2.0).count();
+        for (label, keep) in [
+            ("all fits", None),
+            ("sheared fits", Some(true)),
+            ("cooling fits", Some(false)),
+        ] {
+            let z: Vec<f64> = self
+                .fits
+                .iter()
+                .filter(|f| keep.is_none_or(|k| f.sheared == k))
+                .filter_map(|f| f.loo.as_ref())
+                .flat_map(|l| l.z.iter().copied())
+                .collect();
+            if z.is_empty() {
+                continue;
+            }
+            let rms = (z.iter().map(|z| z * z).sum::<f64>() / z.len() as f64).sqrt();
+            let out2 = z.iter().filter(|z| z.abs() > 2.0).count();
+            let [lo, hi] = rms_by_chance(z.len());
             out.push_str(&format!(
-                "all fits: {} held-out points, z r.m.s. {rms:.2}, {out2} beyond 2 (chance: {:.1})\n",
-                all.len(),
-                0.0455 * all.len() as f64
+                "{label}: {} held-out points, z r.m.s. {rms:.2} (chance's 95%: {lo:.2}–{hi:.2}), {out2} beyond 2 (chance: {:.1})\n",
+                z.len(),
+                0.0455 * z.len() as f64
             ));
         }
         out
     }
+}
+
+/// The range that the r.m.s. of n independent unit normals falls in 95 times in 100:
+/// √(χ²_n/n) at its 2.5% and 97.5% points (Wilson–Hilferty's cube, within 3% of the exact
+/// quantile from n = 5): what a fit's held-out z r.m.s. is read against, since with 6
+/// points 0.8–1.3 is a narrower band than chance keeps.
+pub fn rms_by_chance(n: usize) -> [f64; 2] {
+    let n = n.max(1) as f64;
+    let c = 2.0 / (9.0 * n);
+    [-1.959_964, 1.959_964].map(|z: f64| (1.0 - c + z * c.sqrt()).max(0.0).powi(3).sqrt())
 }
 
 impl Fit {
@@ -932,6 +952,21 @@ mod tests {
 
     /// Scatter beyond the points' errors is found as misfit, so the predictive error covers
     /// it: a form that is wrong stays honest.
+    #[test]
+    fn the_chance_range_of_a_z_rms_is_the_chi_distributions() {
+        // √(χ²_n/n) at 2.5% and 97.5%, from the exact quantiles of χ² (n = 6: 1.2373 and
+        // 14.449; n = 50: 32.357 and 71.420).
+        for (n, lo, hi) in [(6, 1.2373, 14.449), (50, 32.357, 71.420)] {
+            let [a, b] = rms_by_chance(n);
+            let exact = [(lo / n as f64).sqrt(), (hi / n as f64).sqrt()];
+            println!(
+                "n = {n}: {a:.4}–{b:.4} against {:.4}–{:.4}",
+                exact[0], exact[1]
+            );
+            assert!((a / exact[0] - 1.0).abs() < 0.03 && (b / exact[1] - 1.0).abs() < 0.03);
+        }
+    }
+
     #[test]
     fn scatter_beyond_the_errors_becomes_misfit() {
         let mut rng = crate::rng::seeded(11);

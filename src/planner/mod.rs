@@ -76,6 +76,29 @@ pub struct PlanInput {
     /// interval in s: what the models' relative costs per trajectory depend on.
     pub collisions_per_particle: f64,
     pub sample_every: f64,
+    /// The scene's cap on its rounds (`max_trajectories`), where it runs to a target: a
+    /// cheaper model's smaller share must be reachable within it.
+    pub cap: Option<TrajectoryCap>,
+}
+
+/// How far a scene's trajectories can take its error: the error of one trajectory (the
+/// estimate of [`expected_error`], the same for every model at the scene) and the cap.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrajectoryCap {
+    pub one_trajectory: f64,
+    pub max_trajectories: u64,
+}
+
+impl TrajectoryCap {
+    /// Trajectories to a relative error `share` of N⟨ε²⟩ (at least one).
+    fn needed(&self, share: f64) -> u64 {
+        let n = (self.one_trajectory / share).powi(2).ceil();
+        if n.is_finite() {
+            (n as u64).max(1)
+        } else {
+            u64::MAX
+        }
+    }
 }
 
 /// A model's expected systematic on N⟨ε²⟩ at one scene.
@@ -151,6 +174,9 @@ pub struct Share {
     pub rate: Option<f64>,
     /// Nominal CPU to the shares over MD's to the targets (below 1: the model is cheaper).
     pub cost_over_md: f64,
+    /// Trajectories the share needs and the scene's cap, where the scene has one and the
+    /// share needs more than it allows: the model cannot reach its share there.
+    pub past_cap: Option<(u64, u64)>,
 }
 
 impl Candidate {
@@ -170,15 +196,23 @@ impl Candidate {
             }
             _ => None,
         };
+        // The effort multiplies what the whole target needs; on N⟨ε²⟩ alone it is the
+        // share's own count.
+        let past_cap = input.cap.and_then(|c| {
+            let need = c.needed(input.target / effort.sqrt());
+            (need > c.max_trajectories).then_some((need, c.max_trajectories))
+        });
         Some(Share {
             n_eps2,
             rate,
             cost_over_md: effort * relative_cost(input, self.model),
+            past_cap,
         })
     }
 
     fn qualifies(&self, input: &PlanInput) -> bool {
-        self.share(input).is_some_and(|s| s.cost_over_md < 1.0)
+        self.share(input)
+            .is_some_and(|s| s.cost_over_md < 1.0 && s.past_cap.is_none())
     }
 }
 
@@ -216,6 +250,10 @@ impl PlanInput {
             md_only: (scene.tc_guard > 0.0).then_some("tc_guard"),
             collisions_per_particle: scene.warmup + scene.measure,
             sample_every: scene.sample_every,
+            cap: scene.target.is_some().then(|| TrajectoryCap {
+                one_trajectory: expected_error(scene, 1),
+                max_trajectories: scene.max_trajectories(),
+            }),
         }
     }
 
@@ -547,12 +585,25 @@ fn plan_with_theory(
                 })
                 .fold(f64::INFINITY, f64::min);
             // The cheapest model whose systematic is below the target but whose statistics
-            // would then cost more than MD.
+            // would then cost more than MD, or need more trajectories than the cap allows.
             let dearer = candidates
                 .iter()
                 .find_map(|c| c.share(input).map(|s| (c, s)));
             let why = if let Some(key) = input.md_only {
                 format!("{key} restricts the choice to md")
+            } else if let Some((c, s, (need, max))) = dearer.and_then(|(c, s)| {
+                s.past_cap
+                    .filter(|_| s.cost_over_md < 1.0)
+                    .map(|p| (c, s, p))
+            }) {
+                format!(
+                    "{}'s systematic {} leaves {} of the {} target to its statistics, which needs {need} trajectories, past max_trajectories = {max} ({})",
+                    c.model.name(),
+                    c.systematic.short(),
+                    pct(s.n_eps2),
+                    pct(target),
+                    others(ModelKind::Md)
+                )
             } else if let Some((c, s)) = dearer {
                 format!(
                     "{}'s systematic {} leaves {} of the {} target to its statistics, which costs {:.1}× MD's CPU ({})",
@@ -616,6 +667,7 @@ mod tests {
             md_only: None,
             collisions_per_particle: 4000.0,
             sample_every: 0.05,
+            cap: None,
         }
     }
 
@@ -727,6 +779,44 @@ mod tests {
         // no fit of the cooling state yet).
         let dsmc = &p.candidates[1].systematic;
         assert!(!dsmc.why().contains("L_c ="), "{}", dsmc.why());
+    }
+
+    #[test]
+    fn a_share_past_the_trajectory_cap_is_refused() {
+        // The paper's gas at 5%, where a cheaper model qualifies (tests/planner.rs); one
+        // trajectory gives 14%, so that MD's own 5% takes 8.
+        let free = plan(&paper(0.9, 0.05));
+        show(&free);
+        assert_ne!(free.choice, ModelKind::Md, "{}", free.reason);
+        let share = free.chosen_share().expect("a cheaper model's share").n_eps2;
+        let one_trajectory = 0.05 * 8f64.sqrt();
+        let need = (one_trajectory / share).powi(2).ceil() as u64;
+        assert!(
+            need > 8,
+            "a share below the target needs more than MD's 8: {need}"
+        );
+        let capped = |max_trajectories| {
+            plan(&PlanInput {
+                cap: Some(TrajectoryCap {
+                    one_trajectory,
+                    max_trajectories,
+                }),
+                ..paper(0.9, 0.05)
+            })
+        };
+        let within = capped(need);
+        assert_eq!(within.choice, free.choice, "{}", within.reason);
+        let past = capped(need - 1);
+        show(&past);
+        assert_eq!(past.choice, ModelKind::Md);
+        assert!(
+            past.reason.contains(&format!(
+                "needs {need} trajectories, past max_trajectories = {}",
+                need - 1
+            )),
+            "{}",
+            past.reason
+        );
     }
 
     #[test]

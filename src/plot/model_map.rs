@@ -87,6 +87,7 @@ impl MapFigure<'_> {
                             md_only: None,
                             collisions_per_particle: DURATION.0,
                             sample_every: DURATION.1,
+                            cap: None,
                         };
                         // The planner's own rule at each target: a model's systematic and the
                         // statistics left to it, against MD's cost.
