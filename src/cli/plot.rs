@@ -30,12 +30,20 @@ pub fn run(args: &PlotArgs, out: &mut impl Write) -> Result<()> {
         .clone()
         .unwrap_or_else(|| args.results[0].join("figures"));
     let drawn = plot::plot(&args.results, &dest)?;
-    writeln!(
-        out,
-        "the scenes vary {}: figures in {}:",
-        drawn.study.describe(),
-        dest.display()
-    )?;
+    if drawn.runs == 0 {
+        writeln!(
+            out,
+            "the tables of usf parts: figures in {}:",
+            dest.display()
+        )?;
+    } else {
+        writeln!(
+            out,
+            "the scenes vary {}: figures in {}:",
+            drawn.study.describe(),
+            dest.display()
+        )?;
+    }
     for f in drawn.files {
         writeln!(out, "  {}", f.display())?;
     }

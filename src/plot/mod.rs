@@ -13,7 +13,8 @@
 //!   (the sheared gas against the packing fraction, by model), [`snapshot`]
 //!   (a picture of the flow, one per snapshot file), [`clusters`] (the cooling state's
 //!   structure factor over time) and [`profiles`] (the sheared gas' profiles along the
-//!   gradient), the last two from a series of snapshots.
+//!   gradient), the last two from a series of snapshots; [`parts`] (N⟨ε²⟩'s self and
+//!   distinct parts against φ) from the tables of `usf parts`.
 //!
 //! Text is set in DejaVu Sans compiled into the binary (the `dejavu` crate), registered with
 //! plotters' ab_glyph renderer: a machine without system fonts draws the same figures.
@@ -28,6 +29,7 @@ mod frame;
 pub mod instability;
 pub mod model_map;
 pub mod n_eps2;
+pub mod parts;
 pub mod profiles;
 pub mod snapshot;
 pub mod speed_accuracy;
@@ -271,6 +273,8 @@ struct SeriesKey {
 /// What `usf plot` drew: what the study varies, and the files written.
 pub struct Plotted {
     pub study: study::Study,
+    /// Folders of runs read (the rest were tables of `usf parts`).
+    pub runs: usize,
     pub files: Vec<PathBuf>,
 }
 
@@ -278,14 +282,27 @@ pub struct Plotted {
 /// into `out`.
 pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Plotted> {
     register_fonts()?;
-    let sets: Vec<ResultsSet> = dirs
+    // A folder of `usf parts` tables and no run of its own (results/dense-parts) draws the
+    // parts' figure only.
+    let mut part_rows = Vec::new();
+    let mut runs = Vec::new();
+    for d in dirs {
+        match parts::read(d)? {
+            Some(rows) if !d.join("summary.json").exists() => part_rows.extend(rows),
+            _ => runs.push(d),
+        }
+    }
+    let sets: Vec<ResultsSet> = runs
         .iter()
         .map(|d| ResultsSet::read(d))
         .collect::<Result<_>>()?;
     crate::atomic::create_dir(out)?;
+    let mut files = Vec::new();
+    if !part_rows.is_empty() {
+        files.extend(render(&parts::Parts { rows: &part_rows }, out)?);
+    }
     let all = series(&sets);
     let study = study::Study::of(&all);
-    let mut files = Vec::new();
     if study.along_alpha() {
         files.extend(render(&n_eps2::NEps2 { series: &all }, out)?);
         files.extend(render(&correlation::Correlation::new(&all), out)?);
@@ -330,7 +347,11 @@ pub fn plot(dirs: &[PathBuf], out: &Path) -> Result<Plotted> {
     for set in &sets {
         files.extend(snapshot_figures(set, out)?);
     }
-    Ok(Plotted { study, files })
+    Ok(Plotted {
+        study,
+        runs: sets.len(),
+        files,
+    })
 }
 
 /// Pictures drawn of one trajectory's snapshots at most: the first, the last and evenly
