@@ -103,6 +103,9 @@ pub struct DsmcState<const D: usize> {
     offset_rate: f64,
     /// Enskog: Σ_collisions Δp_i ⊗ r_ij (xx, yy, zz, xy, xz, yz), σ = 1.
     transfer: [f64; 6],
+    /// Energy lost in collisions so far, (1 − α²)/4 (g·σ̂ − aσ σ̂_x σ̂_y)² each (the offset
+    /// is 0 in the Boltzmann gas).
+    dissipated: f64,
 }
 
 impl<const D: usize> DsmcState<D> {
@@ -166,6 +169,7 @@ impl<const D: usize> DsmcState<D> {
             offset,
             offset_rate: chi / volume * offset * m_d * pairs,
             transfer: [0.0; 6],
+            dissipated: 0.0,
         };
         s.rebase();
         Ok(s)
@@ -312,6 +316,8 @@ impl<const D: usize> DsmcState<D> {
         let v2n: [f64; D] = std::array::from_fn(|k| v2[k] + f * impulse[k]);
         self.store(i, v1n);
         self.store(j, v2n);
+        // |(g·σ̂) σ̂|² = (g·σ̂)².
+        self.dissipated += 0.25 * (1.0 - self.p.restitution.powi(2)) * norm2(&impulse);
         self.collisions += 1;
     }
 
@@ -399,6 +405,7 @@ impl<const D: usize> DsmcState<D> {
         {
             *t += k * v;
         }
+        self.dissipated += 0.25 * (1.0 - self.p.restitution.powi(2)) * approach * approach;
         self.collisions += 1;
     }
 
@@ -540,6 +547,7 @@ impl<const D: usize> Model for DsmcState<D> {
             pressure_over_density: self.pressure(),
             collisional_transfer: self.transfer.map(|t| t / self.v.len() as f64),
             guards: vec![("majorant_violations".into(), self.violations)],
+            dissipated: Some(self.dissipated),
         }
     }
 }
@@ -610,7 +618,7 @@ crate::state_struct!(DsmcParams {
 crate::state_struct!(DsmcState<D> {
     p, rng, v, t, t_ref, window_end, window_shear, sums, w, wsum, vmax, growth, pair_rate,
     rate_per_weight, next_candidate, collisions, candidates, violations, offset, offset_rate,
-    transfer,
+    transfer, dissipated,
 });
 
 impl crate::state::State for Dsmc {

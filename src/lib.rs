@@ -7,7 +7,9 @@
 //! - [`model`]: the trait of [`md`], [`dsmc`] and [`langevin`], seeded by [`rng`].
 //! - [`trajectory`]: one trajectory from seed to energy samples.
 //! - [`stats`]: mergeable per-trajectory statistics, jackknife errors, decay fits; [`parts`]:
-//!   N⟨ε²⟩ split into one particle's part and the correlations between particles.
+//!   N⟨ε²⟩ split into one particle's part and the correlations between particles;
+//!   [`impacts`]: the collision rate and ⟨(g·σ̂)²⟩ at contact against molecular chaos;
+//!   [`count_windows`]: the collision count's fluctuations over windows.
 //! - [`results`]: partials, summary.json and CSVs.
 //! - [`ipc`]: the iceoryx2 transport (knows nothing of physics); [`runner`]: coordinator,
 //!   workers and aggregator on top of it (knows nothing of any one model).
@@ -23,9 +25,11 @@
 pub mod atomic;
 pub mod cli;
 pub mod config;
+pub mod count_windows;
 pub mod dsmc;
 pub mod fields;
 pub mod host;
+pub mod impacts;
 pub mod ipc;
 pub mod langevin;
 pub mod md;

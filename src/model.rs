@@ -20,6 +20,13 @@ pub struct Diagnostics {
     pub collisional_transfer: Sym3,
     /// Guards that fired (TC-model elastic collisions, majorant violations, overlaps, ...).
     pub guards: Vec<(String, u64)>,
+    /// Kinetic energy lost in collisions so far, Σ (1 − α²)/4 (g·σ̂)² with g·σ̂ the normal
+    /// relative velocity at contact (mean flow included), in the model's physical
+    /// velocities: what [`crate::impacts`] turns into the collisions' ⟨(g·σ̂)²⟩. `None`
+    /// where it is not kept (Langevin; MD of the cooling state, whose engine runs in
+    /// scaled velocities). Absent from a serialized value written before it: `None`.
+    #[serde(default)]
+    pub dissipated: Option<f64>,
 }
 
 /// Why a trajectory had to stop. Such a trajectory is reported, never averaged in.

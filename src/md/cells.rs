@@ -1110,6 +1110,7 @@ impl<const D: usize> Model for CellMd<D> {
                 ("overlaps".into(), self.observers.overlaps),
                 ("tc_elastic".into(), self.rule.elastic()),
             ],
+            dissipated: Some(self.observers.dissipated),
         }
     }
 

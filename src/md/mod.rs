@@ -252,6 +252,8 @@ impl Model for Md {
         if self.clock.is_some() {
             let f2 = self.factor().powi(2);
             d.pressure_over_density.iter_mut().for_each(|p| *p *= f2);
+            // The engine's sum is of its scaled velocities, rescaled at every rebase.
+            d.dissipated = None;
         }
         d
     }

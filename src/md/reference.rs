@@ -435,6 +435,7 @@ impl<const D: usize> Model for ReferenceMd<D> {
             pressure_over_density: self.kinetic_stress(),
             collisional_transfer: [0.0; 6],
             guards: vec![("tc_elastic".into(), self.rule.elastic())],
+            dissipated: Some(self.dissipated),
         }
     }
 
