@@ -33,7 +33,7 @@ fn folders() -> Vec<String> {
 
 /// (figures folder, the folders `usf plot` draws them from), as results/README.md and
 /// scripts/stability.sh make them.
-const FIGURES: [(&str, &[&str]); 18] = [
+const FIGURES: [(&str, &[&str]); 19] = [
     ("paper-fig1/figures", &["paper-fig1"]),
     ("models/figures", &["models", "paper-fig1"]),
     ("hcs/figures", &["hcs"]),
@@ -51,6 +51,7 @@ const FIGURES: [(&str, &[&str]); 18] = [
     ("hcs-clusters-long/figures", &["hcs-clusters-long"]),
     ("auto-sweep/figures", &["auto-sweep", "paper-fig1"]),
     ("d3/figures", &["d3"]),
+    ("dense-parts/figures", &["dense-parts"]),
     ("theory-comparison/figures", &["paper-fig1", "models", "d3"]),
     ("stability/alpha/figures", &["stability/alpha"]),
     ("stability/size/figures", &["stability/size"]),
