@@ -23,7 +23,7 @@ use std::path::Path;
 /// The folders under results/ that are read, in this order: every committed study that
 /// holds MD beside a cheaper model (or more MD of such a gas), and the map's own evidence
 /// runs (configs/map-*.toml), which are skipped, and said so, until they have run.
-pub const SOURCES: [&str; 12] = [
+pub const SOURCES: [&str; 13] = [
     "paper-fig1",
     "models",
     "density",
@@ -36,6 +36,7 @@ pub const SOURCES: [&str; 12] = [
     "map-2d",
     "map-3d",
     "map-cooling",
+    "map-098",
 ];
 
 /// The observables the map judges.

@@ -6,9 +6,12 @@
 //! cooling), every term vanishes as α → 1 (equilibrium is exact for every model):
 //! x (the inelastic gas' own departure), x·φ and x·φ² (the density correction: χ − 1 is
 //! linear in φ at small φ), x² (the next order in the inelasticity), and the box — sheared,
-//! x²b² ((L/L_c)² ∝ x b², the long waves' growth) and x·b, x·b² (their share of the
+//! x²b² ((L/L_c)² ∝ x b², the long waves' growth), x·b, x·b² (their share of the
 //! fluctuations, which the boxes of 11–20 λ show growing nearer x than x² with the
-//! inelasticity); cooling, x·b², where b already is L/L_c. Of every subset of the terms
+//! inelasticity) and √x·b² (the box's own Reynolds number a L²/ν ∝ √(1 − α²)(L/λ)², the
+//! steady shear rate being √(1 − α²) times the collision rate: the long waves' share in a
+//! nearly elastic gas, which x·b² makes vanish too fast); cooling, x·b², where b already is
+//! L/L_c. Of every subset of the terms
 //! (x always in), the one with the best leave-one-out predictive score is kept (the log
 //! density of each held-out point under its prediction).
 //!
@@ -37,8 +40,8 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 /// The map file's format; a file of another is refused with both numbers.
-/// 2: the sheared forms have the box terms x·b and x·b² beside x²b².
-pub const FORMAT: u32 = 2;
+/// 2: the sheared forms have the box terms x·b and x·b² beside x²b²; 3: and √x·b².
+pub const FORMAT: u32 = 3;
 
 /// Where the map is read from unless `USF_MODEL_MAP` names another file.
 pub const DEFAULT_PATH: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/results/model-map/map.json");
@@ -65,6 +68,10 @@ pub enum Term {
     XBox2,
     /// x b: the sheared box, the long waves' share growing as the box's side.
     XBox,
+    /// √x b²: the sheared box's own Reynolds number a L²/ν ∝ √(1 − α²)(L/λ)² (a ∝ √(1 − α²)
+    /// times the collision rate in the steady state, ν ∝ λ v), which vanishes more slowly
+    /// than x as α → 1: the long waves' share in a nearly elastic gas.
+    RootXBox2,
 }
 
 impl Term {
@@ -77,6 +84,7 @@ impl Term {
             Term::X2Box2 => x * x * b * b,
             Term::XBox2 => x * b * b,
             Term::XBox => x * b,
+            Term::RootXBox2 => x.sqrt() * b * b,
         }
     }
 
@@ -89,6 +97,7 @@ impl Term {
             Term::X2Box2 => "x²b²",
             Term::XBox2 => "xb²",
             Term::XBox => "xb",
+            Term::RootXBox2 => "√x b²",
         }
     }
 }
@@ -98,7 +107,7 @@ impl Term {
 fn forms(sheared: bool) -> Vec<Vec<Term>> {
     use Term::*;
     let extra: &[Term] = if sheared {
-        &[XPhi, X2, X2Box2, XPhi2, XBox, XBox2]
+        &[XPhi, X2, X2Box2, XPhi2, XBox, XBox2, RootXBox2]
     } else {
         &[X2, XBox2, XPhi]
     };
@@ -387,7 +396,7 @@ fn varying(pts: &[&Point]) -> impl Fn(Term) -> bool {
         Term::X2 => alphas >= 3,
         Term::XPhi => nphi >= 2 && phi_ratio >= 2.0,
         Term::XPhi2 => nphi >= 3 && phi_ratio >= 2.0,
-        Term::X2Box2 | Term::XBox2 | Term::XBox => side_ratio >= 1.5,
+        Term::X2Box2 | Term::XBox2 | Term::XBox | Term::RootXBox2 => side_ratio >= 1.5,
     }
 }
 
