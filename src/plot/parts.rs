@@ -28,6 +28,10 @@ pub struct Row {
 /// The rows of every `parts*.tsv` in `dir`, by the header's column names (columns added
 /// after these are read past); `None` where the folder holds no parts table.
 pub fn read(dir: &Path) -> Result<Option<Vec<Row>>> {
+    // What is no folder at all is the run reader's to refuse, in its words.
+    if !dir.is_dir() {
+        return Ok(None);
+    }
     let mut files: Vec<_> = std::fs::read_dir(dir)
         .with_context(|| format!("reading {}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
