@@ -234,17 +234,7 @@ mod tests {
     use crate::rng::seeded;
     use rand_distr::{Distribution, Poisson, StandardNormal};
 
-    fn within(e: &Estimate, want: f64, what: &str) {
-        println!("{what}: {:.4} ± {:.4} (want {want:.4})", e.value, e.error);
-        assert!(e.error > 0.0 && e.error.is_finite(), "{what}: no error bar");
-        assert!(
-            e.sigmas_from(want) < 3.5,
-            "{what}: {} ± {} is {:.1}σ from {want}",
-            e.value,
-            e.error,
-            e.sigmas_from(want)
-        );
-    }
+    use crate::stats::assert_within as within;
 
     /// Counts per sample interval Poisson of mean λ(1 + A x), x an AR(1) of unit variance
     /// and lag-one correlation r (the slow process, standing for the energy, and handed in

@@ -363,17 +363,7 @@ mod tests {
     use rand::RngExt;
     use rand_distr::{Distribution, StandardNormal};
 
-    fn within(e: &Estimate, want: f64, what: &str) {
-        println!("{what}: {:.5} ± {:.5} (want {want:.5})", e.value, e.error);
-        assert!(e.error > 0.0 && e.error.is_finite(), "{what}: no error bar");
-        assert!(
-            e.sigmas_from(want) < 3.5,
-            "{what}: {} ± {} is {:.1}σ from {want}",
-            e.value,
-            e.error,
-            e.sigmas_from(want)
-        );
-    }
+    use crate::stats::assert_within as within;
 
     #[test]
     fn the_isotropic_gaussian_gas_collides_at_boltzmann_s_rate_with_4t() {

@@ -200,17 +200,7 @@ mod tests {
     use crate::theory::{Dim, a2};
     use rand_distr::{Distribution, StandardNormal};
 
-    fn within(e: &Estimate, want: f64, what: &str) {
-        println!("{what}: {:.4} ± {:.4} (want {want:.4})", e.value, e.error);
-        assert!(e.error > 0.0 && e.error.is_finite(), "{what}: no error bar");
-        assert!(
-            e.sigmas_from(want) < 3.5,
-            "{what}: {} ± {} is {:.1}σ from {want}",
-            e.value,
-            e.error,
-            e.sigmas_from(want)
-        );
-    }
+    use crate::stats::assert_within as within;
 
     /// Independent Maxwellian velocities: one particle's variance is 2/d, nothing is
     /// correlated, and N⟨ε²⟩ is the self part alone.

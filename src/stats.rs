@@ -810,6 +810,21 @@ crate::state_struct!(BlockedSeries {
     done,
     current
 });
+/// What the unit tests of the estimators share: an estimate that has a finite error bar and
+/// lies within 3.5 of its σ from what it should be.
+#[cfg(test)]
+pub(crate) fn assert_within(e: &Estimate, want: f64, what: &str) {
+    println!("{what}: {:.5} ± {:.5} (want {want:.5})", e.value, e.error);
+    assert!(e.error > 0.0 && e.error.is_finite(), "{what}: no error bar");
+    assert!(
+        e.sigmas_from(want) < 3.5,
+        "{what}: {} ± {} is {:.1}σ from {want}",
+        e.value,
+        e.error,
+        e.sigmas_from(want)
+    );
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
