@@ -72,16 +72,18 @@ pub enum ModelChoice {
     Dsmc,
     Langevin,
     Enskog,
+    Spatial,
     Auto,
 }
 
 impl ModelChoice {
     /// Every choice by the name a config gives it.
-    const NAMED: [(&'static str, ModelChoice); 5] = [
+    const NAMED: [(&'static str, ModelChoice); 6] = [
         ("md", ModelChoice::Md),
         ("dsmc", ModelChoice::Dsmc),
         ("langevin", ModelChoice::Langevin),
         ("enskog", ModelChoice::Enskog),
+        ("spatial", ModelChoice::Spatial),
         ("auto", ModelChoice::Auto),
     ];
 
@@ -100,6 +102,7 @@ impl ModelChoice {
             ModelChoice::Dsmc => Some(ModelKind::Dsmc),
             ModelChoice::Langevin => Some(ModelKind::Langevin),
             ModelChoice::Enskog => Some(ModelKind::Enskog),
+            ModelChoice::Spatial => Some(ModelKind::Spatial),
             ModelChoice::Auto => None,
         }
     }
@@ -399,7 +402,7 @@ fn gas(spec: &SceneSpec, alpha: f64, model: ModelKind) -> Result<Gas> {
     // Henderson's and Carnahan–Starling's contact values describe the fluid up to its
     // freezing (φ ≈ 0.69 for disks, 0.49 for spheres); past it there is no homogeneous
     // Enskog fluid to simulate.
-    if model == ModelKind::Enskog {
+    if matches!(model, ModelKind::Enskog | ModelKind::Spatial) {
         let phi = theory::packing_fraction(dim, density);
         let (freezing, law) = match dim {
             Dim::Two => (0.69, "Henderson's"),
@@ -407,6 +410,7 @@ fn gas(spec: &SceneSpec, alpha: f64, model: ModelKind) -> Result<Gas> {
         };
         if phi >= freezing {
             return Err(ConfigError::PastFreezing {
+                model: model.name(),
                 density,
                 phi,
                 freezing,
@@ -439,7 +443,7 @@ fn drive(spec: &SceneSpec, alpha: f64, model: ModelKind, gas: &Gas) -> Result<Dr
     // ×1.8 at φ = 0.2 (α = 0.9, d = 2). Together they set the sampling grid to within ~2% of
     // MD's and the Enskog DSMC's steady T at α = 0.9 up to φ = 0.2 (results/density). DSMC is
     // the dilute gas.
-    let dense = matches!(model, ModelKind::Md | ModelKind::Enskog);
+    let dense = model.is_dense();
     let collision_density = if dense {
         density * theory::contact_value(dim, density)
     } else {

@@ -430,7 +430,11 @@ fn norm2<const D: usize>(v: &[f64; D]) -> f64 {
 /// The normal impulse (g·σ̂) σ̂ of a collision (`speed2` = |g|²), with σ̂ on the hemisphere
 /// around ĝ drawn with density ∝ ĝ·σ̂. Built without normalizing σ̂ (one division and one
 /// square root in d = 3, neither in d = 2).
-fn normal_impulse<const D: usize>(g: &[f64; D], speed2: f64, rng: &mut impl Rng) -> [f64; D] {
+pub(crate) fn normal_impulse<const D: usize>(
+    g: &[f64; D],
+    speed2: f64,
+    rng: &mut impl Rng,
+) -> [f64; D] {
     if D == 2 {
         // sin θ uniform on (−1, 1); with σ̂ = ĝ rotated by θ, (g·σ̂) σ̂ = cos θ · R_θ g.
         let s: f64 = 2.0 * rng.random::<f64>() - 1.0;
@@ -473,7 +477,7 @@ fn normal_impulse<const D: usize>(g: &[f64; D], speed2: f64, rng: &mut impl Rng)
 /// A contact direction with density ∝ |σ̂_x σ̂_y| (the shear offset's share of the Enskog
 /// majorant): in d = 2, θ in a random quadrant with density ∝ sin 2θ within it; in d = 3
 /// the same for the azimuth, and cos θ with density ∝ 1 − cos²θ (by rejection).
-fn shear_direction<const D: usize>(rng: &mut impl Rng) -> [f64; D] {
+pub(crate) fn shear_direction<const D: usize>(rng: &mut impl Rng) -> [f64; D] {
     let quadrant = (rng.next_u64() >> 62) as f64;
     let u: f64 = rng.random();
     let phi = 0.5 * (1.0 - 2.0 * u).acos() + quadrant * PI / 2.0;

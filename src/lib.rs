@@ -4,7 +4,8 @@
 //!
 //! - [`theory`]: the paper's predictions (Brey, García de Soria, Maynar), pure functions of (α, d).
 //! - [`config`] → [`scene`]: a TOML run configuration expanded into resolved scenes.
-//! - [`model`]: the trait of [`md`], [`dsmc`] and [`langevin`], seeded by [`rng`].
+//! - [`model`]: the trait of [`md`], [`dsmc`] (Boltzmann's and Enskog's homogeneous gas),
+//!   [`spatial`] (the Enskog DSMC with positions) and [`langevin`], seeded by [`rng`].
 //! - [`trajectory`]: one trajectory from seed to energy samples.
 //! - [`stats`]: mergeable per-trajectory statistics, jackknife errors, decay fits; [`parts`]:
 //!   N⟨ε²⟩ split into one particle's part and the correlations between particles;
@@ -42,6 +43,7 @@ pub mod rng;
 pub mod runner;
 pub mod scene;
 pub mod snapshot;
+pub mod spatial;
 pub mod state;
 pub mod stats;
 pub mod theory;

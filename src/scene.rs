@@ -16,6 +16,7 @@ use crate::langevin::{Langevin, LangevinParams};
 use crate::md::{Md, MdParams};
 use crate::model::{Model, ModelError};
 use crate::rng::StreamId;
+use crate::spatial::{Discretization, Spatial, SpatialParams};
 use crate::stats::ExpectedRates;
 use crate::theory::{Dim, Prediction};
 use anyhow::Context as _;
@@ -45,9 +46,13 @@ pub enum ModelKind {
     Md,
     Dsmc,
     Langevin,
-    /// DSMC of the Enskog equation: the dense rung between DSMC and MD. Last: a partial
-    /// stores the variant by its position, and the older ones must keep theirs.
+    /// DSMC of the Enskog equation: the dense rung between DSMC and MD. After the first
+    /// three: a partial stores the variant by its position, and the older ones must keep
+    /// theirs.
     Enskog,
+    /// DSMC of the Enskog equation with positions in the Lees–Edwards box
+    /// ([`crate::spatial`]): the Enskog gas with the box's long waves. Last, as above.
+    Spatial,
 }
 
 impl ModelKind {
@@ -56,8 +61,21 @@ impl ModelKind {
             ModelKind::Md => "md",
             ModelKind::Dsmc => "dsmc",
             ModelKind::Enskog => "enskog",
+            ModelKind::Spatial => "spatial",
             ModelKind::Langevin => "langevin",
         }
+    }
+
+    /// Whether the model has positions (MD and the spatial Enskog DSMC): the box's long
+    /// waves, its bands and clusters, and the cooling state's shear mode.
+    pub fn has_positions(self) -> bool {
+        matches!(self, ModelKind::Md | ModelKind::Spatial)
+    }
+
+    /// Whether the model collides at Enskog's contact value χ with the collisional transfer
+    /// (MD and both Enskog DSMCs), rather than as the dilute gas.
+    pub fn is_dense(self) -> bool {
+        matches!(self, ModelKind::Md | ModelKind::Enskog | ModelKind::Spatial)
     }
 }
 
@@ -210,7 +228,7 @@ pub fn expected_rates(model: ModelKind, shear_rate: f64, p: &Prediction) -> Expe
 /// (see [`Scene::anti_drag`]).
 pub fn cooling_anti_drag(model: ModelKind, dim: Dim, alpha: f64, density: f64, t: f64) -> f64 {
     let collision_density = match model {
-        ModelKind::Md | ModelKind::Enskog => density * crate::theory::contact_value(dim, density),
+        m if m.is_dense() => density * crate::theory::contact_value(dim, density),
         _ => density,
     };
     // ζ0 = ζ* p/η0 with p = n T and η0 = η̄0 (2T)^{1/2} σ^{-(d-1)} (dilute, first Sonine).
@@ -302,6 +320,18 @@ impl Scene {
 
     /// Trajectory `trajectory` of this scene, seeded by (master, scene, trajectory) only.
     pub fn build(&self, master_seed: u64, trajectory: u64) -> Result<Box<dyn Model>, ModelError> {
+        self.build_with(master_seed, trajectory, &Discretization::default())
+    }
+
+    /// [`Scene::build`] with the spatial Enskog DSMC cut as `discretization` says (its
+    /// default is what a run uses; `usf parts --cell-occupancy` studies the others).
+    pub fn build_with(
+        &self,
+        master_seed: u64,
+        trajectory: u64,
+        discretization: &Discretization,
+    ) -> Result<Box<dyn Model>, ModelError> {
+        discretization.validate()?;
         let rng = StreamId::new(master_seed, self.index, trajectory).rng();
         let particles = usize::try_from(self.particles)
             .map_err(|_| ModelError::InvalidScene("too many particles".into()))?;
@@ -323,6 +353,24 @@ impl Scene {
                 },
                 rng,
             )?),
+            ModelKind::Spatial => {
+                let (time_step, cell_side) =
+                    discretization.of(self.dim, self.density, self.reference_temperature);
+                Box::new(Spatial::new(
+                    self.dim,
+                    SpatialParams {
+                        particles,
+                        density: self.density,
+                        restitution: self.alpha,
+                        shear_rate: self.shear_rate,
+                        anti_drag: self.anti_drag(),
+                        temperature: self.initial_temperature,
+                        time_step,
+                        cell_side,
+                    },
+                    rng,
+                )?)
+            }
             ModelKind::Md => Box::new(Md::new(
                 self.dim,
                 MdParams {
@@ -352,6 +400,9 @@ impl Scene {
             (ModelKind::Md, Dim::Two) => 3 * (200 + cells),
             (ModelKind::Md, Dim::Three) => 3 * (250 + cells),
             (ModelKind::Dsmc | ModelKind::Enskog, d) => 3 * 8 * (d.get() as u64 + 1),
+            // Positions and velocities, the speeds, the cell index and order, and at most 8
+            // cells a particle (`spatial`).
+            (ModelKind::Spatial, d) => 3 * (16 * d.get() as u64 + 8 + 8 + 32),
             (ModelKind::Langevin, _) => 0,
         };
         PROCESS_BYTES.saturating_add(per_particle.saturating_mul(self.particles))
@@ -367,6 +418,9 @@ impl Scene {
             }
             ModelKind::Dsmc | ModelKind::Enskog => {
                 Box::new(crate::state::restore::<Dsmc>(bytes).with_context(what)?)
+            }
+            ModelKind::Spatial => {
+                Box::new(crate::state::restore::<Spatial>(bytes).with_context(what)?)
             }
             ModelKind::Md => Box::new(crate::state::restore::<Md>(bytes).with_context(what)?),
         })
@@ -492,6 +546,7 @@ mod tests {
             (ModelKind::Dsmc, 1),
             (ModelKind::Langevin, 2),
             (ModelKind::Enskog, 3),
+            (ModelKind::Spatial, 4),
         ] {
             assert_eq!(
                 postcard::to_allocvec(&kind).unwrap(),

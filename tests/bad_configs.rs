@@ -94,7 +94,7 @@ const CASES: &[(&str, &str, &str)] = &[
     (
         "an unknown model",
         "model = \"dsnc\"",
-        "unknown variant `dsnc`, expected one of `md`, `dsmc`, `langevin`, `enskog`, `auto`: did you mean `dsmc`?",
+        "unknown variant `dsnc`, expected one of `md`, `dsmc`, `langevin`, `enskog`, `spatial`, `auto`: did you mean `dsmc`?",
     ),
     (
         "an Enskog gas past freezing",

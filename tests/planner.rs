@@ -289,7 +289,10 @@ fn auto_runs_its_choice_byte_for_byte() {
     assert_eq!(scene["model"], "dsmc");
     assert_eq!(scene["plan"]["choice"], "dsmc");
     assert_eq!(scene["plan"]["target"], 0.05);
-    assert_eq!(scene["plan"]["candidates"].as_array().unwrap().len(), 4);
+    assert_eq!(
+        scene["plan"]["candidates"].as_array().unwrap().len(),
+        usf::planner::LADDER.len()
+    );
     println!("{}", scene["plan"]["reason"]);
     // The run's own target is the share the plan left DSMC's statistics.
     let share = candidate_of(&scene["plan"], "dsmc")["statistical_target"]

@@ -10,6 +10,7 @@ use crate::md::{Md, MdParams};
 use crate::model::Model;
 use crate::rng::seeded;
 use crate::scene::Scene;
+use crate::spatial::{Discretization, Spatial, SpatialParams};
 use crate::theory::{Dim, Prediction, steady_temperature};
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
@@ -102,6 +103,8 @@ pub enum BenchModel {
     Dsmc,
     /// The DSMC of the Enskog equation, on DSMC's scenes.
     Enskog,
+    /// The DSMC of the Enskog equation with positions, on DSMC's scenes.
+    Spatial,
     Md,
 }
 
@@ -125,8 +128,9 @@ pub fn run(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
             check_scene(args.scene.as_deref(), ["paper-2d"].into_iter())?;
             bench_langevin(args, out)
         }
-        BenchModel::Dsmc => bench_dsmc(args, out, false),
-        BenchModel::Enskog => bench_dsmc(args, out, true),
+        BenchModel::Dsmc | BenchModel::Enskog | BenchModel::Spatial => {
+            bench_dsmc(args, out, args.model)
+        }
         BenchModel::Md => bench_md(args, out),
     }
 }
@@ -161,10 +165,12 @@ fn bench_langevin(args: &BenchArgs, out: &mut impl Write) -> Result<()> {
     Ok(())
 }
 
-/// DSMC's scenes, by the Boltzmann or (`enskog`) the Enskog collision rule; the Enskog gas
-/// starts at its own steady temperature (the dilute one at density χn).
-fn bench_dsmc(args: &BenchArgs, out: &mut impl Write, enskog: bool) -> Result<()> {
+/// DSMC's scenes, by the Boltzmann or the Enskog collision rule, homogeneous or (`spatial`)
+/// with positions (its default discretization); the Enskog gases start at their own steady
+/// temperature (the dilute one at density χn).
+fn bench_dsmc(args: &BenchArgs, out: &mut impl Write, model: BenchModel) -> Result<()> {
     let only = args.scene.as_deref();
+    let enskog = model != BenchModel::Dsmc;
     let th = Prediction::new(0.9, Dim::Two)?;
     let a = 6.32e-3;
     let chi = if enskog {
@@ -206,11 +212,27 @@ fn bench_dsmc(args: &BenchArgs, out: &mut impl Write, enskog: bool) -> Result<()
             continue;
         }
         let (run, rates) = median_run(args.runs, || {
-            let mut m = Dsmc::new(dim, p, seeded(2))?;
+            let mut m: Box<dyn Model> = if model == BenchModel::Spatial {
+                let (time_step, cell_side) =
+                    Discretization::default().of(dim, p.density, p.temperature);
+                let q = SpatialParams {
+                    particles: p.particles,
+                    density: p.density,
+                    restitution: p.restitution,
+                    shear_rate: p.shear_rate,
+                    anti_drag: p.anti_drag,
+                    temperature: p.temperature,
+                    time_step,
+                    cell_side,
+                };
+                Box::new(Spatial::new(dim, q, seeded(2))?)
+            } else {
+                Box::new(Dsmc::new(dim, p, seeded(2))?)
+            };
             // Warm start outside the timing: one collision per particle.
             let mean_free_time = 1.0 / (p.density * 2.0 * 1.77 * p.temperature.sqrt());
             m.advance_to(mean_free_time)?;
-            let (c0, e0) = (m.diagnostics().collisions, m.candidates());
+            let (c0, e0) = (m.diagnostics().collisions, m.diagnostics().events);
             let start = Instant::now();
             let mut t = m.time();
             while args.more(start, m.diagnostics().collisions - c0) {
@@ -219,12 +241,12 @@ fn bench_dsmc(args: &BenchArgs, out: &mut impl Write, enskog: bool) -> Result<()
             }
             Ok(Timed {
                 work: m.diagnostics().collisions - c0,
-                events: m.candidates() - e0,
+                events: m.diagnostics().events - e0,
                 seconds: start.elapsed().as_secs_f64(),
             })
         })?;
         let line = serde_json::json!({
-            "scene": name, "model": if enskog { "enskog" } else { "dsmc" }, "dim": dim.get(), "particles": p.particles,
+            "scene": name, "model": model.to_possible_value().map(|v| v.get_name().to_string()), "dim": dim.get(), "particles": p.particles,
             "collisions": run.work, "events": run.events, "seconds": run.seconds,
             "collisions_per_second": run.rate(),
             "events_per_collision": run.events as f64 / run.work as f64,

@@ -18,7 +18,8 @@ use crate::config::RunConfig;
 use crate::count_windows::{CountWindows, WindowStats};
 use crate::impacts::{Gas, ImpactSplit, Impacts};
 use crate::parts::Parts;
-use crate::scene::{ModelKind, Scene};
+use crate::scene::Scene;
+use crate::spatial::Discretization;
 use crate::stats::Estimate;
 use crate::theory::{contact_value, packing_fraction};
 use crate::trajectory::CpuClock;
@@ -32,7 +33,7 @@ use std::path::PathBuf;
     after_help = "Examples:\n  usf parts configs/parts-2d.toml > parts.tsv\n  usf parts configs/parts-2d.toml --trajectories 4 --scenes 0,3"
 )]
 pub struct PartsArgs {
-    /// The run's configuration file (particle models only: MD, DSMC, Enskog).
+    /// The run's configuration file (particle models only: MD, DSMC, Enskog, spatial).
     pub config: PathBuf,
     /// Trajectories per scene (default: each scene's `trajectories`; a `target_error` is
     /// not followed).
@@ -41,6 +42,10 @@ pub struct PartsArgs {
     /// Only these scene indices (default: all).
     #[arg(long, value_delimiter = ',')]
     pub scenes: Option<Vec<u32>>,
+    /// The spatial Enskog DSMC's particles per cell (default: a run's, 20): for its
+    /// discretization study; the other models ignore it.
+    #[arg(long)]
+    pub cell_occupancy: Option<f64>,
 }
 
 pub fn run(args: &PartsArgs, out: &mut impl Write) -> Result<()> {
@@ -73,6 +78,15 @@ pub fn run(args: &PartsArgs, out: &mut impl Write) -> Result<()> {
             "\tw{w}_cpp\tw{w}_fano\tw{w}_fano_err\tw{w}_corr\tw{w}_corr_err"
         ));
     }
+    let discretization = Discretization {
+        cell_occupancy: args
+            .cell_occupancy
+            .unwrap_or(Discretization::default().cell_occupancy),
+        ..Discretization::default()
+    };
+    discretization
+        .validate()
+        .map_err(|e| anyhow::anyhow!("--cell-occupancy: {e}"))?;
     writeln!(out, "{header}")?;
     out.flush()?;
     for scene in &scenes {
@@ -81,7 +95,7 @@ pub fn run(args: &PartsArgs, out: &mut impl Write) -> Result<()> {
             parts,
             impacts,
             windows,
-        } = scene_parts(scene, cfg.seed)
+        } = scene_parts(scene, cfg.seed, &discretization)
             .with_context(|| format!("scene {} ({})", scene.index, scene.label()))?;
         let cpu = clock.seconds();
         let s = parts
@@ -155,7 +169,7 @@ struct Sampled {
 /// Henderson's or Carnahan–Starling's χ with the shear offset across the contact, the
 /// Boltzmann DSMC at χ = 1 without.
 fn gas(scene: &Scene, particles: usize) -> Gas {
-    let dense = matches!(scene.model, ModelKind::Md | ModelKind::Enskog);
+    let dense = scene.model.is_dense();
     Gas {
         dim: scene.dim,
         particles,
@@ -171,7 +185,7 @@ fn gas(scene: &Scene, particles: usize) -> Gas {
 }
 
 /// Every trajectory of `scene`, sampled on its plan, into one [`Sampled`].
-fn scene_parts(scene: &Scene, seed: u64) -> Result<Sampled> {
+fn scene_parts(scene: &Scene, seed: u64, discretization: &Discretization) -> Result<Sampled> {
     let particles = usize::try_from(scene.particles)?;
     let plan = scene.plan();
     let (blocks, per_block) = scene.batches();
@@ -180,7 +194,7 @@ fn scene_parts(scene: &Scene, seed: u64) -> Result<Sampled> {
     let mut impacts = Impacts::new(gas(scene, particles));
     let mut windows = CountWindows::new(particles, &WINDOWS)?;
     for trajectory in 0..scene.trajectories {
-        let mut model = scene.build(seed, trajectory)?;
+        let mut model = scene.build_with(seed, trajectory, discretization)?;
         for k in 0..plan.samples {
             // Times from the index, as the runner's trajectories take them.
             let t = plan.start + k as f64 * plan.interval;

@@ -102,9 +102,10 @@ pub enum ConfigError {
     #[error("density: {0}")]
     Placement(String),
     #[error(
-        "density: n = {density} is a packing fraction φ = {phi:.3}, past the fluid's freezing at φ ≈ {freezing} where {law} contact value χ (the Enskog rate) holds: model = \"enskog\" needs a fluid"
+        "density: n = {density} is a packing fraction φ = {phi:.3}, past the fluid's freezing at φ ≈ {freezing} where {law} contact value χ (the Enskog rate) holds: model = \"{model}\" needs a fluid"
     )]
     PastFreezing {
+        model: &'static str,
         density: f64,
         phi: f64,
         freezing: f64,

@@ -230,8 +230,8 @@ scene_keys! {
         rule: Rule::Resolved,
         unit: "—",
         default_doc: "`\"md\"`",
-        allowed: "`\"md\"`, `\"dsmc\"`, `\"langevin\"`, `\"enskog\"`, `\"auto\"`",
-        meaning: "event-driven MD with Lees–Edwards boundaries; homogeneous DSMC of the Boltzmann equation; the paper's Langevin equation (Eq. 3.2); homogeneous DSMC of the Enskog equation (χ times the collision rate, the partner a diameter away across the shear, the collisional transfer in the stress: the dense rung between DSMC and MD); `auto`: the cheapest of them whose result's total error on N⟨ε²⟩ (its systematic's bound and its statistics in quadrature) is within the scene's `target_error` (needed) at less CPU than MD, run to the statistical share that leaves; MD where none is (docs/planner.md; `usf plan` shows the choice)",
+        allowed: "`\"md\"`, `\"dsmc\"`, `\"langevin\"`, `\"enskog\"`, `\"spatial\"`, `\"auto\"`",
+        meaning: "event-driven MD with Lees–Edwards boundaries; homogeneous DSMC of the Boltzmann equation; the paper's Langevin equation (Eq. 3.2); homogeneous DSMC of the Enskog equation (χ times the collision rate, the partner a diameter away across the shear, the collisional transfer in the stress: the dense rung between DSMC and MD); the same Enskog DSMC with positions in the Lees–Edwards box (Bird's cells of 20 particles, src/spatial.rs: the box's long waves at the Enskog level, not the dense gas' structure); `auto`: the cheapest of them whose result's total error on N⟨ε²⟩ (its systematic's bound and its statistics in quadrature) is within the scene's `target_error` (needed) at less CPU than MD, run to the statistical share that leaves; MD where none is (docs/planner.md; `usf plan` shows the choice)",
     }
     dim: u32 {
         merge: inherit,
@@ -284,7 +284,7 @@ scene_keys! {
         unit: "T(0)",
         default_doc: "—",
         allowed: "> 0, α < 1",
-        meaning: "instead of `shear_rate`: the a whose Grad steady temperature this is, a = a_s(α)(2T)^{1/2} n σ^{d−1} (keeps T, hence the time scales, fixed across a sweep); for `md` and `enskog` the dense gas' Grad temperature: the dilute one at density χn times the collisional transfer's factor (`theory::enskog`, +3% at n = 0.02, ×1.8 at φ = 0.2, α = 0.9, d = 2)",
+        meaning: "instead of `shear_rate`: the a whose Grad steady temperature this is, a = a_s(α)(2T)^{1/2} n σ^{d−1} (keeps T, hence the time scales, fixed across a sweep); for `md`, `enskog` and `spatial` the dense gas' Grad temperature: the dilute one at density χn times the collisional transfer's factor (`theory::enskog`, +3% at n = 0.02, ×1.8 at φ = 0.2, α = 0.9, d = 2)",
     }
     initial_temperature: f64 {
         merge: inherit,

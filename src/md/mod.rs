@@ -30,7 +30,7 @@ mod grid;
 mod lees_edwards;
 mod observe;
 mod params;
-mod peculiar;
+pub(crate) mod peculiar;
 pub mod reference;
 pub mod scaled;
 mod schedule;

@@ -648,7 +648,7 @@ impl ModelMap {
                     (u.model, u.observable, u.dim, u.sheared) == (model, observable, dim, sheared)
                 })
                 .map_or_else(
-                    || "no committed study compares it with MD there".to_string(),
+                    || "no study of the map compares it with MD there".to_string(),
                     |u| u.why.clone(),
                 );
             return Answer::Unknown(format!(

@@ -35,10 +35,11 @@ use evidence::Observable;
 use map::Answer;
 
 /// The ladder, cheapest first.
-pub const LADDER: [ModelKind; 4] = [
+pub const LADDER: [ModelKind; 5] = [
     ModelKind::Langevin,
     ModelKind::Dsmc,
     ModelKind::Enskog,
+    ModelKind::Spatial,
     ModelKind::Md,
 ];
 
@@ -48,11 +49,13 @@ pub const LADDER: [ModelKind; 4] = [
 const MOMENTS_VS_DSMC: f64 = 0.01;
 
 /// Nominal throughputs for the costs a summary records (AMD EPYC, BENCHMARKS.md): collisions
-/// per CPU second (MD per dimension), and the aggregator's samples per second with the
+/// per CPU second (MD and the spatial Enskog DSMC per dimension: `usf bench md`, `usf bench
+/// spatial`), and the aggregator's samples per second with the
 /// default 120 lags (which bounds a Langevin run).
 const MD_RATE: [f64; 2] = [0.55e6, 0.3e6];
 const DSMC_RATE: f64 = 9.8e6;
 const ENSKOG_RATE: f64 = 6.9e6;
+const SPATIAL_RATE: [f64; 2] = [3.1e6, 2.7e6];
 const LANGEVIN_SAMPLES: f64 = 4.0e6;
 
 /// What a plan is asked: the gas, the accuracy, and what the config restricts.
@@ -326,6 +329,7 @@ fn nominal_cpu(
     match model {
         ModelKind::Md => chi * collisions / MD_RATE[if dim == Dim::Two { 0 } else { 1 }],
         ModelKind::Enskog => chi * collisions / ENSKOG_RATE,
+        ModelKind::Spatial => chi * collisions / SPATIAL_RATE[if dim == Dim::Two { 0 } else { 1 }],
         ModelKind::Dsmc => collisions / DSMC_RATE,
         ModelKind::Langevin => {
             let s = cpp / crate::scene::collisions_per_unit_s(dim);
@@ -350,7 +354,7 @@ fn relative_cost(input: &PlanInput, model: ModelKind) -> f64 {
 }
 
 /// The homogeneous cooling state's box against its critical side: `Some(why)` where a
-/// homogeneous model misses the shear mode's growth or enhancement that MD has.
+/// model without positions misses the shear mode's growth or enhancement that MD has.
 fn cooling_box_too_wide(input: &PlanInput) -> Option<String> {
     if input.sheared {
         return None;
@@ -359,11 +363,11 @@ fn cooling_box_too_wide(input: &PlanInput) -> Option<String> {
     let x = crate::scene::box_side(input.dim, input.particles, input.density) / lc;
     if x >= 1.0 {
         Some(format!(
-            "the box is {x:.2} L_c (L_c = {lc:.0}σ): its shear mode grows, which only MD has"
+            "the box is {x:.2} L_c (L_c = {lc:.0}σ): its shear mode grows, which only a model with positions has"
         ))
     } else if stability::shear_mode_enhancement(x) > stability::NEAR_CRITICAL_ENHANCEMENT {
         Some(format!(
-            "the box is {x:.2} L_c (L_c = {lc:.0}σ): the linear theory enhances its shear mode {:.1}-fold, which only MD has",
+            "the box is {x:.2} L_c (L_c = {lc:.0}σ): the linear theory enhances its shear mode {:.1}-fold, which only a model with positions has",
             stability::shear_mode_enhancement(x)
         ))
     } else {
@@ -429,7 +433,7 @@ fn systematic(
     if model == ModelKind::Langevin && input.alpha == 1.0 {
         return Systematic::CannotRun("the Langevin model needs α < 1".into());
     }
-    if let Some(why) = cooling_box_too_wide(input) {
+    if let Some(why) = cooling_box_too_wide(input).filter(|_| !model.has_positions()) {
         return Systematic::Unknown(why);
     }
     let lookup = |m| from_map(map, m, observable, input);

@@ -44,6 +44,7 @@ fn colour(r: Region) -> RGBColor {
         Region::Model(ModelKind::Langevin) => PALETTE[4],
         Region::Model(ModelKind::Dsmc) => PALETTE[5],
         Region::Model(ModelKind::Enskog) => PALETTE[2],
+        Region::Model(ModelKind::Spatial) => PALETTE[3],
         Region::Model(ModelKind::Md) | Region::Md => RGBColor(205, 205, 205),
         Region::Outside => WHITE,
     }

@@ -314,7 +314,7 @@ pub struct EnskogTheory {
 impl EnskogTheory {
     /// MD and the Enskog DSMC of a sheared gas (DSMC is the dilute gas).
     fn of(scene: &Scene) -> Option<EnskogTheory> {
-        if !matches!(scene.model, ModelKind::Md | ModelKind::Enskog) || scene.shear_rate == 0.0 {
+        if !scene.model.is_dense() || scene.shear_rate == 0.0 {
             return None;
         }
         let e = crate::theory::enskog::EnskogRheology::new(scene.alpha, scene.dim, scene.density)
