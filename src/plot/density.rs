@@ -6,7 +6,7 @@
 
 use super::data::{Est, ScenePlot};
 use super::frame::*;
-use super::{Drawn, FONT, Figure, PALETTE, Series};
+use super::{Drawn, FONT, Figure, Series, model_color};
 use crate::theory::enskog::EnskogRheology;
 use anyhow::Result;
 use plotters::coord::Shift;
@@ -62,14 +62,6 @@ enum Line {
     None,
     Moments,
     Enskog(fn(&EnskogRheology) -> f64),
-}
-
-fn model_color(model: &str) -> RGBColor {
-    match model {
-        "md" => PALETTE[0],
-        "enskog" => PALETTE[1],
-        _ => PALETTE[2],
-    }
 }
 
 impl Figure for Density<'_> {

@@ -124,6 +124,18 @@ pub enum Marker {
     Diamond,
 }
 
+/// A model's colour wherever models are told apart by colour (the density and parts
+/// figures): MD, the Enskog DSMC, the Enskog DSMC with positions, the rest (the Boltzmann
+/// DSMC).
+pub fn model_color(model: &str) -> RGBColor {
+    match model {
+        "md" => PALETTE[0],
+        "enskog" => PALETTE[1],
+        "spatial" => PALETTE[3],
+        _ => PALETTE[2],
+    }
+}
+
 impl Marker {
     pub fn of_model(model: &str) -> Marker {
         match model {

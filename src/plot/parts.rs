@@ -6,7 +6,7 @@
 
 use super::data::Est;
 use super::frame::*;
-use super::{Drawn, FONT, Figure, PALETTE};
+use super::{Drawn, FONT, Figure, model_color};
 use anyhow::{Context, Result, bail};
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -127,13 +127,13 @@ pub struct Parts<'a> {
     pub rows: &'a [Row],
 }
 
-fn model_color(model: &str) -> RGBColor {
-    match model {
-        "md" => PALETTE[0],
-        "enskog" => PALETTE[1],
-        _ => PALETTE[2],
-    }
-}
+/// The models a table may hold, as the legend names them, in drawing order.
+const MODELS: [(&str, &str); 4] = [
+    ("md", "MD"),
+    ("enskog", "Enskog DSMC"),
+    ("spatial", "Enskog DSMC with positions"),
+    ("dsmc", "Boltzmann DSMC"),
+];
 
 /// A row's box at its (d, α, φ): 0 for the fewest particles measured there by any model,
 /// 1 for more.
@@ -218,7 +218,7 @@ impl Parts<'_> {
             .build_cartesian_2d(0.0..x1, (lo - pad)..(hi + pad))
             .drawn()?;
         styled_mesh!(chart, "packing fraction φ", y_desc);
-        for model in ["md", "enskog", "dsmc"] {
+        for model in MODELS.map(|(m, _)| m) {
             for larger in [false, true] {
                 let mut pts: Vec<(f64, Est)> = rows
                     .iter()
@@ -294,11 +294,7 @@ impl Parts<'_> {
             x += 40 + 9 * text.chars().count() as i32;
             Ok(())
         };
-        for (model, name) in [
-            ("md", "MD"),
-            ("enskog", "Enskog DSMC"),
-            ("dsmc", "Boltzmann DSMC"),
-        ] {
+        for (model, name) in MODELS {
             if self.rows.iter().any(|r| r.model == model) {
                 let color = model_color(model);
                 entry(color.filled(), color.stroke_width(2), name)?;

@@ -100,7 +100,8 @@ pub(super) const FEW_UNITS: usize = 16;
 pub(super) const DENSE_FOR_DILUTE: f64 = 0.05;
 /// The packing fraction beyond which the Enskog DSMC's energy fluctuations are flagged:
 /// results/density found its N⟨ε²⟩ with MD's at φ = 0.016 (+1.2%, α = 0.9) and 3.3% below
-/// it at φ = 0.05, 9–23% below from φ = 0.1 on, while its rheology stayed within 3%.
+/// it at φ = 0.05, 9–23% below from φ = 0.1 on, while its rheology stayed within 3%; the
+/// same bound flags the Enskog DSMC with positions (results/spatial: 9–23% below from 0.1).
 pub(super) const ENSKOG_FLUCTUATIONS: f64 = 0.03;
 /// How far Eq. (4.5) may be from the fluctuating-moment line before a Langevin scene is
 /// flagged as outside its range.
@@ -147,6 +148,17 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
             FlagKind::ModelOutsideItsRange,
             format!(
                 "at φ = {phi:.3} the Enskog DSMC's rheology follows MD's within 3% but its N⟨ε²⟩ does not (results/density: 3% below MD at φ = 0.05, 9–23% below from φ = 0.1): its collisions are uncorrelated, and so is its collisional stress"
+            ),
+        ));
+    }
+    // With positions the Enskog gas has the box's long waves and MD's temperature, but its
+    // pairs are as uncorrelated at contact as the homogeneous one's, and its hydrodynamics
+    // lives on cells of 20 particles, several mean free paths wide in the dense gas.
+    if scene.model == ModelKind::Spatial && scene.shear_rate > 0.0 && phi > ENSKOG_FLUCTUATIONS {
+        flags.push(Flag::new(
+            FlagKind::ModelOutsideItsRange,
+            format!(
+                "at φ = {phi:.3} the Enskog DSMC with positions has MD's temperature within 3% but not its N⟨ε²⟩ (results/spatial: 9–23% below MD at φ = 0.1–0.2, d = 2 and 3, in boxes of 3–13 λ): its pairs are uncorrelated at contact, and its long waves live on cells several mean free paths wide"
             ),
         ));
     }
