@@ -33,7 +33,7 @@ fn folders() -> Vec<String> {
 
 /// (figures folder, the folders `usf plot` draws them from), as results/README.md and
 /// scripts/stability.sh make them.
-const FIGURES: [(&str, &[&str]); 19] = [
+const FIGURES: [(&str, &[&str]); 21] = [
     ("paper-fig1/figures", &["paper-fig1"]),
     ("models/figures", &["models", "paper-fig1"]),
     ("hcs/figures", &["hcs"]),
@@ -52,6 +52,11 @@ const FIGURES: [(&str, &[&str]); 19] = [
     ("auto-sweep/figures", &["auto-sweep", "paper-fig1"]),
     ("d3/figures", &["d3"]),
     ("dense-parts/figures", &["dense-parts"]),
+    ("spatial/figures", &["dense-parts", "spatial"]),
+    (
+        "density-spatial/figures",
+        &["density", "density-3d", "density-spatial"],
+    ),
     ("theory-comparison/figures", &["paper-fig1", "models", "d3"]),
     ("stability/alpha/figures", &["stability/alpha"]),
     ("stability/size/figures", &["stability/size"]),

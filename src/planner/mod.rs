@@ -55,7 +55,7 @@ const MOMENTS_VS_DSMC: f64 = 0.01;
 const MD_RATE: [f64; 2] = [0.55e6, 0.3e6];
 const DSMC_RATE: f64 = 9.8e6;
 const ENSKOG_RATE: f64 = 6.9e6;
-const SPATIAL_RATE: [f64; 2] = [3.1e6, 2.7e6];
+const SPATIAL_RATE: [f64; 2] = [2.9e6, 2.5e6];
 const LANGEVIN_SAMPLES: f64 = 4.0e6;
 
 /// What a plan is asked: the gas, the accuracy, and what the config restricts.
