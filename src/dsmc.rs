@@ -556,57 +556,20 @@ impl<const D: usize> Model for DsmcState<D> {
     }
 }
 
-/// A DSMC trajectory of either dimension.
-#[derive(Clone, Debug)]
-pub enum Dsmc {
-    Two(DsmcState<2>),
-    Three(DsmcState<3>),
-}
+crate::model_of_either_dimension!(
+    /// A DSMC trajectory of either dimension.
+    Dsmc,
+    DsmcState,
+    DsmcParams,
+    "DSMC"
+);
 
 impl Dsmc {
-    pub fn new(dim: Dim, p: DsmcParams, rng: TrajectoryRng) -> Result<Dsmc, ModelError> {
-        Ok(match dim {
-            Dim::Two => Dsmc::Two(DsmcState::new(p, rng)?),
-            Dim::Three => Dsmc::Three(DsmcState::new(p, rng)?),
-        })
-    }
-
     pub fn candidates(&self) -> u64 {
         match self {
             Dsmc::Two(s) => s.candidates(),
             Dsmc::Three(s) => s.candidates(),
         }
-    }
-}
-
-macro_rules! dispatch {
-    ($self:ident, $s:ident => $e:expr) => {
-        match $self {
-            Dsmc::Two($s) => $e,
-            Dsmc::Three($s) => $e,
-        }
-    };
-}
-
-impl Model for Dsmc {
-    fn save(&self) -> Vec<u8> {
-        crate::state::save(self)
-    }
-
-    fn time(&self) -> f64 {
-        dispatch!(self, s => s.time())
-    }
-    fn advance_to(&mut self, t: f64) -> Result<(), ModelError> {
-        dispatch!(self, s => s.advance_to(t))
-    }
-    fn energy_per_particle(&self) -> f64 {
-        dispatch!(self, s => s.energy_per_particle())
-    }
-    fn diagnostics(&self) -> Diagnostics {
-        dispatch!(self, s => s.diagnostics())
-    }
-    fn peculiar_energies(&self) -> Option<Vec<f64>> {
-        dispatch!(self, s => s.peculiar_energies())
     }
 }
 
@@ -625,22 +588,6 @@ crate::state_struct!(DsmcState<D> {
     transfer, dissipated,
 });
 
-impl crate::state::State for Dsmc {
-    fn put(&self, out: &mut Vec<u8>) {
-        match self {
-            Dsmc::Two(s) => (2u8, s).put(out),
-            Dsmc::Three(s) => (3u8, s).put(out),
-        }
-    }
-    fn take(input: &mut &[u8]) -> anyhow::Result<Self> {
-        use crate::state::State;
-        Ok(match u8::take(input)? {
-            2 => Dsmc::Two(State::take(input)?),
-            3 => Dsmc::Three(State::take(input)?),
-            k => anyhow::bail!("a saved DSMC state holds dimension {k}"),
-        })
-    }
-}
 #[cfg(test)]
 mod tests {
     use super::*;

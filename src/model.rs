@@ -176,3 +176,108 @@ pub fn check_scene(
     }
     Ok(())
 }
+
+/// The model of either dimension around a particle model written once for both as
+/// `$state<D>` (`$state::new($params, rng)`): an enum of its d = 2 and d = 3 trajectories
+/// that forwards every [`Model`] method and saves its dimension ahead of its state
+/// ([`crate::state`]); `$what` names the model where a saved state holds another dimension.
+#[macro_export]
+macro_rules! model_of_either_dimension {
+    ($(#[$doc:meta])* $name:ident, $state:ident, $params:ty, $what:literal) => {
+        $(#[$doc])*
+        #[derive(Clone, Debug)]
+        pub enum $name {
+            Two($state<2>),
+            Three($state<3>),
+        }
+
+        impl $name {
+            pub fn new(
+                dim: $crate::theory::Dim,
+                p: $params,
+                rng: $crate::rng::TrajectoryRng,
+            ) -> Result<$name, $crate::model::ModelError> {
+                Ok(match dim {
+                    $crate::theory::Dim::Two => $name::Two($state::new(p, rng)?),
+                    $crate::theory::Dim::Three => $name::Three($state::new(p, rng)?),
+                })
+            }
+        }
+
+        impl $crate::model::Model for $name {
+            fn save(&self) -> Vec<u8> {
+                $crate::state::save(self)
+            }
+            fn time(&self) -> f64 {
+                match self {
+                    $name::Two(s) => s.time(),
+                    $name::Three(s) => s.time(),
+                }
+            }
+            fn advance_to(&mut self, t: f64) -> Result<(), $crate::model::ModelError> {
+                match self {
+                    $name::Two(s) => s.advance_to(t),
+                    $name::Three(s) => s.advance_to(t),
+                }
+            }
+            fn energy_per_particle(&self) -> f64 {
+                match self {
+                    $name::Two(s) => s.energy_per_particle(),
+                    $name::Three(s) => s.energy_per_particle(),
+                }
+            }
+            fn diagnostics(&self) -> $crate::model::Diagnostics {
+                match self {
+                    $name::Two(s) => s.diagnostics(),
+                    $name::Three(s) => s.diagnostics(),
+                }
+            }
+            fn time_unit(&self) -> $crate::model::TimeUnit {
+                match self {
+                    $name::Two(s) => s.time_unit(),
+                    $name::Three(s) => s.time_unit(),
+                }
+            }
+            fn modes(&self) -> Option<$crate::model::Modes> {
+                match self {
+                    $name::Two(s) => s.modes(),
+                    $name::Three(s) => s.modes(),
+                }
+            }
+            fn transverse_mode(&self) -> Option<[[f64; 2]; 3]> {
+                match self {
+                    $name::Two(s) => s.transverse_mode(),
+                    $name::Three(s) => s.transverse_mode(),
+                }
+            }
+            fn configuration(&self) -> Option<$crate::model::Configuration> {
+                match self {
+                    $name::Two(s) => s.configuration(),
+                    $name::Three(s) => s.configuration(),
+                }
+            }
+            fn peculiar_energies(&self) -> Option<Vec<f64>> {
+                match self {
+                    $name::Two(s) => s.peculiar_energies(),
+                    $name::Three(s) => s.peculiar_energies(),
+                }
+            }
+        }
+
+        impl $crate::state::State for $name {
+            fn put(&self, out: &mut Vec<u8>) {
+                match self {
+                    $name::Two(s) => (2u8, s).put(out),
+                    $name::Three(s) => (3u8, s).put(out),
+                }
+            }
+            fn take(input: &mut &[u8]) -> anyhow::Result<Self> {
+                Ok(match u8::take(input)? {
+                    2 => $name::Two($crate::state::State::take(input)?),
+                    3 => $name::Three($crate::state::State::take(input)?),
+                    k => anyhow::bail!("a saved {} state holds dimension {k}", $what),
+                })
+            }
+        }
+    };
+}

@@ -583,60 +583,13 @@ fn widen<const D: usize>(x: &[f64; D]) -> [f64; 3] {
     std::array::from_fn(|k| if k < D { x[k] } else { 0.0 })
 }
 
-/// A trajectory of either dimension.
-#[derive(Clone, Debug)]
-pub enum Spatial {
-    Two(SpatialState<2>),
-    Three(SpatialState<3>),
-}
-
-impl Spatial {
-    pub fn new(dim: Dim, p: SpatialParams, rng: TrajectoryRng) -> Result<Spatial, ModelError> {
-        Ok(match dim {
-            Dim::Two => Spatial::Two(SpatialState::new(p, rng)?),
-            Dim::Three => Spatial::Three(SpatialState::new(p, rng)?),
-        })
-    }
-}
-
-macro_rules! dispatch {
-    ($self:ident, $s:ident => $e:expr) => {
-        match $self {
-            Spatial::Two($s) => $e,
-            Spatial::Three($s) => $e,
-        }
-    };
-}
-
-impl Model for Spatial {
-    fn save(&self) -> Vec<u8> {
-        crate::state::save(self)
-    }
-    fn time(&self) -> f64 {
-        dispatch!(self, s => s.time())
-    }
-    fn advance_to(&mut self, t: f64) -> Result<(), ModelError> {
-        dispatch!(self, s => s.advance_to(t))
-    }
-    fn energy_per_particle(&self) -> f64 {
-        dispatch!(self, s => s.energy_per_particle())
-    }
-    fn diagnostics(&self) -> Diagnostics {
-        dispatch!(self, s => s.diagnostics())
-    }
-    fn peculiar_energies(&self) -> Option<Vec<f64>> {
-        dispatch!(self, s => s.peculiar_energies())
-    }
-    fn modes(&self) -> Option<Modes> {
-        dispatch!(self, s => s.modes())
-    }
-    fn transverse_mode(&self) -> Option<[[f64; 2]; 3]> {
-        dispatch!(self, s => s.transverse_mode())
-    }
-    fn configuration(&self) -> Option<Configuration> {
-        dispatch!(self, s => s.configuration())
-    }
-}
+crate::model_of_either_dimension!(
+    /// A trajectory of either dimension.
+    Spatial,
+    SpatialState,
+    SpatialParams,
+    "spatial Enskog DSMC"
+);
 
 crate::state_struct!(SpatialParams {
     particles,
@@ -652,23 +605,6 @@ crate::state_struct!(SpatialState<D> {
     p, rng, r, v, t, side, cells, pair_factor, beta, m_d, speed, cell_of, start, order,
     collisions, candidates, steps, transfer, dissipated,
 });
-
-impl crate::state::State for Spatial {
-    fn put(&self, out: &mut Vec<u8>) {
-        match self {
-            Spatial::Two(s) => (2u8, s).put(out),
-            Spatial::Three(s) => (3u8, s).put(out),
-        }
-    }
-    fn take(input: &mut &[u8]) -> anyhow::Result<Self> {
-        use crate::state::State;
-        Ok(match u8::take(input)? {
-            2 => Spatial::Two(State::take(input)?),
-            3 => Spatial::Three(State::take(input)?),
-            k => anyhow::bail!("a saved spatial Enskog DSMC state holds dimension {k}"),
-        })
-    }
-}
 
 #[cfg(test)]
 mod tests {
