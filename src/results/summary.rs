@@ -101,7 +101,7 @@ pub(super) const DENSE_FOR_DILUTE: f64 = 0.05;
 /// The packing fraction beyond which the Enskog DSMC's energy fluctuations are flagged:
 /// results/density found its N⟨ε²⟩ with MD's at φ = 0.016 (+1.2%, α = 0.9) and 3.3% below
 /// it at φ = 0.05, 9–23% below from φ = 0.1 on, while its rheology stayed within 3%; the
-/// same bound flags the Enskog DSMC with positions (results/spatial: 9–23% below from 0.1).
+/// same bound flags the Enskog DSMC with positions (results/spatial: 5–21% below from 0.1).
 pub(super) const ENSKOG_FLUCTUATIONS: f64 = 0.03;
 /// How far Eq. (4.5) may be from the fluctuating-moment line before a Langevin scene is
 /// flagged as outside its range.
@@ -158,7 +158,7 @@ pub fn scene_result(scene: &Scene, rec: &SceneRecord) -> SceneResult {
         flags.push(Flag::new(
             FlagKind::ModelOutsideItsRange,
             format!(
-                "at φ = {phi:.3} the Enskog DSMC with positions has MD's temperature within 3% but not its N⟨ε²⟩ (results/spatial: 9–23% below MD at φ = 0.1–0.2, d = 2 and 3, in boxes of 3–13 λ): its pairs are uncorrelated at contact, and its long waves live on cells several mean free paths wide"
+                "at φ = {phi:.3} the Enskog DSMC with positions has MD's temperature within 2% but not its N⟨ε²⟩ (results/spatial: 5–21% below MD at φ = 0.1–0.2, d = 2 and 3, in boxes of 3–13 λ): its collision rate does not fluctuate as MD's, and its long waves live on cells of 20 particles, several mean free paths wide"
             ),
         ));
     }
