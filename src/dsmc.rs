@@ -588,6 +588,48 @@ crate::state_struct!(DsmcState<D> {
     transfer, dissipated,
 });
 
+/// The elastic Enskog gas at rest after a time t of a model of `particles` at T = 1: its
+/// collision count is the Enskog rate's, χ times Boltzmann's (within 4σ of Poisson's), and
+/// its collisional transfer is the hard-particle virial 2φχ (disks) or 4φχ (spheres), with
+/// no shear part: what every Enskog model must show (the homogeneous and the spatial one).
+#[cfg(test)]
+pub(crate) fn check_elastic_enskog_gas(
+    m: &dyn Model,
+    d: Dim,
+    density: f64,
+    particles: usize,
+    t: f64,
+) {
+    let diag = m.diagnostics();
+    let n = particles as f64;
+    let chi = crate::theory::contact_value(d, density);
+    let mean_g = match d {
+        Dim::Two => 2f64.sqrt() * (PI / 2.0).sqrt(),
+        Dim::Three => 2f64.sqrt() * (8.0 / PI).sqrt(),
+    };
+    let beta = if d == Dim::Two { 2.0 } else { PI };
+    let expected = chi * 0.5 * n * ((n - 1.0) * density / n) * beta * mean_g * t;
+    let collisions = diag.collisions as f64;
+    let phi = crate::theory::packing_fraction(d, density);
+    let virial = if d == Dim::Two { 2.0 } else { 4.0 } * phi * chi;
+    // T = 1 exactly (elastic); the transfer per particle over the time.
+    let pc: Vec<f64> = (0..d.get())
+        .map(|k| diag.collisional_transfer[k] / t)
+        .collect();
+    let mean = pc.iter().sum::<f64>() / pc.len() as f64;
+    // Each collision adds (g·σ̂)² ~ 2T with relative spread ~1: the mean over C of them is
+    // known to about (2/C)^{1/2} of its value.
+    let tol = 4.0 * (2.0 / collisions).sqrt() * virial;
+    println!(
+        "d={d} n={density}: {collisions} collisions (Enskog χ = {chi:.4}: {expected:.0} ± {:.0}); P^c/(nT) {pc:.5?} (2φχ or 4φχ = {virial:.5}, ± {tol:.5}), xy {:.2e}",
+        expected.sqrt(),
+        diag.collisional_transfer[3] / t
+    );
+    assert!((collisions - expected).abs() < 4.0 * expected.sqrt());
+    assert!((mean - virial).abs() < tol, "{mean} vs {virial}");
+    assert!((diag.collisional_transfer[3] / t).abs() < tol);
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -652,32 +694,7 @@ mod tests {
             let mut m = Dsmc::new(d, p, seeded(7)).unwrap();
             let t = 200.0;
             m.advance_to(t).unwrap();
-            let diag = m.diagnostics();
-            let chi = crate::theory::contact_value(d, density);
-            let mean_g = match d {
-                Dim::Two => 2f64.sqrt() * (PI / 2.0).sqrt(),
-                Dim::Three => 2f64.sqrt() * (8.0 / PI).sqrt(),
-            };
-            let beta = if d == Dim::Two { 2.0 } else { PI };
-            let expected = chi * 0.5 * 500.0 * (499.0 * density / 500.0) * beta * mean_g * t;
-            let collisions = diag.collisions as f64;
-            let phi = crate::theory::packing_fraction(d, density);
-            let virial = if d == Dim::Two { 2.0 } else { 4.0 } * phi * chi;
-            // T = 1 exactly (elastic); the transfer per particle over the time.
-            let pc: Vec<f64> = (0..3).map(|k| diag.collisional_transfer[k] / t).collect();
-            let pc = if d == Dim::Two { &pc[..2] } else { &pc[..] };
-            let mean = pc.iter().sum::<f64>() / pc.len() as f64;
-            // Each collision adds (g·σ̂)² ~ 2T with relative spread ~1: the mean over C of them
-            // is known to about (2/C)^{1/2} of its value.
-            let tol = 4.0 * (2.0 / collisions).sqrt() * virial;
-            println!(
-                "d={d} n={density}: {collisions} collisions (Enskog χ = {chi:.4}: {expected:.0} ± {:.0}); P^c/(nT) {pc:.5?} (2φχ or 4φχ = {virial:.5}, ± {tol:.5}), xy {:.2e}",
-                expected.sqrt(),
-                diag.collisional_transfer[3] / t
-            );
-            assert!((collisions - expected).abs() < 4.0 * expected.sqrt());
-            assert!((mean - virial).abs() < tol, "{mean} vs {virial}");
-            assert!((diag.collisional_transfer[3] / t).abs() < tol);
+            check_elastic_enskog_gas(&m, d, density, 500, t);
         }
     }
 

@@ -319,16 +319,19 @@ impl<const D: usize> SpatialState<D> {
             self.start[c + 1] += 1;
             self.speed[i] = norm2(&self.v[i]).sqrt();
         }
-        for c in 0..m.pow(D as u32) {
+        let cells = self.start.len() - 1;
+        for c in 0..cells {
             self.start[c + 1] += self.start[c];
         }
-        // Filled from each cell's end down, so the cell's first index is start[c] again.
-        let mut fill = self.start[1..].to_vec();
+        // Filled from each cell's end down, start[c + 1] as the cursor: it ends at the cell's
+        // first index, one place to the right of where it belongs.
         for i in (0..self.r.len()).rev() {
             let c = self.cell_of[i] as usize;
-            fill[c] -= 1;
-            self.order[fill[c] as usize] = i as u32;
+            self.start[c + 1] -= 1;
+            self.order[self.start[c + 1] as usize] = i as u32;
         }
+        self.start.copy_within(1.., 0);
+        self.start[cells] = self.r.len() as u32;
     }
 
     /// The collisions of every cell over a step of length `h`.
@@ -634,35 +637,13 @@ mod tests {
             let e0 = m.energy_per_particle();
             let t = 200.0;
             m.advance_to(t).unwrap();
-            let diag = m.diagnostics();
-            let chi = crate::theory::contact_value(d, density);
-            let mean_g = match d {
-                Dim::Two => 2f64.sqrt() * (PI / 2.0).sqrt(),
-                Dim::Three => 2f64.sqrt() * (8.0 / PI).sqrt(),
-            };
-            let beta = if d == Dim::Two { 2.0 } else { PI };
-            let expected = chi * 0.5 * 500.0 * (499.0 * density / 500.0) * beta * mean_g * t;
-            let collisions = diag.collisions as f64;
-            let phi = crate::theory::packing_fraction(d, density);
-            let virial = if d == Dim::Two { 2.0 } else { 4.0 } * phi * chi;
-            let pc: Vec<f64> = (0..d.get())
-                .map(|k| diag.collisional_transfer[k] / t)
-                .collect();
-            let mean = pc.iter().sum::<f64>() / pc.len() as f64;
-            let tol = 4.0 * (2.0 / collisions).sqrt() * virial;
+            crate::dsmc::check_elastic_enskog_gas(&m, d, density, 500, t);
             let drift = (m.energy_per_particle() - e0).abs() / e0;
             let momentum: Vec<f64> = match &m {
                 Spatial::Two(s) => (0..2).map(|k| s.v.iter().map(|v| v[k]).sum()).collect(),
                 Spatial::Three(s) => (0..3).map(|k| s.v.iter().map(|v| v[k]).sum()).collect(),
             };
-            println!(
-                "d={d} n={density}: {collisions} collisions (Enskog {expected:.0} ± {:.0}); P^c/(nT) {pc:.5?} (2φχ or 4φχ = {virial:.5} ± {tol:.5}); energy drift {drift:.1e}, momentum {momentum:?}",
-                expected.sqrt()
-            );
-            // The rate's spread: Poisson's, and the cells' pair counts (multinomial), which
-            // the long run averages over many sorts.
-            assert!((collisions - expected).abs() < 4.0 * expected.sqrt());
-            assert!((mean - virial).abs() < tol, "{mean} vs {virial}");
+            println!("d={d} n={density}: energy drift {drift:.1e}, momentum {momentum:?}");
             assert!(drift < 1e-12);
             assert!(momentum.iter().all(|p| p.abs() < 1e-10));
         }
