@@ -113,29 +113,7 @@ impl<const D: usize> DsmcState<D> {
         assert!(D == 2 || D == 3, "DSMC is defined for d = 2 and 3");
         p.validate()?;
         let n = p.particles;
-        let sd = p.temperature.sqrt();
-        let mut v: Vec<[f64; D]> = (0..n)
-            .map(|_| {
-                std::array::from_fn(|_| sd * Distribution::<f64>::sample(&StandardNormal, &mut rng))
-            })
-            .collect();
-        let mut mean = [0.0; D];
-        for vi in &v {
-            for k in 0..D {
-                mean[k] += vi[k] / n as f64;
-            }
-        }
-        for vi in &mut v {
-            for k in 0..D {
-                vi[k] -= mean[k];
-            }
-        }
-        // Scale to the exact initial temperature: a finite sample's own temperature scatters
-        // by (2/(dN))^{1/2}, which would bias every comparison with the theory at t = 0.
-        let kinetic: f64 = v.iter().map(norm2).sum::<f64>() / (D * n) as f64;
-        let scale = (p.temperature / kinetic).sqrt();
-        v.iter_mut()
-            .for_each(|vi| vi.iter_mut().for_each(|c| *c *= scale));
+        let v: Vec<[f64; D]> = maxwellian(n, p.temperature, &mut rng);
         let beta = if D == 2 { 2.0 } else { PI };
         let volume = n as f64 / p.density;
         let dim = if D == 2 { Dim::Two } else { Dim::Three };
@@ -420,6 +398,36 @@ impl<const D: usize> DsmcState<D> {
     pub fn candidates(&self) -> u64 {
         self.candidates
     }
+}
+
+/// `n` velocities drawn from the Maxwellian at `temperature`, the mean removed (zero total
+/// momentum) and scaled to the exact temperature: a finite sample's own temperature
+/// scatters by (2/(dN))^{1/2}, which would bias every comparison with the theory at t = 0.
+pub(crate) fn maxwellian<const D: usize>(
+    n: usize,
+    temperature: f64,
+    rng: &mut impl Rng,
+) -> Vec<[f64; D]> {
+    let sd = temperature.sqrt();
+    let mut v: Vec<[f64; D]> = (0..n)
+        .map(|_| std::array::from_fn(|_| sd * Distribution::<f64>::sample(&StandardNormal, rng)))
+        .collect();
+    let mut mean = [0.0; D];
+    for vi in &v {
+        for k in 0..D {
+            mean[k] += vi[k] / n as f64;
+        }
+    }
+    for vi in &mut v {
+        for k in 0..D {
+            vi[k] -= mean[k];
+        }
+    }
+    let kinetic: f64 = v.iter().map(norm2).sum::<f64>() / (D * n) as f64;
+    let scale = (temperature / kinetic).sqrt();
+    v.iter_mut()
+        .for_each(|vi| vi.iter_mut().for_each(|c| *c *= scale));
+    v
 }
 
 #[inline]

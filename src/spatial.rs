@@ -42,7 +42,7 @@ use crate::model::{
 use crate::rng::TrajectoryRng;
 use crate::theory::Dim;
 use rand::{Rng, RngExt};
-use rand_distr::{Distribution, Exp1, StandardNormal};
+use rand_distr::{Distribution, Exp1};
 use std::f64::consts::PI;
 
 /// How finely a scene is cut in time and space: the step in mean free times and the
@@ -207,22 +207,7 @@ impl<const D: usize> SpatialState<D> {
         let r: Vec<[f64; D]> = (0..n)
             .map(|_| std::array::from_fn(|_| side * rng.random::<f64>()))
             .collect();
-        let sd = p.temperature.sqrt();
-        let mut v: Vec<[f64; D]> = (0..n)
-            .map(|_| {
-                std::array::from_fn(|_| sd * Distribution::<f64>::sample(&StandardNormal, &mut rng))
-            })
-            .collect();
-        let mut mean = [0.0; D];
-        v.iter()
-            .for_each(|vi| (0..D).for_each(|k| mean[k] += vi[k] / n as f64));
-        v.iter_mut()
-            .for_each(|vi| (0..D).for_each(|k| vi[k] -= mean[k]));
-        // The exact initial temperature, as in DSMC: a sample's own scatters by (2/(dN))^{1/2}.
-        let kinetic: f64 = v.iter().map(norm2).sum::<f64>() / (D * n) as f64;
-        let scale = (p.temperature / kinetic).sqrt();
-        v.iter_mut()
-            .for_each(|vi| vi.iter_mut().for_each(|c| *c *= scale));
+        let v: Vec<[f64; D]> = crate::dsmc::maxwellian(n, p.temperature, &mut rng);
         let chi = crate::theory::contact_value(dim, p.density);
         let cell_volume = (side / cells as f64).powi(D as i32);
         Ok(SpatialState {
