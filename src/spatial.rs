@@ -55,9 +55,9 @@ pub struct Discretization {
     /// path). Fewer make the few pairs of a cell meet again and again (a pair's collision
     /// rate χσ^{d−1}⟨w⁺⟩/V_cell grows as the cell shrinks), which wears out their relative
     /// velocity and heats the gas, a correlation no gas has; more make the cells so wide that
-    /// the box's long waves fade into the homogeneous gas. results/spatial/occupancy.tsv
-    /// measures both sides: with 10, 20 and 40 a cell, the sheared disks at φ = 0.2 in a
-    /// box of 12.6 λ.
+    /// the box's long waves fade into the homogeneous gas. results/spatial/occupancy-10.tsv
+    /// and occupancy-40.tsv measure both sides beside the default's parts.tsv: ten sheared
+    /// gases at φ = 0.1 and 0.2 (results/spatial/README.md).
     pub cell_occupancy: f64,
 }
 
